@@ -1,0 +1,33 @@
+"""Arguments and output shared by commands: presets, ``--set`` overrides, saved configs, JSON output."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any, TypeVar
+
+from swim.config import PRESET_NAMES, Config, parse_overrides
+
+C = TypeVar("C", bound=Config)
+
+
+def add_config_args(parser: argparse.ArgumentParser, default_preset: str = "quick") -> None:
+    """``--preset``, ``--config FILE`` and repeatable ``--set key=value``."""
+    parser.add_argument("--preset", choices=PRESET_NAMES, default=default_preset, help=f"config preset (default {default_preset})")
+    parser.add_argument("--config", help="a saved config.json to start from instead of a preset")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field, e.g. --set train.lr=1e-4 (repeatable)"
+    )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+
+
+def config_from_args(cls: type[C], args: argparse.Namespace) -> C:
+    """Build the command's config from ``--config`` or ``--preset``, then apply ``--set``."""
+    base = cls.load(args.config) if getattr(args, "config", None) else cls.preset(args.preset)
+    return base.with_overrides(parse_overrides(args.set))
+
+
+def print_json(obj: Any) -> None:
+    json.dump(obj, sys.stdout, indent=2, sort_keys=True, default=float)
+    sys.stdout.write("\n")

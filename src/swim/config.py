@@ -1,0 +1,199 @@
+"""Dataclass configs: presets, validation that names the field, overrides from the CLI, JSON round trips.
+
+Every part owns one config dataclass deriving from :class:`Config`. A command composes part configs
+into one dataclass (fields that are themselves configs). Conventions:
+
+* ``PRESETS`` maps a preset name (``debug``, ``quick``, ``paper``) to field overrides; fields not
+  named keep the dataclass default, which should equal the ``paper`` value unless noted.
+* ``validate`` raises :class:`ConfigError` naming the field (use :meth:`Config.check`).
+* Derived values are properties, never written back.
+* ``with_overrides({"worldmodel.deter": "600"})`` returns a new validated config; strings are parsed
+  with the field's type, so ``--set`` on the CLI reaches every field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import types
+import typing
+from pathlib import Path
+from typing import Any, ClassVar, Mapping, Self
+
+PRESET_NAMES = ("debug", "quick", "paper")
+
+
+class ConfigError(ValueError):
+    """An invalid config value; the message names the field and the fix."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Base of every config dataclass (frozen: configs are never mutated at run time)."""
+
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` for invalid values. Subclasses extend this."""
+
+    def check(self, condition: bool, field: str, message: str) -> None:
+        """Raise ``ConfigError('<Class>.<field> = <value>: <message>')`` unless ``condition``."""
+        if not condition:
+            value = getattr(self, field, "?")
+            raise ConfigError(f"{type(self).__name__}.{field} = {value!r}: {message}")
+
+    @classmethod
+    def preset(cls, name: str) -> Self:
+        """The config of preset ``name``; nested configs take the same preset."""
+        if name not in PRESET_NAMES:
+            raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESET_NAMES)}")
+        kwargs: dict[str, Any] = {}
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            sub = _config_class(hints[f.name])
+            if sub is not None:
+                kwargs[f.name] = sub.preset(name)
+        for key, value in cls.PRESETS.get(name, {}).items():
+            if "." in key:
+                raise ConfigError(f"{cls.__name__}.PRESETS[{name!r}]: nested key {key!r}; set it in the sub-config")
+            kwargs[key] = value
+        return cls(**kwargs)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict (nested configs become dicts, tuples become lists)."""
+        return json.loads(json.dumps(dataclasses.asdict(self), default=_json_default))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Self:
+        """Inverse of :meth:`to_dict`; unknown keys are an error (a config from another version)."""
+        hints = typing.get_type_hints(cls)
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ConfigError(f"{cls.__name__}: unknown field(s) {unknown}; known: {sorted(names)}")
+        kwargs = {}
+        for key, value in data.items():
+            sub = _config_class(hints[key])
+            kwargs[key] = sub.from_dict(value) if sub is not None else _coerce(value, hints[key], f"{cls.__name__}.{key}")
+        return cls(**kwargs)
+
+    def save(self, path: str | Path) -> None:
+        """Write the config as JSON (atomically)."""
+        from swim.data.atomic import atomic_write_text
+
+        atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Self:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ConfigError(f"{path}: cannot read config ({exc})") from exc
+        return cls.from_dict(data)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Self:
+        """A copy with dotted-path overrides applied; string values are parsed by field type."""
+        nested: dict[str, dict[str, Any]] = {}
+        direct: dict[str, Any] = {}
+        hints = typing.get_type_hints(type(self))
+        names = {f.name for f in dataclasses.fields(self)}
+        for key, value in overrides.items():
+            head, _, rest = key.partition(".")
+            if head not in names:
+                raise ConfigError(
+                    f"{type(self).__name__}: no field {head!r} (from override {key!r}); known: {sorted(names)}"
+                )
+            if rest:
+                if _config_class(hints[head]) is None:
+                    raise ConfigError(f"{type(self).__name__}.{head} is not a nested config (override {key!r})")
+                nested.setdefault(head, {})[rest] = value
+            else:
+                direct[head] = _coerce(value, hints[head], f"{type(self).__name__}.{head}")
+        for head, sub in nested.items():
+            direct[head] = getattr(self, head).with_overrides(sub)
+        return dataclasses.replace(self, **direct)
+
+
+def _config_class(tp: Any) -> type[Config] | None:
+    return tp if isinstance(tp, type) and issubclass(tp, Config) else None
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON-serialisable: {obj!r}")
+
+
+def _coerce(value: Any, tp: Any, name: str) -> Any:
+    """Parse ``value`` (often a CLI string) into type ``tp``; errors name the field."""
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
+            if type(None) in args:
+                return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _coerce(value, arg, name)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError("; ".join(errors) or f"{name}: cannot parse {value!r}")
+    if origin is typing.Literal:
+        for arg in args:
+            try:
+                if _coerce(value, type(arg), name) == arg:
+                    return arg
+            except ConfigError:
+                pass
+        raise ConfigError(f"{name} = {value!r}: must be one of {list(args)}")
+    if origin in (tuple, list):
+        if isinstance(value, str):
+            text = value.strip()
+            items = json.loads(text) if text.startswith("[") else [v for v in text.split(",") if v.strip()]
+        else:
+            items = list(value)
+        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+            out = [_coerce(v, args[0], name) for v in items]
+        elif origin is tuple and args:
+            if len(items) != len(args):
+                raise ConfigError(f"{name} = {value!r}: expected {len(args)} values")
+            out = [_coerce(v, a, name) for v, a in zip(items, args)]
+        else:
+            out = [_coerce(v, args[0], name) if args else v for v in items]
+        return tuple(out) if origin is tuple else out
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("1", "true", "yes", "on"):
+            return True
+        if isinstance(value, str) and value.lower() in ("0", "false", "no", "off"):
+            return False
+        raise ConfigError(f"{name} = {value!r}: expected true or false")
+    if tp in (int, float, str):
+        try:
+            if tp is int and isinstance(value, float) and not value.is_integer():
+                raise ValueError("not an integer")
+            return tp(value)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{name} = {value!r}: expected {tp.__name__}") from exc
+    if tp is Path:
+        return Path(value)
+    return value
+
+
+def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
+    """Parse CLI ``--set key=value`` pairs."""
+    out: dict[str, str] = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set {pair!r}: expected key=value, e.g. --set train.batch_size=16")
+        out[key.strip()] = value.strip()
+    return out

@@ -1,0 +1,189 @@
+"""Robot episodes on disk (format ``swim.episodes``, version 1).
+
+A directory ``EPISODES/`` holds ``format.json`` and one record per episode, ``episode_000000.npz``,
+``episode_000001.npz``, ... appended one at a time and each written atomically, so a collection killed
+half way keeps every finished episode and resumes at the next index. Fields of a record:
+
+=============  ======================  ===================================================
+field          shape, dtype            meaning
+=============  ======================  ===================================================
+rgb            (T+1, H, W, 3) uint8    observation before each action and after the last
+depth          (T+1, H, W) float32     depth (m) along the optical axis, same frames
+actions        (T, 9) float32          hybrid actions (layout in :mod:`swim.actions`)
+intrinsics     (6,) float64            fx, fy, cx, cy, width, height (:class:`~swim.camera.Intrinsics`)
+extrinsics     (4, 4) float64          camera pose in the robot base frame
+step_outcomes  (T,) str                per action: ``ok``, ``unreachable``, ``grasp_failed``, ...
+meta           JSON str                robot, task, seed, policy, success, info (free-form)
+=============  ======================  ===================================================
+
+Read lazily: :class:`EpisodeDataset` opens a record when an episode is asked for.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from swim import actions as A
+from swim.camera import Extrinsics, Intrinsics
+from swim.data.npz import DataFormatError, Record, check_format, write_format, write_record
+
+FORMAT = "swim.episodes"
+VERSION = 1
+_NAME = re.compile(r"^episode_(\d{6})\.npz$")
+_FIELDS = ("rgb", "depth", "actions", "intrinsics", "extrinsics", "step_outcomes")
+
+
+@dataclass
+class Episode:
+    """One robot episode (shapes in the module docstring)."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    actions: np.ndarray
+    intrinsics: Intrinsics
+    extrinsics: Extrinsics
+    robot: str
+    task: str
+    seed: int
+    success: bool
+    step_outcomes: list[str]
+    policy: str = "unknown"
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    @property
+    def length(self) -> int:
+        """Number of actions T."""
+        return int(self.actions.shape[0])
+
+    def validate(self, source: str = "episode") -> None:
+        """Raise :class:`DataFormatError` naming the field if shapes, dtypes or values are wrong."""
+        T = self.actions.shape[0] if self.actions.ndim == 2 else -1
+        if self.actions.ndim != 2 or self.actions.shape[1] != A.DIM:
+            raise DataFormatError(f"{source}: field 'actions' has shape {self.actions.shape}, expected (T, {A.DIM})")
+        if self.rgb.dtype != np.uint8 or self.rgb.ndim != 4 or self.rgb.shape[-1] != 3 or self.rgb.shape[0] != T + 1:
+            raise DataFormatError(
+                f"{source}: field 'rgb' has shape {self.rgb.shape} dtype {self.rgb.dtype}, expected ({T + 1}, H, W, 3) uint8"
+            )
+        if self.depth.shape != self.rgb.shape[:3]:
+            raise DataFormatError(f"{source}: field 'depth' has shape {self.depth.shape}, expected {self.rgb.shape[:3]}")
+        if not np.all(np.isfinite(self.depth)):
+            raise DataFormatError(f"{source}: field 'depth' holds NaN or inf")
+        if len(self.step_outcomes) != T:
+            raise DataFormatError(f"{source}: field 'step_outcomes' has {len(self.step_outcomes)} entries, expected {T}")
+        H, W = self.rgb.shape[1:3]
+        if (self.intrinsics.height, self.intrinsics.width) != (H, W):
+            raise DataFormatError(
+                f"{source}: intrinsics are for {self.intrinsics.width}x{self.intrinsics.height} images, rgb is {W}x{H}"
+            )
+        try:
+            A.validate(self.actions, name=f"{source}: actions")
+        except A.ActionError as exc:
+            raise DataFormatError(str(exc)) from exc
+
+
+class EpisodeWriter:
+    """Appends episodes to ``root`` one record at a time; ``len(writer)`` counts finished ones."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        write_format(self.root, FORMAT, VERSION)
+
+    def __len__(self) -> int:
+        return len(episode_paths(self.root))
+
+    def append(self, episode: Episode) -> Path:
+        """Write ``episode`` as the next record; returns its path."""
+        episode.validate()
+        path = self.root / f"episode_{len(self):06d}.npz"
+        arrays = {
+            "rgb": episode.rgb,
+            "depth": episode.depth.astype(np.float32),
+            "actions": episode.actions.astype(np.float32),
+            "intrinsics": episode.intrinsics.to_array(),
+            "extrinsics": episode.extrinsics.T_base_cam,
+            "step_outcomes": np.array(episode.step_outcomes, dtype=np.str_),
+        }
+        meta = {
+            "robot": episode.robot,
+            "task": episode.task,
+            "seed": int(episode.seed),
+            "success": bool(episode.success),
+            "policy": episode.policy,
+            "info": episode.info,
+        }
+        write_record(path, arrays, meta)
+        return path
+
+
+def episode_paths(root: str | Path) -> list[Path]:
+    """Finished episode records in ``root``, in index order (temporary files are ignored)."""
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.iterdir() if _NAME.match(p.name))
+
+
+def read_episode(path: str | Path) -> Episode:
+    """Load one episode record; errors name the file and the field."""
+    path = Path(path)
+    with Record(path, _FIELDS) as rec:
+        meta = rec.meta
+        missing = [k for k in ("robot", "task", "seed", "success") if k not in meta]
+        if missing:
+            raise DataFormatError(f"{path}: meta lacks {missing}")
+        try:
+            intr = Intrinsics.from_array(rec["intrinsics"])
+            extr = Extrinsics(rec["extrinsics"])
+        except ValueError as exc:
+            raise DataFormatError(f"{path}: camera fields: {exc}") from exc
+        ep = Episode.__new__(Episode)
+        ep.rgb, ep.depth, ep.actions = rec["rgb"], rec["depth"], rec["actions"]
+        ep.intrinsics, ep.extrinsics = intr, extr
+        ep.robot, ep.task, ep.seed, ep.success = meta["robot"], meta["task"], int(meta["seed"]), bool(meta["success"])
+        ep.step_outcomes = [str(s) for s in rec["step_outcomes"]]
+        ep.policy, ep.info = meta.get("policy", "unknown"), meta.get("info", {})
+    ep.validate(str(path))
+    return ep
+
+
+class EpisodeDataset:
+    """Lazy read access to one or more episode directories (``swim.episodes`` v1)."""
+
+    def __init__(self, *roots: str | Path) -> None:
+        if not roots:
+            raise DataFormatError("EpisodeDataset: no episode directory given")
+        self.roots = [Path(r) for r in roots]
+        self.paths: list[Path] = []
+        for root in self.roots:
+            check_format(root, FORMAT, VERSION)
+            self.paths.extend(episode_paths(root))
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __getitem__(self, i: int) -> Episode:
+        return read_episode(self.paths[i])
+
+    def __iter__(self) -> Iterator[Episode]:
+        for path in self.paths:
+            yield read_episode(path)
+
+    def meta(self, i: int) -> dict[str, Any]:
+        """The metadata of episode ``i`` without reading its images."""
+        with Record(self.paths[i]) as rec:
+            return rec.meta
+
+    def require_nonempty(self) -> "EpisodeDataset":
+        if not self.paths:
+            raise DataFormatError(
+                f"no episodes in {', '.join(map(str, self.roots))}; collect some first with `swim collect`"
+            )
+        return self

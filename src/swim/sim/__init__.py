@@ -1,0 +1,1 @@
+"""MuJoCo worlds: the two robots, their kitchens, the six tasks, the human hand, rendering, oracles, gym envs."""
