@@ -1,0 +1,4 @@
+from swim.cli.main import main
+import sys
+
+sys.exit(main())
