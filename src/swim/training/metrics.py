@@ -1,0 +1,58 @@
+"""Metrics as flat dicts with slash-named keys (``train/loss/kl``), written to ``metrics.jsonl`` and TensorBoard."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Mapping
+
+
+class MetricsWriter:
+    """Appends ``{"step": s, key: value, ...}`` lines to ``DIR/metrics.jsonl`` and events to ``DIR/tb``.
+
+    On resume from step ``s``, lines logged after ``s`` by the interrupted run are dropped first, so the
+    log reads as if the run was never stopped.
+    """
+
+    def __init__(self, directory: str | Path, *, resume_step: int | None = None, tensorboard: bool = True, enabled: bool = True) -> None:
+        self.dir = Path(directory)
+        self.enabled = enabled
+        self.path = self.dir / "metrics.jsonl"
+        self._tb = None
+        if not enabled:
+            return
+        self.dir.mkdir(parents=True, exist_ok=True)
+        if resume_step is not None and self.path.exists():
+            kept = [line for line in self.path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= resume_step]
+            self.path.write_text("".join(line + "\n" for line in kept))
+        elif resume_step is None and self.path.exists():
+            self.path.unlink()
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._tb = SummaryWriter(str(self.dir / "tb"), purge_step=resume_step)
+
+    def write(self, step: int, metrics: Mapping[str, float]) -> None:
+        if not self.enabled:
+            return
+        clean = {k: float(v) for k, v in metrics.items()}
+        bad = [k for k, v in clean.items() if not math.isfinite(v)]
+        with open(self.path, "a") as fh:
+            fh.write(json.dumps({"step": int(step), **clean}, sort_keys=True) + "\n")
+        if self._tb is not None:
+            for key, value in clean.items():
+                self._tb.add_scalar(key, value, step)
+        if bad:
+            raise FloatingPointError(f"non-finite metrics at step {step}: {bad}; lower the learning rate or check the data")
+
+    def close(self) -> None:
+        if self._tb is not None:
+            self._tb.close()
+            self._tb = None
+
+
+def read_metrics(directory: str | Path) -> list[dict[str, float]]:
+    """All lines of ``DIR/metrics.jsonl``."""
+    path = Path(directory) / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
