@@ -1,0 +1,1 @@
+"""Benchmark runner, success statistics, plots and the HTML report of ``swim run``."""

@@ -1,0 +1,25 @@
+"""Success statistics: rates with Wilson 95% intervals."""
+
+from __future__ import annotations
+
+import math
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate (well behaved at 0 and at n)."""
+    if trials <= 0:
+        raise ValueError(f"wilson_interval: trials = {trials}; need at least one trial")
+    if not 0 <= successes <= trials:
+        raise ValueError(f"wilson_interval: successes = {successes} outside 0..{trials}")
+    p = successes / trials
+    denom = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denom
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def success_summary(outcomes: list[bool]) -> dict[str, float | int | list[float]]:
+    """``{"trials", "successes", "success_rate", "ci95"}`` of a list of trial outcomes."""
+    n, k = len(outcomes), int(sum(bool(o) for o in outcomes))
+    lo, hi = wilson_interval(k, n)
+    return {"trials": n, "successes": k, "success_rate": k / n, "ci95": [lo, hi]}

@@ -1,0 +1,54 @@
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+
+import pytest
+
+from swim.eval.report import write_report
+from swim.eval.stats import success_summary, wilson_interval
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(20, 25)
+    assert lo == pytest.approx(0.609, abs=1e-3) and hi == pytest.approx(0.911, abs=1e-3)
+    assert wilson_interval(0, 25)[0] == 0.0 and wilson_interval(25, 25)[1] == 1.0
+    with pytest.raises(ValueError, match="trials"):
+        wilson_interval(0, 0)
+
+
+def _results():
+    tasks = {t: {"robot": "franka", **success_summary([True, False, True, True]), "plan_seconds_median": 0.4} for t in ("cabinet", "knife")}
+    continual = [{"round": 0, "success_rate": 0.5, "per_task": {"cabinet": 0.5, "knife": 0.5}},
+                 {"round": 1, "success_rate": 0.75, "per_task": {"cabinet": 0.75, "knife": 0.75}}]
+    return {"tasks": tasks, "continual": continual, "settings": {"preset": "debug"}, "seeds": {"run": 0}, "timings": {"deploy": 1.0}}
+
+
+def test_report_files(tmp_path):
+    page = write_report(tmp_path / "rep", _results())
+    assert json.loads((tmp_path / "rep" / "results.json").read_text())["tasks"]["knife"]["successes"] == 3
+    text = page.read_text()
+    assert "cabinet" in text and "continual.png" in text and "success_per_task.png" in text
+    with pytest.raises(ValueError, match="empty"):
+        write_report(tmp_path / "rep2", {"tasks": {}})
+
+
+def _chromium() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+
+
+def test_report_renders_in_headless_browser(tmp_path):
+    browser = _chromium()
+    if browser is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI must have chromium (apt-get install chromium): the report is checked in a real browser")
+        pytest.skip("no chromium on this machine (apt-get install chromium)")
+    page = write_report(tmp_path / "rep", _results())
+    args = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync",
+            f"--user-data-dir={tempfile.mkdtemp()}", "--virtual-time-budget=5000", "--dump-dom", page.as_uri()]
+    dom = subprocess.run(args, capture_output=True, text=True, timeout=120).stdout
+    # the page's own script counts the images that decoded; every plot must have loaded
+    assert 'data-images-loaded="2/2"' in dom, dom[:500]
+    assert "<td>knife</td>" in dom
