@@ -1,0 +1,78 @@
+"""``swim worldmodel pretrain | finetune | rollout``: train W on clips or episodes, picture its rollouts."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from swim.cli.common import add_config_args, config_from_args, print_json
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("worldmodel", help="train the world model W and picture its rollouts")
+    sub = parser.add_subparsers(dest="worldmodel_command", metavar="SUBCOMMAND", required=True)
+
+    pre = sub.add_parser("pretrain", help="pre-train W on human affordance clips (actions m = 0)")
+    pre.add_argument("--clips", required=True, help="affordance clip directory (swim.clips)")
+    pre.add_argument("--out", required=True, help="output directory (rerun to resume)")
+    add_config_args(pre)
+    pre.set_defaults(func=_pretrain)
+
+    fine = sub.add_parser("finetune", help="fine-tune W on robot episodes (from scratch without --init)")
+    fine.add_argument("--episodes", required=True, nargs="+", help="episode directories (swim.episodes); several = joint")
+    fine.add_argument("--init", help="a pre-trained W (output dir of pretrain); none = MBRL-Affordance baseline")
+    fine.add_argument("--out", required=True, help="output directory (rerun to resume)")
+    add_config_args(fine)
+    fine.set_defaults(func=_finetune)
+
+    roll = sub.add_parser("rollout", help="PNG of real frames, reconstructions and open-loop imagination")
+    roll.add_argument("--model", required=True, help="a trained W (output dir of pretrain/finetune)")
+    roll.add_argument("--episodes", required=True, nargs="+", help="episode directories")
+    roll.add_argument("--out", required=True, help="PNG file to write")
+    roll.add_argument("--count", type=int, default=4, help="episodes to show (default 4)")
+    roll.add_argument("--context", type=int, default=1, help="frames observed before imagining (default 1)")
+    roll.add_argument("--debug", action="store_true", help="show tracebacks")
+    roll.set_defaults(func=_rollout)
+
+
+def _job(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from swim.worldmodel.config import WorldModelJobConfig
+
+    return config_from_args(WorldModelJobConfig, args)
+
+
+def _report(result) -> int:  # type: ignore[no-untyped-def]
+    print_json({"out": str(result.out), "step": result.step, "metrics": result.metrics})
+    return 0
+
+
+def _pretrain(args: argparse.Namespace) -> int:
+    from swim.worldmodel.data import ClipSequences
+    from swim.worldmodel.trainer import train
+
+    job = _job(args)
+    source = ClipSequences(args.clips, job.model.image_size, job.train.clip_depth_range)
+    return _report(train(job, source, args.out))
+
+
+def _finetune(args: argparse.Namespace) -> int:
+    from swim.worldmodel.data import EpisodeSequences
+    from swim.worldmodel.trainer import train
+
+    job = _job(args)
+    source = EpisodeSequences(args.episodes, job.model.image_size, job.train.seq_len)
+    return _report(train(job, source, args.out, init=args.init))
+
+
+def _rollout(args: argparse.Namespace) -> int:
+    from swim.worldmodel.data import EpisodeSequences, collate, sample_rng
+    from swim.worldmodel.pictures import reconstructions_and_rollouts, save_png
+    from swim.worldmodel.trainer import load_model
+
+    model = load_model(args.model)
+    # whole episodes (up to 64 frames) from their start, so the rollout is the real open-loop future
+    source = EpisodeSequences(args.episodes, model.cfg.image_size, seq_len=64)
+    items = [source.load(i, sample_rng(0, 0, i)) for i in range(min(args.count, len(source)))]
+    save_png(Path(args.out), reconstructions_and_rollouts(model, collate(items), args.context, args.count))
+    print_json({"out": args.out, "episodes": len(items)})
+    return 0

@@ -1,0 +1,15 @@
+"""The world model W (RSSM with hybrid actions): model, data, training.
+
+Planners use :class:`WorldModel` alone: ``observe``, ``imagine``, ``features``, ``reward`` (and
+``decode`` for pictures); load a trained one with :func:`load_model`.
+"""
+
+from swim.worldmodel.config import TrainConfig, WorldModelConfig, WorldModelJobConfig
+from swim.worldmodel.model import WorldModel, WorldModelInputError
+from swim.worldmodel.rssm import RSSMState
+from swim.worldmodel.trainer import TrainingError, load_model, train
+
+__all__ = [
+    "RSSMState", "TrainConfig", "TrainingError", "WorldModel", "WorldModelConfig", "WorldModelInputError",
+    "WorldModelJobConfig", "load_model", "train",
+]

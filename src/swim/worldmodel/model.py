@@ -1,0 +1,277 @@
+"""The world model W: encoder, RSSM, image decoder and reward head, with the verbs planners use.
+
+Conventions (shapes): a batch of B sequences of T frames; frame t is observed after action t-1.
+
+* images  (B, T, 3, H, W): uint8 0..255 or float 0..1 (channels first, H = W = image_size)
+* actions (B, T-1, 9): hybrid actions (:mod:`swim.actions`), raw units; normalised inside
+* mask    (B, T) bool: valid frames, padding at the end (a sequence of length L has mask[:L] True)
+* features (..., F), F = deter + stoch (650 for the paper)
+
+No method changes its inputs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any, Iterator
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from swim import actions as A
+from swim.worldmodel import losses as L
+from swim.worldmodel.config import TrainConfig, WorldModelConfig
+from swim.worldmodel.conv import ConvDecoder, ConvEncoder
+from swim.worldmodel.nvae import NVAEDecoder, NVAEEncoder
+from swim.worldmodel.rssm import RSSM, RSSMState
+
+
+class WorldModelInputError(ValueError):
+    """Input tensors of the wrong shape, dtype or content; the message names the argument and the fix."""
+
+
+_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+
+
+def autocast(precision: str, device: torch.device) -> contextlib.AbstractContextManager[Any]:
+    """bf16 autocast on ``device`` for ``precision == 'bfloat16'``, nothing for float32."""
+    if precision == "float32":
+        return contextlib.nullcontext()
+    if precision not in _DTYPES:
+        raise WorldModelInputError(f"precision {precision!r}: choose float32 or bfloat16")
+    return torch.autocast(device.type, dtype=_DTYPES[precision])
+
+
+class WorldModel(nn.Module):
+    def __init__(self, cfg: WorldModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        if cfg.encoder == "conv":
+            self.encoder: nn.Module = ConvEncoder(cfg)
+            self.decoder: nn.Module = ConvDecoder(cfg)
+        else:
+            self.encoder = NVAEEncoder(cfg)
+            self.decoder = NVAEDecoder(cfg)
+        self.rssm = RSSM(cfg, self.encoder.out_size, A.DIM)
+        layers: list[nn.Module] = []
+        width = cfg.feature_size
+        for _ in range(cfg.reward_layers):
+            layers += [nn.Linear(width, cfg.reward_hidden), nn.ELU()]
+            width = cfg.reward_hidden
+        self.reward_head = nn.Sequential(*layers, nn.Linear(width, 1))
+        self.register_buffer("action_offset", torch.tensor(cfg.action_offset, dtype=torch.float32), persistent=False)
+        self.register_buffer("action_scale", torch.tensor(cfg.action_scale, dtype=torch.float32), persistent=False)
+        self._weight_cache: dict[torch.dtype, tuple[tuple[tuple[int, int], ...], list[Tensor]]] = {}
+
+    @property
+    def device(self) -> torch.device:
+        return self.action_scale.device
+
+    # --- input checks and conversions ----------------------------------------------------------
+    def preprocess(self, images: Tensor, name: str = "images") -> Tensor:
+        """uint8 0..255 or float 0..1 images (..., 3, H, W) -> float32 in [-0.5, 0.5] (a new tensor)."""
+        if not isinstance(images, Tensor):
+            raise WorldModelInputError(f"{name}: expected a torch.Tensor, got {type(images).__name__}")
+        s = self.cfg.image_size
+        if images.ndim < 3 or tuple(images.shape[-3:]) != (3, s, s):
+            raise WorldModelInputError(
+                f"{name}: shape {tuple(images.shape)}, expected (..., 3, {s}, {s}) channels first; resize with "
+                f"swim.worldmodel.data.to_model_images(frames, {s}) or train a model with image_size={images.shape[-1]}"
+            )
+        if images.dtype == torch.uint8:
+            return images.to(self.device, torch.float32) / 255.0 - 0.5
+        if not images.is_floating_point():
+            raise WorldModelInputError(f"{name}: dtype {images.dtype}; give uint8 (0..255) or float (0..1) images")
+        if not torch.isfinite(images).all():
+            raise WorldModelInputError(f"{name}: holds NaN or inf; check the frames (and the decoder that made them)")
+        return images.to(self.device, torch.float32) - 0.5
+
+    def normalise_actions(self, actions: Tensor, name: str = "actions") -> Tensor:
+        """Raw (..., 9) actions -> the normalised vectors the RSSM sees."""
+        if not isinstance(actions, Tensor) or actions.shape[-1:] != (A.DIM,):
+            shape = tuple(actions.shape) if isinstance(actions, Tensor) else type(actions).__name__
+            raise WorldModelInputError(f"{name}: shape {shape}, expected (..., {A.DIM}) hybrid actions (swim.actions)")
+        actions = actions.to(self.device, torch.float32)
+        if not torch.isfinite(actions).all():
+            raise WorldModelInputError(f"{name}: holds NaN or inf")
+        return (actions - self.action_offset) / self.action_scale
+
+    def _check_sequence(self, images: Tensor, actions: Tensor, mask: Tensor | None) -> Tensor:
+        if images.ndim != 5:
+            raise WorldModelInputError(f"images: shape {tuple(images.shape)}, expected (B, T, 3, H, W)")
+        B, T = images.shape[:2]
+        if actions.ndim != 3 or tuple(actions.shape[:2]) != (B, T - 1):
+            raise WorldModelInputError(
+                f"actions: shape {tuple(actions.shape)}, expected (B, T-1, 9) = ({B}, {T - 1}, 9) for {T} frames"
+            )
+        if mask is None:
+            return torch.ones(B, T, dtype=torch.bool, device=self.device)
+        if tuple(mask.shape) != (B, T):
+            raise WorldModelInputError(f"mask: shape {tuple(mask.shape)}, expected (B, T) = ({B}, {T})")
+        mask = mask.to(self.device, torch.bool)
+        if not mask[:, 0].all():
+            raise WorldModelInputError("mask: every sequence needs a valid first frame (mask[:, 0] all True)")
+        if (mask[:, 1:] & ~mask[:, :-1]).any():
+            raise WorldModelInputError("mask: padding must come at the end of a sequence (True... then False...)")
+        return mask
+
+    # --- encoding and filtering -----------------------------------------------------------------
+    def embed(self, images: Tensor, mask: Tensor) -> Tensor:
+        """Preprocessed images (B, T, 3, H, W) -> embeddings (B, T, E); padded frames are not encoded (zeros)."""
+        B, T = mask.shape
+        e = self.encoder(images[mask])
+        full = torch.zeros(B, T, e.shape[-1], dtype=e.dtype, device=e.device)
+        return full.index_put((mask,), e)
+
+    def filter(self, embed: Tensor, actions: Tensor, noise: Tensor | None = None) -> tuple[RSSMState, RSSMState]:
+        """Posterior and prior states (B, T) from embeddings (B, T, E) and normalised actions (B, T-1, 9).
+
+        ``noise`` (B, T, n) samples the posterior (training); None uses its mean (filtering)."""
+        B, T = embed.shape[:2]
+        proj = self.rssm.in_action(actions)  # every action projected in one GEMM
+        proj = torch.cat([torch.zeros_like(proj[:, :1]).expand(B, 1, -1), proj], 1) if T > 1 else torch.zeros(
+            B, 1, self.cfg.hidden, dtype=embed.dtype, device=embed.device)
+        state = self.rssm.initial((B,), embed.device)
+        posts, priors = [], []
+        for t in range(T):
+            prior = self.rssm.prior_step(state, proj[:, t], None)
+            stoch, stats = self.rssm.posterior(prior.deter, embed[:, t], None if noise is None else noise[:, t])
+            state = RSSMState(prior.deter, stoch, stats)
+            posts.append(state)
+            priors.append(prior)
+        return RSSMState.stack(posts, 1), RSSMState.stack(priors, 1)
+
+    def observe(self, images: Tensor, actions: Tensor, mask: Tensor | None = None, *,
+                precision: str = "float32") -> RSSMState:
+        """Posterior filtering: images (B, T, 3, H, W), actions (B, T-1, 9), mask (B, T) -> states (B, T).
+
+        Uses the posterior mean (no sampling). The state after the last valid frame of each sequence
+        is ``states.last(mask)`` (shape (B,)), the start state of :meth:`imagine`."""
+        mask = self._check_sequence(images, actions, mask)
+        x = self.preprocess(images)
+        a = self.normalise_actions(actions)
+        with torch.inference_mode(), autocast(precision, self.device):
+            post, _ = self.filter(self.embed(x, mask), a)
+        return post.map(lambda t: t.float().clone())
+
+    def features(self, images: Tensor, *, precision: str = "float32") -> Tensor:
+        """Goal features: the posterior feature of single images from the initial state.
+
+        images (N, 3, H, W) -> (N, F)."""
+        if images.ndim != 4:
+            raise WorldModelInputError(f"images: shape {tuple(images.shape)}, expected (N, 3, H, W)")
+        x = images[:, None]
+        return self.observe(x, torch.zeros(x.shape[0], 0, A.DIM), precision=precision).feature[:, 0]
+
+    def reward(self, features: Tensor) -> Tensor:
+        """Reward head: features (..., F) -> rewards (...)."""
+        if features.shape[-1] != self.cfg.feature_size:
+            raise WorldModelInputError(f"features: last dim {features.shape[-1]}, expected {self.cfg.feature_size}")
+        with torch.inference_mode():
+            return self.reward_head(features.to(self.device, torch.float32)).squeeze(-1)
+
+    def decode(self, features: Tensor) -> Tensor:
+        """Mean images of features (..., F) -> (..., 3, H, W) float in 0..1."""
+        with torch.inference_mode():
+            flat = features.reshape(-1, features.shape[-1]).to(self.device, torch.float32)
+            img = self.decoder(flat) + 0.5
+            return img.clamp(0, 1).reshape(*features.shape[:-1], *img.shape[1:])
+
+    # --- imagination (the planner's inner loop) -------------------------------------------------
+    def imagine(self, state: RSSMState, action_seqs: Tensor, *, precision: str = "bfloat16",
+                sample: bool = False, generator: torch.Generator | None = None) -> Tensor:
+        """Prior rollouts from ONE state under many action sequences.
+
+        state: leading shape () or (1,) (e.g. ``observe(...).last(mask)[i]``); action_seqs (N, H, 9)
+        -> features (N, H, F) after each action, float32. The prior mean is used unless ``sample``.
+        ``precision='bfloat16'`` runs the GEMMs on bf16 copies of the weights (AMX); 'float32' is exact."""
+        if action_seqs.ndim != 3:
+            raise WorldModelInputError(f"action_seqs: shape {tuple(action_seqs.shape)}, expected (N, H, 9)")
+        if state.shape not in (torch.Size([]), torch.Size([1])):
+            raise WorldModelInputError(f"state: leading shape {tuple(state.shape)}, expected () or (1,): one start state")
+        if precision not in _DTYPES:
+            raise WorldModelInputError(f"precision {precision!r}: choose float32 or bfloat16")
+        dtype = _DTYPES[precision]
+        N, H, _ = action_seqs.shape
+        a = self.normalise_actions(action_seqs, "action_seqs")
+        noise = self.rssm.draw_noise((H, N), generator).to(self.device) if sample else None
+        with torch.inference_mode():
+            w = self._weights(dtype)
+            w_in_s, b_in, w_in_a, w_gru, b_gru, ln_w, ln_b, w_ph, b_ph, w_po, b_po = w
+            proj = F.linear(a.to(dtype).reshape(N * H, -1), w_in_a).reshape(N, H, -1) + b_in
+            deter = state.deter.reshape(1, -1).to(dtype).expand(N, -1)
+            stoch = state.stoch.reshape(1, -1).to(dtype).expand(N, -1)
+            out = torch.empty(N, H, self.cfg.feature_size, dtype=dtype, device=self.device)
+            D = self.cfg.deter
+            for t in range(H):
+                x = F.elu(F.linear(stoch, w_in_s) + proj[:, t])
+                pre = F.linear(torch.cat([x, deter], -1), w_gru, b_gru)
+                if ln_w is not None:
+                    pre = F.layer_norm(pre, (pre.shape[-1],), ln_w, ln_b, self.rssm.gru.norm.eps)
+                reset, cand, update = pre.chunk(3, -1)
+                cand = torch.tanh(torch.sigmoid(reset) * cand)
+                update = torch.sigmoid(update - 1.0)
+                deter = update * cand + (1.0 - update) * deter
+                stats = self.rssm._stats(F.linear(F.elu(F.linear(deter, w_ph, b_ph)), w_po, b_po))
+                stoch = self.rssm._sample(stats, None if noise is None else noise[t].to(dtype))
+                out[:, t, :D] = deter
+                out[:, t, D:] = stoch
+            return out.float()
+
+    def _weights(self, dtype: torch.dtype) -> list[Tensor]:
+        """The RSSM prior's weights in ``dtype``; bf16 copies are cached until a parameter changes."""
+        r = self.rssm
+        norm = r.gru.norm if isinstance(r.gru.norm, nn.LayerNorm) else None
+        params = [r.in_stoch.weight, r.in_stoch.bias, r.in_action.weight, r.gru.linear.weight, r.gru.linear.bias,
+                  norm.weight if norm else None, norm.bias if norm else None,
+                  r.prior_hidden.weight, r.prior_hidden.bias, r.prior_out.weight, r.prior_out.bias]
+        if dtype == torch.float32:
+            return [p.detach() if p is not None else None for p in params]
+        key = tuple((-1, -1) if p is None else (id(p), p._version) for p in params)
+        cached = self._weight_cache.get(dtype)
+        if cached is None or cached[0] != key:
+            cached = (key, [p.detach().to(dtype) if p is not None else None for p in params])
+            self._weight_cache[dtype] = cached
+        return cached[1]
+
+    # --- training --------------------------------------------------------------------------------
+    def forward(self, batch: dict[str, Tensor], noise: Tensor | None, train: TrainConfig,
+                denominators: dict[str, Tensor] | None = None) -> tuple[Tensor, dict[str, Tensor]]:
+        """The ELBO. batch: images (B, T, 3, H, W), actions (B, T-1, 9), mask (B, T), and optionally
+        reward (B, T) with reward_mask (B, T). noise (B, T, n) samples the posterior (None: its mean).
+        denominators: per-term counts ("image", "kl", "reward") replacing the local ones (DDP).
+
+        Returns (total loss, metrics with keys ``loss/image``, ``loss/kl``, ``loss/reward``, ...)."""
+        mask = self._check_sequence(batch["images"], batch["actions"], batch.get("mask"))
+        x = self.preprocess(batch["images"])
+        a = self.normalise_actions(batch["actions"])
+        den = denominators or {}
+        with autocast(train.precision, self.device):
+            post, prior = self.filter(self.embed(x, mask), a, noise)
+            feat = post.feature
+            recon = self.decoder(feat[mask])
+            reward_pred = self.reward_head(feat).squeeze(-1)
+        image = L.image_nll(recon, x[mask])
+        image_per = torch.zeros(mask.shape, dtype=image.dtype, device=image.device).index_put((mask,), image)
+        kl = self.rssm.kl(post.stats.float(), prior.stats.float(), train.kl_balance)
+        terms = {
+            "image": L.masked_mean(image_per, mask, den.get("image")),
+            "kl": L.masked_mean(L.free_kl(kl, train.free_nats), mask, den.get("kl")),
+        }
+        metrics = {"kl_raw": L.masked_mean(kl, mask).detach(),
+                   "image_mse": (L.masked_mean(image_per, mask) * 2 / x[0, 0].numel()).detach()}
+        if "reward" in batch:
+            rmask = mask & batch["reward_mask"].to(self.device, torch.bool)
+            rew = L.reward_nll(reward_pred, batch["reward"].to(self.device))
+            terms["reward"] = L.masked_mean(rew, rmask, den.get("reward"))
+        else:
+            terms["reward"] = reward_pred.sum() * 0.0  # keeps every parameter in the graph (DDP)
+        total = (train.image_scale * terms["image"] + train.kl_scale * terms["kl"]
+                 + train.reward_scale * terms["reward"])
+        metrics.update({f"loss/{k}": v.detach() for k, v in terms.items()})
+        metrics["loss/total"] = total.detach()
+        return total, metrics
+
+    def parameter_groups(self) -> Iterator[tuple[str, nn.Module]]:
+        yield from (("encoder", self.encoder), ("decoder", self.decoder), ("rssm", self.rssm), ("reward", self.reward_head))

@@ -1,0 +1,177 @@
+"""Training loop of W (pre-training on clips, fine-tuning on episodes), alone or under torchrun.
+
+Determinism: global batch ``step`` holds the sequences :func:`~swim.worldmodel.data.batch_positions`
+picks, each loaded with a generator and posterior noise that depend only on (seed, step, position).
+So a run resumed from a checkpoint continues bitwise as if never stopped, and K DDP processes (each
+taking a contiguous slice of the global batch, losses normalised by the global counts) compute the
+same update as one process on the whole batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import torch
+import torch.distributed as dist
+
+from swim.progress import progress_bar
+from swim.training import checkpoint as ckpt
+from swim.training import distributed as D
+from swim.training.metrics import MetricsWriter
+from swim.worldmodel.config import WorldModelJobConfig
+from swim.worldmodel.data import SequenceSource, batch_positions, collate, sample_noise, sample_rng
+from swim.worldmodel.model import WorldModel
+from swim.worldmodel.pictures import reconstructions_and_rollouts, save_png
+
+CHECKPOINT = "checkpoint"
+
+
+class TrainingError(ValueError):
+    """A run that cannot start or resume as asked; the message says why and what to do."""
+
+
+@dataclass
+class TrainResult:
+    step: int
+    metrics: dict[str, float]
+    out: Path
+
+
+def _schedule_free(job: WorldModelJobConfig) -> dict:
+    """The config without the fields a resumed run may change (how long to train, how often to log)."""
+    d = job.to_dict()
+    for key in ("iterations", "checkpoint_every", "log_every", "pictures", "device"):
+        d["train"].pop(key)
+    return d
+
+
+def load_model(directory: str | Path, device: str | torch.device = "cpu") -> WorldModel:
+    """A trained W from ``DIR`` (a training output folder or its ``checkpoint/``), in eval mode."""
+    path = Path(directory)
+    if not ckpt.exists(path) and ckpt.exists(path / CHECKPOINT):
+        path = path / CHECKPOINT
+    job = ckpt.read_config(path, WorldModelJobConfig)
+    model = WorldModel(job.model)  # type: ignore[attr-defined]
+    ckpt.load_weights(path, model)
+    return model.to(device).eval()
+
+
+def train(
+    job: WorldModelJobConfig,
+    source: SequenceSource,
+    out: str | Path,
+    *,
+    init: str | Path | None = None,
+    on_step: Callable[[int], None] | None = None,
+) -> TrainResult:
+    """Train (or resume) W on ``source``, writing ``out/checkpoint``, ``out/metrics.jsonl``, ``out/tb``,
+    ``out/pictures``. A rerun with the same settings resumes from the last checkpoint; ``init`` (a
+    checkpoint of the same architecture) seeds the weights of a fresh run (fine-tuning)."""
+    out = Path(out)
+    cfg = job.train
+    info = D.init(cfg.device)
+    per_rank = D.shard_batch(cfg.batch_size, info)
+    if len(source) == 0:
+        raise TrainingError("empty data set: no sequences to train on")
+    model = WorldModel(job.model).to(info.device)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=cfg.eps)
+    step = 0
+    resume = ckpt.exists(out / CHECKPOINT)
+    if resume:
+        saved = ckpt.read_config(out / CHECKPOINT, WorldModelJobConfig)
+        if _schedule_free(saved) != _schedule_free(job):  # type: ignore[arg-type]
+            raise TrainingError(
+                f"{out}: holds a run with other settings ({out / CHECKPOINT / ckpt.CONFIG}); rerun with the same "
+                "preset/--set (only train.iterations, checkpoint_every, log_every, pictures may change) or pick a new --out"
+            )
+        step = ckpt.load(out / CHECKPOINT, model, opt).step
+    elif init is not None:
+        init_path = Path(init)
+        init_path = init_path / CHECKPOINT if ckpt.exists(init_path / CHECKPOINT) else init_path
+        init_job = ckpt.read_config(init_path, WorldModelJobConfig)
+        if init_job.model != job.model:  # type: ignore[attr-defined]
+            raise TrainingError(
+                f"--init {init}: its model config differs from this run's; use the same --preset / model --set "
+                f"(init: {init_job.model}, here: {job.model})"  # type: ignore[attr-defined]
+            )
+        ckpt.load_weights(init_path, model)
+    net = D.wrap(model, info)
+    total = cfg.iterations * cfg.batches_per_iteration
+    writer = MetricsWriter(out, resume_step=step if resume else None, enabled=info.is_main)
+    picture_batch = collate([source.load(i, sample_rng(cfg.seed, 0, i)) for i in range(min(4, len(source)))]) \
+        if cfg.pictures and info.is_main else None
+    window: dict[str, list[float]] = {}
+    metrics_out: dict[str, float] = {}
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task("world model", total=total, completed=step, status="")
+            while step < total:
+                positions = batch_positions(len(source), cfg.batch_size, step, cfg.seed)
+                mine = range(per_rank.start, per_rank.stop)
+                items = [source.load(int(positions[p]), sample_rng(cfg.seed, step, p)) for p in mine]
+                batch = collate(items)
+                T = batch["images"].shape[1]
+                noise = torch.stack([sample_noise(cfg.seed, step, p, T, model.rssm.noise_shape(), job.model.stoch_kind)
+                                     for p in mine]).to(info.device)
+                batch = {k: v.to(info.device) for k, v in batch.items()}
+                den = _denominators(batch, info)
+                loss, metrics = net(batch, noise, cfg, den)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+                opt.step()
+                step += 1
+                metrics["grad_norm"] = grad_norm.detach()
+                values = _reduce(metrics, info)
+                for k, v in values.items():
+                    window.setdefault(k, []).append(v)
+                if step % cfg.log_every == 0 or step == total:
+                    metrics_out = {f"train/{k}": sum(v) / len(v) for k, v in window.items()}
+                    metrics_out["train/iteration"] = step / cfg.batches_per_iteration
+                    writer.write(step, metrics_out)
+                    window.clear()
+                bar.update(task, advance=1, status=f"loss {values['loss/total']:.1f}")
+                iteration_done = step % cfg.batches_per_iteration == 0
+                if iteration_done and ((step // cfg.batches_per_iteration) % cfg.checkpoint_every == 0 or step == total):
+                    _save(out, job, model, opt, step, info, picture_batch)
+                elif step == total:
+                    _save(out, job, model, opt, step, info, picture_batch)
+                if on_step is not None:
+                    on_step(step)
+    finally:
+        writer.close()
+    return TrainResult(step=step, metrics=metrics_out, out=out)
+
+
+def _denominators(batch: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, torch.Tensor] | None:
+    """Global frame counts per loss term divided by the world size (None alone: local counts)."""
+    if not info.distributed:
+        return None
+    mask = batch["mask"]
+    rmask = mask & batch["reward_mask"] if "reward_mask" in batch else torch.zeros_like(mask)
+    counts = torch.stack([mask.sum(), mask.sum(), rmask.sum()]).double()
+    dist.all_reduce(counts)
+    counts = counts / info.world_size
+    return {"image": counts[0], "kl": counts[1], "reward": counts[2]}
+
+
+def _reduce(metrics: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, float]:
+    """Metrics as floats, averaged over DDP ranks (for the loss terms, normalised by the global
+    counts, that average is exactly the global mean)."""
+    keys = sorted(metrics)
+    vec = torch.stack([metrics[k].detach().float().reshape(()) for k in keys])
+    if info.distributed:
+        dist.all_reduce(vec)
+        vec = vec / info.world_size
+    return {k: float(v) for k, v in zip(keys, vec)}
+
+
+def _save(out: Path, job: WorldModelJobConfig, model: WorldModel, opt: torch.optim.Optimizer, step: int,
+          info: D.DistInfo, picture_batch: dict[str, torch.Tensor] | None) -> None:
+    if info.is_main:
+        ckpt.save(out / CHECKPOINT, config=job, model=model, optimizer=opt, step=step)
+        if picture_batch is not None:
+            save_png(out / "pictures" / f"step_{step:08d}.png", reconstructions_and_rollouts(model, picture_batch))
+    D.barrier(info)
