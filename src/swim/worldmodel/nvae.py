@@ -17,7 +17,8 @@ from swim.worldmodel.config import WorldModelConfig
 
 
 def _norm(channels: int) -> nn.GroupNorm:
-    return nn.GroupNorm(min(8, channels), channels)
+    groups = next(g for g in (8, 4, 2, 1) if channels % g == 0)
+    return nn.GroupNorm(groups, channels)
 
 
 class SqueezeExcite(nn.Module):

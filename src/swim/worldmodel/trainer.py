@@ -20,6 +20,7 @@ from swim.progress import progress_bar
 from swim.training import checkpoint as ckpt
 from swim.training import distributed as D
 from swim.training.metrics import MetricsWriter
+from swim.training.rng import seed_everything
 from swim.worldmodel.config import WorldModelJobConfig
 from swim.worldmodel.data import SequenceSource, batch_positions, collate, sample_noise, sample_rng
 from swim.worldmodel.model import WorldModel
@@ -35,8 +36,9 @@ class TrainingError(ValueError):
 @dataclass
 class TrainResult:
     step: int
-    metrics: dict[str, float]
+    metrics: dict[str, float]  # the last logged window's means, ``train/...`` keys
     out: Path
+    model: WorldModel
 
 
 def _schedule_free(job: WorldModelJobConfig) -> dict:
@@ -75,6 +77,7 @@ def train(
     per_rank = D.shard_batch(cfg.batch_size, info)
     if len(source) == 0:
         raise TrainingError("empty data set: no sequences to train on")
+    seed_everything(cfg.seed)  # the initial weights (a resumed run then restores the RNGs of its checkpoint)
     model = WorldModel(job.model).to(info.device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=cfg.eps)
     step = 0
@@ -142,7 +145,7 @@ def train(
                     on_step(step)
     finally:
         writer.close()
-    return TrainResult(step=step, metrics=metrics_out, out=out)
+    return TrainResult(step=step, metrics=metrics_out, out=out, model=model)
 
 
 def _denominators(batch: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, torch.Tensor] | None:

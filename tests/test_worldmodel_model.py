@@ -1,0 +1,201 @@
+"""W's model: shapes, imagine == the prior, masking, inputs untouched, bad input errors, learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from swim.worldmodel.config import TrainConfig, WorldModelConfig
+from swim.worldmodel.model import WorldModel, WorldModelInputError
+from swim.worldmodel.rssm import RSSMState
+from swim.worldmodel.synthetic import render
+
+TRAIN = TrainConfig.preset("debug")
+
+
+def make(**over: str) -> WorldModel:
+    torch.manual_seed(0)
+    return WorldModel(WorldModelConfig.preset("debug").with_overrides(over))
+
+
+def batch(B: int = 3, T: int = 4, S: int = 16, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    mask = torch.ones(B, T, dtype=torch.bool)
+    mask[1, 2:] = False  # a 2-frame clip beside longer sequences
+    return {
+        "images": torch.randint(0, 256, (B, T, 3, S, S), dtype=torch.uint8, generator=g),
+        "actions": torch.rand(B, T - 1, 9, generator=g),
+        "mask": mask,
+        "reward": torch.rand(B, T, generator=g),
+        "reward_mask": torch.rand(B, T, generator=g) > 0.3,
+    }
+
+
+@pytest.mark.parametrize("over", [{}, {"encoder": "nvae"}, {"stoch_kind": "discrete", "classes": "4"}])
+def test_shapes(over: dict[str, str]) -> None:
+    m = make(**over)
+    F = m.cfg.feature_size
+    b = batch()
+    states = m.observe(b["images"], b["actions"], b["mask"])
+    assert states.shape == (3, 4) and states.feature.shape == (3, 4, F)
+    start = states.last(b["mask"])
+    assert start.shape == (3,)
+    torch.testing.assert_close(start.deter[1], states.deter[1, 1])  # the last valid frame of the short one
+    feats = m.imagine(start[0], torch.rand(7, 5, 9))
+    assert feats.shape == (7, 5, F) and feats.dtype == torch.float32
+    assert m.reward(feats).shape == (7, 5)
+    assert m.features(b["images"][:, 0]).shape == (3, F)
+    assert m.decode(feats).shape == (7, 5, 3, 16, 16)
+    loss, metrics = m(b, m.rssm.draw_noise((3, 4)), TRAIN)
+    assert loss.ndim == 0 and {"loss/image", "loss/kl", "loss/reward", "loss/total"} <= set(metrics)
+
+
+def test_paper_feature_is_650() -> None:
+    cfg = WorldModelConfig.preset("paper")
+    assert (cfg.deter, cfg.stoch, cfg.feature_size, cfg.image_size, cfg.encoder) == (600, 50, 650, 128, "nvae")
+
+
+def test_imagine_float32_equals_prior_steps() -> None:
+    m = make()
+    b = batch()
+    start = m.observe(b["images"], b["actions"], b["mask"])[0, -1]
+    acts = torch.rand(5, 6, 9)
+    feats = m.imagine(start, acts, precision="float32")
+    with torch.no_grad():
+        state = start.map(lambda x: x[None].expand(5, -1))
+        proj = m.rssm.in_action(m.normalise_actions(acts))
+        ref = []
+        for t in range(6):
+            state = m.rssm.prior_step(state, proj[:, t])
+            ref.append(state.feature)
+    torch.testing.assert_close(feats, torch.stack(ref, 1), atol=1e-5, rtol=1e-5)
+    bf16 = m.imagine(start, acts, precision="bfloat16")
+    assert (bf16 - feats).abs().max() < 0.1  # bf16 is close, not equal
+    assert not torch.equal(bf16, feats)
+
+
+def test_imagine_sampling_is_seeded() -> None:
+    m = make()
+    start = m.rssm.initial(())
+    acts = torch.rand(4, 3, 9)
+    a = m.imagine(start, acts, sample=True, generator=torch.Generator().manual_seed(1), precision="float32")
+    b = m.imagine(start, acts, sample=True, generator=torch.Generator().manual_seed(1), precision="float32")
+    c = m.imagine(start, acts, precision="float32")
+    assert torch.equal(a, b) and not torch.equal(a, c)
+
+
+def test_padded_steps_change_nothing() -> None:
+    m = make()
+    b = batch()
+    noise = m.rssm.draw_noise((3, 4), torch.Generator().manual_seed(0))
+    loss1, _ = m(b, noise, TRAIN)
+    grads1 = torch.autograd.grad(loss1, list(m.parameters()), allow_unused=True)
+    b2 = {k: v.clone() for k, v in b.items()}
+    b2["images"][1, 2:] = 255 - b2["images"][1, 2:]
+    b2["actions"][1, 1:] = 123.0
+    b2["reward"][1, 2:] = -50.0
+    b2["reward_mask"][1, 2:] = True
+    noise2 = noise.clone()
+    noise2[1, 2:] = 7.0
+    loss2, _ = m(b2, noise2, TRAIN)
+    grads2 = torch.autograd.grad(loss2, list(m.parameters()), allow_unused=True)
+    assert torch.equal(loss1, loss2)
+    for g1, g2 in zip(grads1, grads2):
+        assert (g1 is None and g2 is None) or torch.equal(g1, g2)
+    # while a valid frame does change the loss
+    b2["images"][1, 1] = 255 - b2["images"][1, 1]
+    assert not torch.equal(m(b2, noise2, TRAIN)[0], loss1)
+
+
+def test_reward_trained_only_where_given() -> None:
+    m = make()
+    b = batch()
+    noise = m.rssm.draw_noise((3, 4))
+    without = {k: v for k, v in b.items() if k not in ("reward", "reward_mask")}
+    _, met = m(without, noise, TRAIN)
+    assert met["loss/reward"] == 0
+    none_given = dict(b, reward_mask=torch.zeros(3, 4, dtype=torch.bool))
+    loss, met = m(none_given, noise, TRAIN)
+    grads = torch.autograd.grad(loss, list(m.reward_head.parameters()))
+    assert all(torch.count_nonzero(g) == 0 for g in grads)
+    loss, met = m(b, noise, TRAIN)
+    assert met["loss/reward"] > 0
+
+
+def test_never_mutates_inputs() -> None:
+    m = make()
+    b = batch()
+    copy = {k: v.clone() for k, v in b.items()}
+    noise = m.rssm.draw_noise((3, 4))
+    noise_copy = noise.clone()
+    loss, _ = m(b, noise, TRAIN)
+    loss.backward()
+    states = m.observe(b["images"], b["actions"], b["mask"])
+    start = states[0, -1]
+    start_copy = start.map(torch.clone)
+    acts = torch.rand(4, 3, 9)
+    acts_copy = acts.clone()
+    feats = m.imagine(start, acts)
+    feats_copy = feats.clone()
+    m.reward(feats)
+    m.decode(feats)
+    floats = b["images"].float() / 255
+    floats_copy = floats.clone()
+    m.features(floats[:, 0])
+    for k in b:
+        assert torch.equal(b[k], copy[k]), k
+    assert torch.equal(noise, noise_copy) and torch.equal(acts, acts_copy) and torch.equal(feats, feats_copy)
+    assert torch.equal(floats, floats_copy)
+    assert all(torch.equal(x, y) for x, y in zip(start, start_copy))
+
+
+def test_bad_inputs_give_clear_errors() -> None:
+    m = make()
+    b = batch()
+    imgs = b["images"].float() / 255
+    imgs[0, 1, 0, 3, 3] = float("nan")
+    with pytest.raises(WorldModelInputError, match="NaN"):
+        m.observe(imgs, b["actions"], b["mask"])
+    with pytest.raises(WorldModelInputError, match=r"expected \(\.\.\., 3, 16, 16\).*resize"):
+        m.features(torch.zeros(2, 3, 32, 32))
+    with pytest.raises(WorldModelInputError, match="channels first"):
+        m.features(torch.zeros(2, 16, 16, 3))
+    with pytest.raises(WorldModelInputError, match="actions"):
+        m.observe(b["images"], b["actions"][:, :2], b["mask"])
+    with pytest.raises(WorldModelInputError, match="padding must come at the end"):
+        m.observe(b["images"], b["actions"], torch.tensor([[True, False, True, True]] * 3))
+    bad_actions = b["actions"].clone()
+    bad_actions[0, 0, 5] = float("inf")
+    with pytest.raises(WorldModelInputError, match="NaN or inf"):
+        m.observe(b["images"], bad_actions, b["mask"])
+    with pytest.raises(WorldModelInputError, match="one start state"):
+        m.imagine(m.rssm.initial((3,)), torch.rand(2, 2, 9))
+
+
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_a_few_steps_lower_the_loss(precision: str) -> None:
+    m = make()
+    train = TRAIN.with_overrides({"precision": precision})
+    opt = torch.optim.Adam(m.parameters(), lr=3e-3, eps=1e-5)
+    b = batch(B=4)
+    rng = np.random.default_rng(0)
+    frames = [[render(rng.uniform(0.2, 0.8, 2), 0.8, 16, np.array([250, 200, 10]), np.array([10, 40, 90]))
+               for _ in range(4)] for _ in range(4)]
+    b["images"] = torch.from_numpy(np.array(frames)).permute(0, 1, 4, 2, 3).contiguous()
+    noise = m.rssm.draw_noise((4, 4), torch.Generator().manual_seed(0))
+    first = None
+    for _ in range(25):
+        loss, met = m(b, noise, train)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        first = first if first is not None else met["loss/image"].item()
+    assert met["loss/image"].item() < 0.5 * first
+
+
+def test_state_indexing_and_stack() -> None:
+    s = RSSMState(torch.rand(2, 3, 5), torch.rand(2, 3, 4), torch.rand(2, 3, 8))
+    assert s[1].shape == (3,) and s[:, 0].shape == (2,)
+    st = RSSMState.stack([s[:, 0], s[:, 1]], 1)
+    assert torch.equal(st.deter, s.deter[:, :2])

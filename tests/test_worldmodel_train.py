@@ -1,0 +1,182 @@
+"""W's data and training: streaming, batching, bitwise checkpoints and resume, DDP equivalence, the CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.multiprocessing as mp
+from PIL import Image
+
+from swim import actions as A
+from swim.cli.main import main
+from swim.data.clips import ClipWriter
+from swim.data.npz import DataFormatError
+from swim.training.metrics import read_metrics
+from swim.worldmodel.config import WorldModelJobConfig
+from swim.worldmodel.model import WorldModel
+from swim.worldmodel.data import ClipSequences, EpisodeSequences, batch_positions, collate, sample_rng
+from swim.worldmodel.synthetic import write_clips, write_episodes
+from swim.worldmodel.trainer import TrainingError, load_model, train
+
+os.environ["SWIM_PROGRESS"] = "0"
+JOB = WorldModelJobConfig.preset("debug")
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("wmdata")
+    return {
+        "clips": write_clips(root / "clips", 12, size=24),
+        "episodes": write_episodes(root / "episodes", 5, size=20, steps=(2, 3)),
+    }
+
+
+def weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def test_clip_sequences(data: dict[str, Path]) -> None:
+    src = ClipSequences(str(data["clips"]), 16, (0.3, 1.2))
+    item = src.load(0, np.random.default_rng(0))
+    assert item.frames.shape == (3, 16, 16, 3) and item.actions.shape == (2, 9)
+    assert np.all(item.actions[:, 0] == A.MODE_AFFORDANCE)
+    assert np.all((item.actions[:, 5] >= 0.3) & (item.actions[:, 5] <= 1.2))
+    A.validate(item.actions, A.HUMAN)  # rotations from the paper's set, pixels on the image
+    again = src.load(0, np.random.default_rng(0))
+    assert np.array_equal(item.actions, again.actions)
+    other = src.load(0, np.random.default_rng(1))
+    assert not np.array_equal(item.actions[:, 5], other.actions[:, 5])  # depth re-sampled per draw
+    np.testing.assert_array_equal(item.actions[:, 3:5], src.data[0].action_pixels)
+
+
+def test_streamed_from_disk(data: dict[str, Path], tmp_path: Path) -> None:
+    # the source keeps paths, not arrays: a record removed after indexing fails when read
+    root = write_clips(tmp_path / "c", 2, size=16)
+    src = ClipSequences(str(root), 16)
+    src.data.paths[1].unlink()
+    src.load(0, np.random.default_rng(0))
+    with pytest.raises(DataFormatError):
+        src.load(1, np.random.default_rng(0))
+
+
+def test_episode_windows_rewards_and_padding(data: dict[str, Path]) -> None:
+    def reward_fn(i: int, ep):  # type: ignore[no-untyped-def]
+        r = np.arange(ep.rgb.shape[0], dtype=np.float32)
+        return r, r > 1
+
+    src = EpisodeSequences([str(data["episodes"])], 16, seq_len=4, reward_fn=reward_fn)
+    item = src.load(0, np.random.default_rng(3))
+    assert item.frames.shape == (4, 16, 16, 3) and item.actions.shape == (3, 9)
+    clips = ClipSequences(str(data["clips"]), 16)
+    short = clips.load(0, np.random.default_rng(0))
+    short.frames = short.frames[:2]
+    short.actions = short.actions[:1]
+    b = collate([item, short])
+    assert b["images"].shape == (2, 4, 3, 16, 16) and b["actions"].shape == (2, 3, 9)
+    assert b["mask"].tolist() == [[True] * 4, [True, True, False, False]]
+    assert b["reward_mask"][1].sum() == 0 and torch.equal(b["reward"][0], torch.from_numpy(item.reward))
+
+
+def test_batch_order_is_a_function_of_step() -> None:
+    epoch = np.concatenate([batch_positions(10, 5, s, seed=3) for s in range(2)])
+    assert sorted(epoch.tolist()) == list(range(10))  # every sequence once per epoch
+    assert np.array_equal(batch_positions(10, 5, 7, 3), batch_positions(10, 5, 7, 3))
+    assert not np.array_equal(batch_positions(10, 10, 0, 3), batch_positions(10, 10, 1, 3))
+
+
+def test_empty_data_sets_give_clear_errors(tmp_path: Path) -> None:
+    ClipWriter(tmp_path / "empty_clips")
+    with pytest.raises(DataFormatError, match="no affordance clips"):
+        ClipSequences(str(tmp_path / "empty_clips"), 16)
+    write_episodes(tmp_path / "empty_eps", 0)
+    with pytest.raises(DataFormatError, match="no episodes"):
+        EpisodeSequences([str(tmp_path / "empty_eps")], 16, 4)
+
+
+def test_checkpoint_round_trip_is_bitwise(data: dict[str, Path], tmp_path: Path) -> None:
+    result = train(JOB, ClipSequences(str(data["clips"]), 16), tmp_path / "run")
+    loaded = load_model(tmp_path / "run")
+    for k, v in weights(result.model).items():
+        assert torch.equal(v, loaded.state_dict()[k]), k
+    imgs = torch.randint(0, 256, (2, 3, 16, 16), dtype=torch.uint8)
+    assert torch.equal(result.model.features(imgs), loaded.features(imgs))
+
+
+def test_interrupted_training_resumes_bitwise(data: dict[str, Path], tmp_path: Path) -> None:
+    src = EpisodeSequences([str(data["episodes"])], 16, seq_len=4)
+    straight = train(JOB, src, tmp_path / "straight")
+
+    def crash(step: int) -> None:
+        if step == 4:  # one step after the checkpoint of iteration 1 (3 batches per iteration)
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(JOB, src, tmp_path / "resumed", on_step=crash)
+    resumed = train(JOB, src, tmp_path / "resumed")
+    assert resumed.step == straight.step == 6
+    for k, v in weights(straight.model).items():
+        assert torch.equal(v, resumed.model.state_dict()[k]), k
+    assert read_metrics(tmp_path / "straight") == read_metrics(tmp_path / "resumed")
+    # a rerun after the end trains nothing more; other settings in the same folder are refused
+    assert train(JOB, src, tmp_path / "resumed").step == 6
+    with pytest.raises(TrainingError, match="other settings"):
+        train(JOB.with_overrides({"train.lr": "1e-3"}), src, tmp_path / "resumed")
+
+
+def _ddp_worker(rank: int, world: int, port: int, clips: str, out: str) -> None:
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), WORLD_SIZE=str(world), RANK=str(rank),
+                      LOCAL_RANK=str(rank), SWIM_PROGRESS="0")
+    torch.set_num_threads(1)
+    from safetensors.torch import save_file
+
+    from swim.training.distributed import shutdown
+
+    result = train(JOB, ClipSequences(clips, 16), Path(out) / "run")
+    save_file(result.model.state_dict(), str(Path(out) / f"rank{rank}.safetensors"))
+    shutdown()
+
+
+def test_ddp_two_processes_equal_one(data: dict[str, Path], tmp_path: Path) -> None:
+    from safetensors.torch import load_file
+
+    single = train(JOB, ClipSequences(str(data["clips"]), 16), tmp_path / "single").model.state_dict()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    mp.spawn(_ddp_worker, args=(2, port, str(data["clips"]), str(tmp_path)), nprocs=2, join=True)
+    r0 = load_file(str(tmp_path / "rank0.safetensors"))
+    r1 = load_file(str(tmp_path / "rank1.safetensors"))
+    for k, v in single.items():
+        assert torch.equal(r0[k], r1[k]), k
+        torch.testing.assert_close(r0[k], v, atol=1e-5, rtol=1e-4)
+    # and training moved the weights (the comparison is not between two initialisations)
+    torch.manual_seed(JOB.train.seed)
+    init = WorldModel(JOB.model).state_dict()
+    assert all(torch.equal(init[k], v) == ("action_" in k) for k, v in single.items() if "norm" not in k)
+
+
+def test_cli_pretrain_finetune_rollout(data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pre, fine, png = tmp_path / "pre", tmp_path / "fine", tmp_path / "rollout.png"
+    assert main(["worldmodel", "pretrain", "--clips", str(data["clips"]), "--out", str(pre), "--preset", "debug"]) == 0
+    assert json.loads(capsys.readouterr().out)["step"] == 6
+    assert main(["worldmodel", "finetune", "--episodes", str(data["episodes"]), "--init", str(pre), "--out", str(fine),
+                 "--preset", "debug", "--set", "train.pictures=true"]) == 0
+    capsys.readouterr()
+    assert sorted(p.name for p in (fine / "pictures").iterdir()) == ["step_00000003.png", "step_00000006.png"]
+    keys = read_metrics(fine)[0]
+    assert {"train/loss/image", "train/loss/kl", "train/loss/reward"} <= set(keys)
+    assert (fine / "tb").is_dir()
+    assert main(["worldmodel", "rollout", "--model", str(fine), "--episodes", str(data["episodes"]), "--out", str(png),
+                 "--count", "2"]) == 0
+    img = np.asarray(Image.open(png))
+    assert img.shape[0] == 2 + 6 * (16 + 2)  # 2 episodes x (real, reconstruction, imagination) rows
+    # a mismatched --init is refused with a message that says what to do
+    assert main(["worldmodel", "finetune", "--episodes", str(data["episodes"]), "--init", str(pre), "--out",
+                 str(tmp_path / "bad"), "--preset", "debug", "--set", "model.deter=8"]) == 2
+    assert "model config differs" in capsys.readouterr().err
