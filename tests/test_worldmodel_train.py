@@ -158,7 +158,8 @@ def test_ddp_two_processes_equal_one(data: dict[str, Path], tmp_path: Path) -> N
     # and training moved the weights (the comparison is not between two initialisations)
     torch.manual_seed(JOB.train.seed)
     init = WorldModel(JOB.model).state_dict()
-    assert all(torch.equal(init[k], v) == ("action_" in k) for k, v in single.items() if "norm" not in k)
+    moved = [not torch.equal(init[k], v) for k, v in single.items() if not k.startswith("reward_head")]
+    assert all(moved)  # (the reward head gets no reward here, so it stays put)
 
 
 def test_cli_pretrain_finetune_rollout(data: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
