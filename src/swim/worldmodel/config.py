@@ -79,7 +79,7 @@ class TrainConfig(Config):
     """Optimisation, loss scales, data sampling and schedule (paper: 100 batches per iteration)."""
 
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
-        "debug": dict(batch_size=4, iterations=2, batches_per_iteration=3, seq_len=4, checkpoint_every=1, log_every=1,
+        "debug": dict(batch_size=4, iterations=2, batches_per_iteration=3, seq_len=4, checkpoint_every=1, log_every=1, free_nats=0.0,
                       pictures=False),
         "quick": dict(batch_size=16, iterations=6, batches_per_iteration=25, seq_len=10),
         "paper": dict(batch_size=80, iterations=6000),
