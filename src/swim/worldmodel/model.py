@@ -62,7 +62,7 @@ class WorldModel(nn.Module):
         self.reward_head = nn.Sequential(*layers, nn.Linear(width, 1))
         self.register_buffer("action_offset", torch.tensor(cfg.action_offset, dtype=torch.float32), persistent=False)
         self.register_buffer("action_scale", torch.tensor(cfg.action_scale, dtype=torch.float32), persistent=False)
-        self._weight_cache: dict[torch.dtype, tuple[tuple[tuple[int, int], ...], list[Tensor]]] = {}
+        self._weight_cache: dict[torch.dtype, tuple[tuple[tuple[int, int], ...], dict[str, Tensor | None]]] = {}
 
     @property
     def device(self) -> torch.device:
@@ -184,8 +184,9 @@ class WorldModel(nn.Module):
         """Prior rollouts from ONE state under many action sequences.
 
         state: leading shape () or (1,) (e.g. ``observe(...).last(mask)[i]``); action_seqs (N, H, 9)
-        -> features (N, H, F) after each action, float32. The prior mean is used unless ``sample``.
-        ``precision='bfloat16'`` runs the GEMMs on bf16 copies of the weights (AMX); 'float32' is exact."""
+        -> features (N, H, F) after each action, float32. The prior mean (discrete: mode) is used
+        unless ``sample``. ``precision='bfloat16'`` runs on bf16 copies of the weights (AMX GEMMs);
+        'float32' matches the training-time prior to float rounding."""
         if action_seqs.ndim != 3:
             raise WorldModelInputError(f"action_seqs: shape {tuple(action_seqs.shape)}, expected (N, H, 9)")
         if state.shape not in (torch.Size([]), torch.Size([1])):
@@ -196,44 +197,68 @@ class WorldModel(nn.Module):
         N, H, _ = action_seqs.shape
         a = self.normalise_actions(action_seqs, "action_seqs")
         noise = self.rssm.draw_noise((H, N), generator).to(self.device) if sample else None
+        mean_only = noise is None and self.cfg.stoch_kind == "gaussian"
+        D, Hd = self.cfg.deter, self.cfg.hidden
         with torch.inference_mode():
             w = self._weights(dtype)
-            w_in_s, b_in, w_in_a, w_gru, b_gru, ln_w, ln_b, w_ph, b_ph, w_po, b_po = w
-            proj = F.linear(a.to(dtype).reshape(N * H, -1), w_in_a).reshape(N, H, -1) + b_in
-            deter = state.deter.reshape(1, -1).to(dtype).expand(N, -1)
-            stoch = state.stoch.reshape(1, -1).to(dtype).expand(N, -1)
-            out = torch.empty(N, H, self.cfg.feature_size, dtype=dtype, device=self.device)
-            D = self.cfg.deter
+            # every action's input projection in one GEMM, laid out (H, N, hidden) so each step reads a block
+            proj = torch.addmm(w["b_in"], a.transpose(0, 1).reshape(H * N, -1).to(dtype), w["w_in_a"].t()).view(H, N, Hd)
+            out = torch.empty(N, H, self.cfg.feature_size, dtype=torch.float32, device=self.device)
+            deter = state.deter.reshape(1, D).to(dtype)
+            stoch = state.stoch.reshape(1, -1).to(dtype)
             for t in range(H):
-                x = F.elu(F.linear(stoch, w_in_s) + proj[:, t])
-                pre = F.linear(torch.cat([x, deter], -1), w_gru, b_gru)
-                if ln_w is not None:
-                    pre = F.layer_norm(pre, (pre.shape[-1],), ln_w, ln_b, self.rssm.gru.norm.eps)
-                reset, cand, update = pre.chunk(3, -1)
-                cand = torch.tanh(torch.sigmoid(reset) * cand)
-                update = torch.sigmoid(update - 1.0)
-                deter = update * cand + (1.0 - update) * deter
-                stats = self.rssm._stats(F.linear(F.elu(F.linear(deter, w_ph, b_ph)), w_po, b_po))
-                stoch = self.rssm._sample(stats, None if noise is None else noise[t].to(dtype))
-                out[:, t, :D] = deter
-                out[:, t, D:] = stoch
-            return out.float()
+                # at t = 0 the state is shared: its GEMMs run on one row and broadcast
+                x = F.elu(torch.addmm(proj[t], stoch, w["w_in_s"].t()) if t else proj[t] + stoch @ w["w_in_s"].t())
+                hpart = deter @ w["w_h"].t()
+                pre = torch.addmm(hpart, x, w["w_x"].t()) if t else x @ w["w_x"].t() + hpart
+                if w["ln_w"] is not None:
+                    pre = F.layer_norm(pre, (3 * D,), w["ln_w"], w["ln_b"], self.rssm.gru.norm.eps)
+                else:
+                    pre = pre + w["b_gru"]
+                gates = torch.sigmoid(pre[:, : 2 * D])  # [reset, update]; the update's -1 is in the bias
+                cand = torch.tanh(gates[:, :D] * pre[:, 2 * D :])
+                deter = torch.lerp(deter.expand(N, D), cand, gates[:, D:])
+                hid = F.elu(torch.addmm(w["b_ph"], deter, w["w_ph"].t()))
+                if mean_only:
+                    stoch = torch.addmm(w["b_pm"], hid, w["w_pm"].t())
+                else:
+                    stats = self.rssm._stats(torch.addmm(w["b_po"], hid, w["w_po"].t()))
+                    stoch = self.rssm._sample(stats, None if noise is None else noise[t].to(dtype))
+                out[:, t, :D].copy_(deter)
+                out[:, t, D:].copy_(stoch)
+            return out
 
-    def _weights(self, dtype: torch.dtype) -> list[Tensor]:
-        """The RSSM prior's weights in ``dtype``; bf16 copies are cached until a parameter changes."""
+    def _weights(self, dtype: torch.dtype) -> dict[str, Tensor | None]:
+        """The prior's weights rearranged for :meth:`imagine`, in ``dtype``: the GRU GEMM split into its x
+        and h parts, gate rows ordered [reset, update, cand] with the update's -1 folded into the bias,
+        the Gaussian mean rows of the output layer apart. Cached until a parameter changes."""
         r = self.rssm
         norm = r.gru.norm if isinstance(r.gru.norm, nn.LayerNorm) else None
-        params = [r.in_stoch.weight, r.in_stoch.bias, r.in_action.weight, r.gru.linear.weight, r.gru.linear.bias,
-                  norm.weight if norm else None, norm.bias if norm else None,
-                  r.prior_hidden.weight, r.prior_hidden.bias, r.prior_out.weight, r.prior_out.bias]
-        if dtype == torch.float32:
-            return [p.detach() if p is not None else None for p in params]
-        key = tuple((-1, -1) if p is None else (id(p), p._version) for p in params)
+        params = [p for p in r.parameters()]
+        key = tuple((id(p), p._version) for p in params)
         cached = self._weight_cache.get(dtype)
-        if cached is None or cached[0] != key:
-            cached = (key, [p.detach().to(dtype) if p is not None else None for p in params])
-            self._weight_cache[dtype] = cached
-        return cached[1]
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        D = self.cfg.deter
+        order = torch.cat([torch.arange(0, D), torch.arange(2 * D, 3 * D), torch.arange(D, 2 * D)])
+        shift = torch.zeros(3 * D)
+        shift[D : 2 * D] = -1.0
+        with torch.no_grad():
+            w_gru = r.gru.linear.weight[order]
+            hidden = r.in_stoch.out_features
+            bias = (norm.bias if norm is not None else r.gru.linear.bias)[order] + shift
+            out = {
+                "w_in_s": r.in_stoch.weight, "b_in": r.in_stoch.bias, "w_in_a": r.in_action.weight,
+                "w_x": w_gru[:, :hidden], "w_h": w_gru[:, hidden:],
+                "ln_w": norm.weight[order] if norm is not None else None, "ln_b": bias if norm is not None else None,
+                "b_gru": bias if norm is None else None,
+                "w_ph": r.prior_hidden.weight, "b_ph": r.prior_hidden.bias,
+                "w_po": r.prior_out.weight, "b_po": r.prior_out.bias,
+                "w_pm": r.prior_out.weight[: self.cfg.stoch], "b_pm": r.prior_out.bias[: self.cfg.stoch],
+            }
+            out = {k: None if v is None else v.detach().to(dtype).contiguous() for k, v in out.items()}
+        self._weight_cache[dtype] = (key, out)
+        return out
 
     # --- training --------------------------------------------------------------------------------
     def forward(self, batch: dict[str, Tensor], noise: Tensor | None, train: TrainConfig,

@@ -2,9 +2,9 @@
 
 A coloured square on a coloured background: a mode-0 action moves the square to the action's pixel
 (its size shrinks with depth), a mode-1 action shifts it by the Cartesian delta (dx, dy) (2 image
-widths per metre). Human clips and robot episodes share the square world but not their colours, so a
-model pre-trained on the clips has learnt the dynamics but not the robot scene: the fine-tuning test
-of the paper in miniature. For tests, benchmarks and docs; the real sets come from ``swim extract``
+widths per metre). Human clips and robot episodes share the square world, but their colours only partly overlap and
+only the episodes hold Cartesian (mode-1) actions, so a model pre-trained on the clips has learnt the
+affordance dynamics but not the robot scene: the fine-tuning test of the paper in miniature. For tests, benchmarks and docs; the real sets come from ``swim extract``
 and ``swim collect``.
 """
 
@@ -50,7 +50,8 @@ def write_episodes(root: str | Path, n: int, size: int = 64, steps: tuple[int, i
     writer = EpisodeWriter(root)
     spec = A.spec_for(robot)
     for i in range(n):
-        fg, bg = rng.integers(0, 128, 3), rng.integers(160, 256, 3)  # the robot scene: dark square, light table
+        # the robot scene: the same kind of square on a table, in colours that only partly overlap the clips'
+        fg, bg = rng.integers(96, 256, 3), rng.integers(32, 144, 3)
         pos, depth = rng.uniform(0.2, 0.8, 2), 0.8
         frames, acts = [render(pos, depth, size, fg, bg)], []
         for k in range(sum(steps)):
