@@ -1,0 +1,249 @@
+"""The cross-entropy method (CEM) over hybrid action sequences, as an optimiser of a black-box objective.
+
+``objective(action_seqs (N, L, 9)) -> scores (N,)`` is maximised. The population starts from given
+proposals (the paper: 1400 from a GMM, 600 from the affordance model). Each iteration keeps the best
+``num_elites`` sequences seen so far (previous elites compete with the new samples, so the best score never
+drops) and samples a new population from Gaussians refitted to the elites:
+
+* the discrete mode entry is never sampled: every new sequence copies the mode pattern (mode per step)
+  of an elite chosen uniformly, so sequences stay well-formed (3-4 affordance steps then Cartesian ones);
+* for each step t and mode m, one Gaussian per action entry is fitted to the elites whose step t has
+  mode m, over the entries that mode uses (mode 0: rotation, pixel, depth; mode 1: the delta);
+* samples are projected onto valid actions: pixels clipped to 0..1, depth to the robot's range,
+  deltas to its per-axis limit, rotations snapped to the robot's set {0, -pi/4, -pi/2}, unused entries 0.
+
+Every evaluated sequence carries the index of the initial proposal it descends from (``origin``), so a
+caller can tell which proposal set (GMM or G) the plan came from.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import torch
+from torch import Tensor
+
+from swim import actions as A
+from swim.planning.config import PlanningConfig
+
+Objective = Callable[[Tensor], Tensor]
+
+# entries each mode uses (rotation columns are further restricted to the robot's axes)
+_MODE0_COLS = (1, 2, 3, 4, 5)
+_MODE1_COLS = (6, 7, 8)
+_ROT_COLS = (1, 2)
+# continuous entries whose refitted std gets the floor ``min_std``; rotations are discrete and get none
+_FLOOR_COLS = (3, 4, 5, 6, 7, 8)
+
+
+class PlanningError(ValueError):
+    """Invalid planner input (proposals of the wrong shape, an objective that returns bad scores)."""
+
+
+@dataclass(frozen=True)
+class ActionBounds:
+    """What makes an action valid for one robot: depth range (m), per-axis delta limit (m), rotation axes."""
+
+    depth_range: tuple[float, float] = A.FRANKA.depth_range
+    max_delta: float = A.FRANKA.max_delta
+    rotation_mask: tuple[bool, bool] = (True, True)
+    rotation_values: tuple[float, ...] = A.ROTATION_VALUES
+
+    @classmethod
+    def for_robot(cls, spec: A.RobotActionSpec | str) -> "ActionBounds":
+        spec = A.spec_for(spec) if isinstance(spec, str) else spec
+        mask = tuple(bool(b) for b in spec.rotation_mask)
+        return cls(depth_range=tuple(spec.depth_range), max_delta=float(spec.max_delta), rotation_mask=mask)  # type: ignore[arg-type]
+
+    def used_mask(self, modes: Tensor) -> Tensor:
+        """(..., 9) bool: entries that actions of ``modes`` (...,) in {0, 1} use (the mode entry included)."""
+        m0 = torch.zeros(A.DIM, dtype=torch.bool, device=modes.device)
+        m0[list(_MODE0_COLS)] = True
+        m0[list(_ROT_COLS)] = torch.tensor(self.rotation_mask, device=modes.device)
+        m1 = torch.zeros(A.DIM, dtype=torch.bool, device=modes.device)
+        m1[list(_MODE1_COLS)] = True
+        m0[0] = m1[0] = True
+        return torch.where((modes == A.MODE_AFFORDANCE)[..., None], m0, m1)
+
+
+def project(seqs: Tensor, bounds: ActionBounds) -> Tensor:
+    """Valid actions nearest to ``seqs`` (..., 9): mode rounded to 0/1, rotations snapped, pixels, depth and
+    deltas clipped, entries the mode does not use set to 0. Returns a new tensor."""
+    if seqs.shape[-1] != A.DIM:
+        raise PlanningError(f"action sequences have shape {tuple(seqs.shape)}; the last dimension must be {A.DIM}")
+    out = seqs.clone()
+    out[..., 0] = (out[..., 0] >= 0.5).to(out.dtype)
+    values = torch.tensor(bounds.rotation_values, dtype=out.dtype, device=out.device)
+    rot = out[..., 1:3]
+    nearest = (rot[..., None] - values).abs().argmin(dim=-1)
+    out[..., 1:3] = values[nearest]
+    out[..., 3:5] = out[..., 3:5].clamp(0.0, 1.0)
+    out[..., 5] = out[..., 5].clamp(*bounds.depth_range)
+    out[..., 6:9] = out[..., 6:9].clamp(-bounds.max_delta, bounds.max_delta)
+    return torch.where(bounds.used_mask(out[..., 0]), out, torch.zeros((), dtype=out.dtype, device=out.device))
+
+
+@dataclass
+class CEMResult:
+    """Outcome of :func:`cem`. ``plan`` (L, 9) is the best sequence evaluated; per-iteration lists have one
+    entry per CEM iteration (iteration 0 scores the initial proposals)."""
+
+    plan: Tensor
+    score: float
+    origin: int  # index of the initial proposal the plan descends from
+    elites: Tensor  # (K, L, 9), best first
+    elite_scores: Tensor  # (K,)
+    elite_origins: Tensor  # (K,) int64
+    best_per_iteration: list[float] = field(default_factory=list)
+    mean_per_iteration: list[float] = field(default_factory=list)  # mean score of the population evaluated
+    elite_mean_per_iteration: list[float] = field(default_factory=list)
+    evaluations: int = 0
+    seconds: float = 0.0
+
+    def diagnostics(self) -> dict[str, object]:
+        """Flat JSON-able summary (slash-named keys)."""
+        return {
+            "cem/score": self.score,
+            "cem/origin": self.origin,
+            "cem/evaluations": self.evaluations,
+            "cem/seconds": self.seconds,
+            "cem/best_per_iteration": list(self.best_per_iteration),
+            "cem/mean_per_iteration": list(self.mean_per_iteration),
+            "cem/elite_mean_per_iteration": list(self.elite_mean_per_iteration),
+        }
+
+
+def evaluate(objective: Objective, seqs: Tensor, chunk: int = 0) -> Tensor:
+    """Scores (N,) float32 of ``seqs`` (N, L, 9), in chunks of ``chunk`` sequences (0 = all at once)."""
+    n = seqs.shape[0]
+    step = n if chunk <= 0 else chunk
+    parts = []
+    for i in range(0, n, step):
+        part = seqs[i : i + step]
+        scores = objective(part)
+        if not isinstance(scores, Tensor) or scores.shape != (part.shape[0],):
+            got = tuple(scores.shape) if isinstance(scores, Tensor) else type(scores).__name__
+            raise PlanningError(f"objective returned {got} for {part.shape[0]} sequences; it must return scores of shape (N,)")
+        parts.append(scores.float())
+    scores = torch.cat(parts)
+    bad = int((~torch.isfinite(scores)).sum())
+    if bad:
+        raise PlanningError(f"objective returned non-finite scores for {bad} of {n} sequences (NaN or inf in the model?)")
+    return scores
+
+
+def refit(elites: Tensor, bounds: ActionBounds, min_std: float) -> tuple[Tensor, Tensor]:
+    """Per-(mode, step, entry) Gaussians fitted to ``elites`` (K, L, 9): mean and std of shape (2, L, 9).
+
+    Entry (m, t, d) is fitted to the elites whose step t has mode m; it is 0 where no elite has that mode
+    (no sample is drawn there, as samples copy an elite's mode pattern) and for entries mode m does not use.
+    """
+    modes = elites[..., 0].round()
+    means, stds = [], []
+    floor = torch.zeros(A.DIM, dtype=elites.dtype, device=elites.device)
+    floor[list(_FLOOR_COLS)] = min_std
+    for m in A.MODES:
+        w = (modes == m).to(elites.dtype)[..., None]  # (K, L, 1)
+        count = w.sum(0).clamp_min(1.0)
+        mean = (w * elites).sum(0) / count
+        var = (w * (elites - mean) ** 2).sum(0) / count
+        used = bounds.used_mask(torch.full(elites.shape[1:2], m, device=elites.device)).to(elites.dtype)
+        present = (w.sum(0) > 0).to(elites.dtype)
+        std = torch.maximum(var.sqrt(), floor) * used * present
+        means.append(mean * used)
+        stds.append(std)
+    return torch.stack(means), torch.stack(stds)
+
+
+def sample(
+    elites: Tensor, mean: Tensor, std: Tensor, n: int, bounds: ActionBounds, generator: torch.Generator
+) -> tuple[Tensor, Tensor]:
+    """``n`` new sequences (n, L, 9) and the elite each copies its mode pattern from (n,) int64."""
+    k, L, _ = elites.shape
+    parents = torch.randint(k, (n,), generator=generator, device=elites.device)
+    modes = elites[parents, :, 0].round().long()  # (n, L)
+    steps = torch.arange(L, device=elites.device).expand(n, L)
+    mu, sigma = mean[modes, steps], std[modes, steps]  # (n, L, 9)
+    noise = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
+    seqs = mu + sigma * noise
+    seqs[..., 0] = modes.to(seqs.dtype)
+    return project(seqs, bounds), parents
+
+
+def cem(
+    objective: Objective,
+    proposals: Tensor,
+    bounds: ActionBounds,
+    *,
+    iterations: int = 3,
+    num_elites: int = 200,
+    population: int | None = None,
+    min_std: float = 1e-3,
+    momentum: float = 0.0,
+    chunk: int = 0,
+    generator: torch.Generator | None = None,
+) -> CEMResult:
+    """Maximise ``objective`` over action sequences, starting from ``proposals`` (P, L, 9).
+
+    Iteration 0 scores the (projected) proposals; each further iteration scores ``population`` (default P)
+    sequences sampled from the refitted elites, so ``iterations`` x P objective evaluations in all.
+    """
+    if proposals.ndim != 3 or proposals.shape[-1] != A.DIM or proposals.shape[0] < 1 or proposals.shape[1] < 1:
+        raise PlanningError(
+            f"proposals have shape {tuple(proposals.shape)}; expected (P, L, {A.DIM}) with P, L >= 1 "
+            "(build them with swim.planning.proposals)"
+        )
+    if iterations < 1:
+        raise PlanningError(f"iterations = {iterations}; CEM needs at least 1")
+    generator = generator if generator is not None else torch.Generator(device=proposals.device).manual_seed(0)
+    population = population or proposals.shape[0]
+    start = time.perf_counter()
+    result = CEMResult(plan=proposals[0], score=float("-inf"), origin=0, elites=proposals[:0], elite_scores=torch.empty(0),
+                       elite_origins=torch.empty(0, dtype=torch.long))
+    with torch.inference_mode():
+        seqs = project(proposals.float(), bounds)
+        origins = torch.arange(seqs.shape[0], device=seqs.device)
+        elites, elite_scores, elite_origins = seqs[:0], torch.empty(0, device=seqs.device), origins[:0]
+        mean = std = None
+        for it in range(iterations):
+            if it > 0:
+                new_mean, new_std = refit(elites, bounds, min_std)
+                if mean is not None and momentum > 0:
+                    new_mean = momentum * mean + (1 - momentum) * new_mean
+                    new_std = momentum * std + (1 - momentum) * new_std
+                mean, std = new_mean, new_std
+                seqs, parents = sample(elites, mean, std, population, bounds, generator)
+                origins = elite_origins[parents]
+            scores = evaluate(objective, seqs, chunk).to(seqs.device)
+            result.evaluations += seqs.shape[0]
+            result.mean_per_iteration.append(float(scores.mean()))
+            pool = torch.cat([elites, seqs])
+            pool_scores = torch.cat([elite_scores, scores])
+            pool_origins = torch.cat([elite_origins, origins])
+            top = torch.topk(pool_scores, min(num_elites, pool.shape[0])).indices
+            elites, elite_scores, elite_origins = pool[top], pool_scores[top], pool_origins[top]
+            result.best_per_iteration.append(float(elite_scores[0]))
+            result.elite_mean_per_iteration.append(float(elite_scores.mean()))
+    result.plan, result.score, result.origin = elites[0].clone(), float(elite_scores[0]), int(elite_origins[0])
+    result.elites, result.elite_scores, result.elite_origins = elites.clone(), elite_scores.clone(), elite_origins.clone()
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+def plan(objective: Objective, proposals: Tensor, bounds: ActionBounds, config: PlanningConfig) -> CEMResult:
+    """:func:`cem` with the iterations, elites, std floor, momentum, chunking and seed of ``config``."""
+    generator = torch.Generator(device=proposals.device).manual_seed(config.seed)
+    return cem(
+        objective,
+        proposals,
+        bounds,
+        iterations=config.iterations,
+        num_elites=config.num_elites,
+        population=config.population,
+        min_std=config.min_std,
+        momentum=config.momentum,
+        chunk=config.chunk,
+        generator=generator,
+    )

@@ -1,0 +1,73 @@
+"""Configuration of goal-image planning: proposals, CEM and the goal objective (paper: Alg. 2, appendix)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from swim.config import Config
+
+
+@dataclass(frozen=True)
+class PlanningConfig(Config):
+    """CEM over hybrid action sequences, started from GMM and affordance-model proposals.
+
+    Defaults are the paper's: 2000 proposals (M = 1400 from a 2-component GMM fitted to the top
+    trajectories of R_D, N = 600 from G), 3 CEM iterations, one plan executed open-loop.
+    """
+
+    #: M, proposals drawn from the GMM fitted to the best trajectories of R_D
+    gmm_proposals: int = 1400
+    #: N, proposals drawn from the affordance model G
+    affordance_proposals: int = 600
+    #: CEM iterations; each evaluates one population of ``population`` sequences
+    iterations: int = 3
+    #: fraction of the evaluated sequences kept as elites (0.1 of 2000 = 200)
+    elite_fraction: float = 0.1
+    #: floor on the refitted std of continuous entries (pixels, depth, deltas), so CEM keeps exploring
+    min_std: float = 1e-3
+    #: weight of the previous iteration's mean/std in the refit (0 = plain CEM)
+    momentum: float = 0.0
+    #: how many trajectories of R_D (ranked by goal distance) the GMM is fitted to
+    top_trajectories: int = 10
+    gmm_components: int = 2
+    #: how a trajectory's frames are ranked against the goal: the best frame or the last frame
+    rank_by: Literal["best", "last"] = "best"
+    #: per-step rewards combined over the horizon: ``sum`` (dense: reach the goal early and stay) or ``last``
+    aggregate: Literal["sum", "last"] = "sum"
+    #: weight of the reward head's term next to the cosine term (0 = the paper's "world-model features only" ablation)
+    reward_head_weight: float = 1.0
+    #: the reward head regresses a goal *distance* (lower is better), so it enters with a minus sign
+    reward_head_is_distance: bool = True
+    #: reduced precision for the world-model rollouts (the CPU has AMX); ``float32`` to compare
+    precision: Literal["float32", "bf16"] = "bf16"
+    #: sequences scored per objective call (bounds memory); 0 = the whole population at once
+    chunk: int = 0
+    seed: int = 0
+
+    PRESETS = {
+        "debug": {"gmm_proposals": 28, "affordance_proposals": 12, "iterations": 2, "top_trajectories": 4, "precision": "float32"},
+        "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 3, "top_trajectories": 6},
+        "paper": {},
+    }
+
+    def validate(self) -> None:
+        self.check(self.gmm_proposals >= 0, "gmm_proposals", "must be >= 0")
+        self.check(self.affordance_proposals >= 0, "affordance_proposals", "must be >= 0")
+        self.check(self.population >= 2, "gmm_proposals", "gmm_proposals + affordance_proposals must be >= 2")
+        self.check(self.iterations >= 1, "iterations", "must be >= 1")
+        self.check(0.0 < self.elite_fraction <= 1.0, "elite_fraction", "must lie in (0, 1]")
+        self.check(self.min_std >= 0.0, "min_std", "must be >= 0")
+        self.check(0.0 <= self.momentum < 1.0, "momentum", "must lie in [0, 1)")
+        self.check(self.top_trajectories >= 1, "top_trajectories", "must be >= 1")
+        self.check(self.gmm_components >= 1, "gmm_components", "must be >= 1")
+        self.check(self.chunk >= 0, "chunk", "must be >= 0 (0 = no chunking)")
+
+    @property
+    def population(self) -> int:
+        """Sequences evaluated per CEM iteration (M + N; 2000 in the paper)."""
+        return self.gmm_proposals + self.affordance_proposals
+
+    @property
+    def num_elites(self) -> int:
+        return max(1, round(self.elite_fraction * self.population))

@@ -1,0 +1,130 @@
+"""The goal objective CEM maximises: a small function of the world model's API (paper, "Task Deployment").
+
+Per imagined step t, r_t = cos(f_W(I_g), f_t) + w * head(f_t), where f_t is the world model's predicted
+feature, f_W(I_g) its feature of the goal image, and head the reward head. The head regresses the goal
+*distance* in a pretrained feature space (R3M in the paper), so by default it enters as ``- w * head``
+(``reward_head_is_distance``); ``w = 0`` is the paper's ablation with world-model features only.
+
+Over the horizon the rewards are summed (``aggregate="sum"``, the default): the plan is executed
+open-loop and success is judged on the final state, but a dense sum prefers plans that reach the goal
+early and stay there, which is more robust to model error on the last steps than the last step alone
+(``aggregate="last"``, also offered).
+
+The world model is duck-typed (:class:`WorldModelAPI`): this module never imports :mod:`swim.worldmodel`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any, Protocol, runtime_checkable
+
+import torch
+from torch import Tensor
+
+from swim import actions as A
+from swim.planning.cem import PlanningError
+from swim.planning.config import PlanningConfig
+
+
+@runtime_checkable
+class WorldModelAPI(Protocol):
+    """The verbs of the world model the planner uses (shapes as the world model documents them).
+
+    * ``observe(images (B, T, H, W, 3) uint8, actions (B, T - 1, 9)) -> state``: posterior after the frames;
+    * ``imagine(state, action_seqs (N, L, 9)) -> features (N, L, F)``: open-loop prior rollout from ``state``
+      (a state of batch 1 is broadcast to the N sequences);
+    * ``features(images (N, H, W, 3) uint8) -> (N, F)``: features of single frames (goal features);
+    * ``reward(features (..., F)) -> (...)``: the reward head.
+    """
+
+    def observe(self, images: Tensor, actions: Tensor) -> Any: ...
+
+    def imagine(self, state: Any, action_seqs: Tensor) -> Tensor: ...
+
+    def features(self, images: Tensor) -> Tensor: ...
+
+    def reward(self, features: Tensor) -> Tensor: ...
+
+
+def autocast(precision: str, device: torch.device | str = "cpu") -> contextlib.AbstractContextManager:
+    """bf16 autocast for ``precision == "bf16"``, a no-op for ``float32``."""
+    if precision == "float32":
+        return contextlib.nullcontext()
+    if precision == "bf16":
+        return torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16)
+    raise PlanningError(f"precision = {precision!r}; choose 'float32' or 'bf16'")
+
+
+def cosine_similarity(goal: Tensor, features: Tensor) -> Tensor:
+    """cos(goal (F,), features (..., F)) -> (...), in float32."""
+    return torch.nn.functional.cosine_similarity(features.float(), goal.float().expand_as(features), dim=-1, eps=1e-8)
+
+
+class GoalObjective:
+    """``objective(action_seqs (N, L, 9)) -> scores (N,)`` for :func:`swim.planning.cem.cem`."""
+
+    def __init__(
+        self,
+        model: WorldModelAPI,
+        state: Any,
+        goal_features: Tensor,
+        *,
+        aggregate: str = "sum",
+        reward_head_weight: float = 1.0,
+        reward_head_is_distance: bool = True,
+        precision: str = "float32",
+    ) -> None:
+        if aggregate not in ("sum", "last"):
+            raise PlanningError(f"aggregate = {aggregate!r}; choose 'sum' or 'last'")
+        goal_features = goal_features.reshape(-1) if goal_features.ndim == 2 and goal_features.shape[0] == 1 else goal_features
+        if goal_features.ndim != 1:
+            raise PlanningError(f"goal features have shape {tuple(goal_features.shape)}; expected (F,)")
+        self.model, self.state, self.goal = model, state, goal_features.float()
+        self.aggregate = aggregate
+        self.weight = float(reward_head_weight)
+        self.sign = -1.0 if reward_head_is_distance else 1.0
+        self.precision = precision
+        autocast(precision)  # validates the name early
+
+    @classmethod
+    def from_images(cls, model: WorldModelAPI, image: Tensor, goal_image: Tensor, config: PlanningConfig) -> "GoalObjective":
+        """Objective for planning from the current ``image`` (H, W, 3) uint8 towards ``goal_image`` (H, W, 3)."""
+        if image.shape != goal_image.shape:
+            raise PlanningError(
+                f"goal image has shape {tuple(goal_image.shape)} but the observation has {tuple(image.shape)}; "
+                "give a goal image of the camera's size (resize it to the observation's width x height)"
+            )
+        with torch.inference_mode():
+            state = model.observe(image[None, None], torch.zeros(1, 0, A.DIM))
+            goal = model.features(goal_image[None])[0]
+        return cls(
+            model,
+            state,
+            goal,
+            aggregate=config.aggregate,
+            reward_head_weight=config.reward_head_weight,
+            reward_head_is_distance=config.reward_head_is_distance,
+            precision=config.precision,
+        )
+
+    def step_rewards(self, features: Tensor) -> Tensor:
+        """r_t (N, L) float32 from predicted features (N, L, F)."""
+        r = cosine_similarity(self.goal.to(features.device), features)
+        if self.weight != 0.0:
+            with autocast(self.precision, features.device):
+                head = self.model.reward(features)
+            head = head.float()
+            if head.shape == r.shape + (1,):
+                head = head[..., 0]
+            if head.shape != r.shape:
+                raise PlanningError(f"reward head returned {tuple(head.shape)} for features {tuple(features.shape)}; expected {tuple(r.shape)}")
+            r = r + self.sign * self.weight * head
+        return r
+
+    def __call__(self, action_seqs: Tensor) -> Tensor:
+        with autocast(self.precision, action_seqs.device):
+            feats = self.model.imagine(self.state, action_seqs)
+        if feats.ndim != 3 or feats.shape[:2] != action_seqs.shape[:2]:
+            raise PlanningError(f"imagine returned {tuple(feats.shape)} for actions {tuple(action_seqs.shape)}; expected (N, L, F)")
+        r = self.step_rewards(feats)
+        return r.sum(dim=1) if self.aggregate == "sum" else r[:, -1]
