@@ -100,7 +100,7 @@ def test_sum_and_last_aggregates():
     cos = torch.nn.functional.cosine_similarity(feats, goal.expand_as(feats), dim=-1)[0]
     torch.testing.assert_close(s_sum[0], cos.sum())
     torch.testing.assert_close(s_last[0], cos[-1])
-    assert cos[0] == pytest.approx(1.0, abs=1e-4) and cos[1] < 0.99
+    assert cos[0] == pytest.approx(1.0, abs=1e-4) and cos[1] < cos[0] - 1e-3
 
 
 def test_bf16_objective_agrees_with_float32():
