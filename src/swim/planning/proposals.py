@@ -22,12 +22,8 @@ from sklearn.mixture import GaussianMixture
 from torch import Tensor
 
 from swim import actions as A
+from swim.features.base import cosine_distance
 from swim.planning.cem import ActionBounds, PlanningError, project
-
-
-def cosine_distance(a: Tensor, b: Tensor) -> Tensor:
-    """1 - cos(a, b) over the last dimension, broadcast: (..., F), (..., F) -> (...). Lies in [0, 2]."""
-    return 1.0 - torch.nn.functional.cosine_similarity(a.float(), b.float(), dim=-1, eps=1e-8)
 
 
 def trajectory_goal_distances(goal: Tensor, frame_features: Sequence[Tensor], rank_by: str = "best") -> Tensor:
