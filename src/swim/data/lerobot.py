@@ -1,0 +1,382 @@
+"""Import LeRobot datasets (v2.0/v2.1 and v3.0) into robot episodes (:mod:`swim.data.episodes`).
+
+So that public robot data, such as the SWIM authors' ``cmu_franka_exploration_dataset`` (64x64 images,
+an 8-d ``structured_action``), can be used to fine-tune the world model.
+
+Layouts read (``meta/info.json`` names the version in ``codebase_version``):
+
+* v2.x: ``data/chunk-{c:03d}/episode_{e:06d}.parquet`` (one episode per file),
+  ``videos/chunk-{c:03d}/<key>/episode_{e:06d}.mp4``, ``meta/episodes.jsonl`` (index, tasks, length);
+* v3.0: ``data/chunk-{c:03d}/file-{f:03d}.parquet`` holding many episodes (column ``episode_index``),
+  ``videos/<key>/chunk-{c:03d}/file-{f:03d}.mp4`` with episodes concatenated, and ``meta/episodes/...parquet``
+  giving each episode's data file and, per video key, its file and ``from_timestamp``/``to_timestamp``.
+
+Both path templates are taken from ``info.json`` (``data_path``, ``video_path``). Images come from the
+parquet (``image`` features: PNG/JPEG bytes) or from mp4 files through PyAV (``video`` features: the frame
+nearest each row's ``timestamp``, offset by the episode's ``from_timestamp`` in v3).
+
+Mapping to our episodes:
+
+* a LeRobot episode of n frames becomes n observations and the actions of its first n - 1 frames (the last
+  frame's action has no observed outcome);
+* actions: the ``action_key`` column (default ``structured_action``) is mapped entry by entry onto our 9-d
+  layout by ``action_map`` (``"mode=0,roll=1,u=2,v=3,depth=4,dx=5,dy=6,dz=7"`` by default: the paper's
+  a = [m, theta, (p, d), dy] with one rotation angle, our reading of the authors' 8-d layout, which their
+  data card does not spell out; check it against the data and override it). Entries not named are 0;
+  rotations are snapped to {0, -pi/4, -pi/2} and the number of snapped entries is recorded;
+* depth is not in LeRobot data: the depth images are a constant placeholder (``depth_placeholder`` metres),
+  and so is the depth of mode-0 actions whose mapped depth is missing or 0; camera intrinsics are a
+  placeholder pinhole with ``fovy_deg``; all three are flagged in each episode's ``info["placeholders"]``;
+* ``task`` from the episode's task string (or the config), ``robot`` from the config, ``success`` False
+  (exploration data carries none), ``policy`` ``lerobot:<dataset name>``.
+
+The import resumes: episodes already in the output directory are skipped (checked by their source index).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from swim import actions as A
+from swim.camera import Extrinsics, Intrinsics
+from swim.config import Config
+from swim.data.episodes import Episode, EpisodeWriter, read_episode
+from swim.data.npz import DataFormatError
+
+DEFAULT_ACTION_MAP = "mode=0,roll=1,u=2,v=3,depth=4,dx=5,dy=6,dz=7"
+
+
+@dataclass(frozen=True)
+class LeRobotImportConfig(Config):
+    """How a LeRobot dataset maps onto swim episodes (see the module docstring)."""
+
+    #: image feature to read; empty = the only image/video feature, or ``observation.images.image``
+    image_key: str = ""
+    action_key: str = "structured_action"
+    #: ``ours=source_index`` pairs; our names are those of :data:`swim.actions.NAMES`
+    action_map: str = DEFAULT_ACTION_MAP
+    robot: str = "franka"
+    #: task name for every episode; empty = the episode's task string from the dataset
+    task: str = ""
+    depth_placeholder: float = 1.0
+    fovy_deg: float = 60.0
+    #: resize images to this square size (0 = keep the dataset's size)
+    image_size: int = 0
+    #: import at most this many episodes (0 = all)
+    max_episodes: int = 0
+
+    def validate(self) -> None:
+        self.check(self.robot in A.SPECS, "robot", f"unknown robot; choose one of {sorted(A.SPECS)}")
+        self.check(self.depth_placeholder > 0, "depth_placeholder", "must be > 0 metres")
+        self.check(0 < self.fovy_deg < 180, "fovy_deg", "must lie in (0, 180) degrees")
+        self.check(self.image_size >= 0 and self.max_episodes >= 0, "image_size", "image_size and max_episodes must be >= 0")
+        try:
+            parse_action_map(self.action_map)
+        except DataFormatError as exc:
+            self.check(False, "action_map", str(exc))
+
+    @property
+    def index_map(self) -> dict[int, int]:
+        return parse_action_map(self.action_map)
+
+
+def parse_action_map(spec: str) -> dict[int, int]:
+    """``"mode=0,u=2,..."`` -> {our index: source index}."""
+    out: dict[int, int] = {}
+    for part in filter(None, (p.strip() for p in spec.split(","))):
+        name, sep, idx = part.partition("=")
+        if not sep or name.strip() not in A.NAMES or not idx.strip().isdigit():
+            raise DataFormatError(
+                f"action map entry {part!r}: expected NAME=INDEX with NAME one of {', '.join(A.NAMES)}, "
+                f"e.g. {DEFAULT_ACTION_MAP!r}"
+            )
+        out[A.NAMES.index(name.strip())] = int(idx)
+    if A.NAMES.index("mode") not in out:
+        raise DataFormatError(f"action map {spec!r} names no source entry for 'mode'")
+    return out
+
+
+# ---- reading the dataset -----------------------------------------------------------------------------------
+
+
+@dataclass
+class SourceEpisode:
+    """Where one LeRobot episode lies."""
+
+    index: int
+    task: str
+    data_file: Path
+    video_file: Path | None = None
+    from_timestamp: float = 0.0
+
+
+class LeRobotDataset:
+    """A LeRobot dataset root (v2.x or v3.0): metadata, episode list, frames and actions of one episode."""
+
+    def __init__(self, root: str | Path, image_key: str = "") -> None:
+        self.root = Path(root)
+        info_path = self.root / "meta" / "info.json"
+        try:
+            self.info = json.loads(info_path.read_text())
+        except FileNotFoundError:
+            raise DataFormatError(f"{info_path}: not found; --root must be a LeRobot dataset (with meta/info.json)") from None
+        except json.JSONDecodeError as exc:
+            raise DataFormatError(f"{info_path}: not valid JSON ({exc})") from exc
+        version = str(self.info.get("codebase_version", ""))
+        if version.startswith("v2"):
+            self.version = 2
+        elif version.startswith("v3"):
+            self.version = 3
+        else:
+            raise DataFormatError(f"{info_path}: codebase_version {version!r} not supported; this importer reads v2.0, v2.1 and v3.0")
+        for key in ("features", "data_path", "fps"):
+            if key not in self.info:
+                raise DataFormatError(f"{info_path}: field {key!r} missing")
+        self.features: dict[str, Any] = self.info["features"]
+        self.fps = float(self.info["fps"])
+        self.image_key = self._pick_image_key(image_key, info_path)
+        self.image_kind = self.features[self.image_key].get("dtype")
+
+    def _pick_image_key(self, key: str, info_path: Path) -> str:
+        images = [k for k, f in self.features.items() if f.get("dtype") in ("image", "video")]
+        if key:
+            if key not in images:
+                raise DataFormatError(f"{info_path}: no image or video feature {key!r}; image features: {images}")
+            return key
+        if len(images) == 1:
+            return images[0]
+        if "observation.images.image" in images:
+            return "observation.images.image"
+        raise DataFormatError(f"{info_path}: image feature is ambiguous ({images}); choose one with --image-key")
+
+    @property
+    def name(self) -> str:
+        return self.root.name
+
+    def episodes(self) -> list[SourceEpisode]:
+        return self._episodes_v2() if self.version == 2 else self._episodes_v3()
+
+    def _video_path(self, **fmt: Any) -> Path:
+        template = self.info.get("video_path")
+        if not template:
+            raise DataFormatError(f"{self.root / 'meta/info.json'}: feature {self.image_key!r} is a video but 'video_path' is missing")
+        return self.root / template.format(video_key=self.image_key, **fmt)
+
+    def _episodes_v2(self) -> list[SourceEpisode]:
+        chunks = int(self.info.get("chunks_size", 1000))
+        meta = self.root / "meta" / "episodes.jsonl"
+        rows: list[dict[str, Any]] = []
+        if meta.is_file():
+            rows = [json.loads(line) for line in meta.read_text().splitlines() if line.strip()]
+        else:
+            rows = [{"episode_index": int(p.stem.split("_")[-1])} for p in sorted(self.root.glob("data/chunk-*/episode_*.parquet"))]
+        out = []
+        for row in sorted(rows, key=lambda r: r["episode_index"]):
+            e = int(row["episode_index"])
+            fmt = {"episode_chunk": e // chunks, "episode_index": e}
+            video = self._video_path(**fmt) if self.image_kind == "video" else None
+            tasks = row.get("tasks") or [""]
+            out.append(SourceEpisode(e, str(tasks[0]), self.root / self.info["data_path"].format(**fmt), video))
+        return out
+
+    def _episodes_v3(self) -> list[SourceEpisode]:
+        files = sorted((self.root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
+        if not files:
+            raise DataFormatError(f"{self.root / 'meta/episodes'}: no episode metadata (chunk-XXX/file-XXX.parquet); not a v3.0 dataset?")
+        out = []
+        for f in files:
+            table = pq.read_table(f).to_pylist()
+            for row in table:
+                need = ["episode_index", "data/chunk_index", "data/file_index"]
+                vkey = f"videos/{self.image_key}/"
+                if self.image_kind == "video":
+                    need += [vkey + "chunk_index", vkey + "file_index", vkey + "from_timestamp"]
+                missing = [k for k in need if k not in row]
+                if missing:
+                    raise DataFormatError(f"{f}: column(s) {missing} missing; present: {sorted(row)}")
+                data = self.root / self.info["data_path"].format(chunk_index=row["data/chunk_index"], file_index=row["data/file_index"])
+                video, start = None, 0.0
+                if self.image_kind == "video":
+                    video = self._video_path(chunk_index=row[vkey + "chunk_index"], file_index=row[vkey + "file_index"])
+                    start = float(row[vkey + "from_timestamp"])
+                tasks = row.get("tasks") or [""]
+                out.append(SourceEpisode(int(row["episode_index"]), str(tasks[0]), data, video, start))
+        return sorted(out, key=lambda s: s.index)
+
+    def read_rows(self, ep: SourceEpisode, columns: list[str]) -> dict[str, list[Any]]:
+        """The episode's rows (sorted by frame_index) for ``columns``; errors name the file and the column."""
+        if not ep.data_file.is_file():
+            raise DataFormatError(f"{ep.data_file}: data file of episode {ep.index} not found")
+        schema = pq.read_schema(ep.data_file)
+        wanted = list(dict.fromkeys(columns + ["frame_index"] + (["episode_index"] if self.version == 3 else [])))
+        missing = [c for c in wanted if c not in schema.names]
+        if missing:
+            raise DataFormatError(
+                f"{ep.data_file}: column {missing[0]!r} missing (episode {ep.index}); columns present: {schema.names}. "
+                "Pick others with --action-key / --image-key."
+            )
+        filters = [("episode_index", "=", ep.index)] if self.version == 3 else None
+        table = pq.read_table(ep.data_file, columns=wanted, filters=filters).sort_by("frame_index")
+        if table.num_rows < 2:
+            raise DataFormatError(f"{ep.data_file}: episode {ep.index} has {table.num_rows} frame(s); at least 2 are needed")
+        return table.to_pydict()
+
+    def frames(self, ep: SourceEpisode, rows: dict[str, list[Any]]) -> np.ndarray:
+        """(n, H, W, 3) uint8 frames of the episode's rows."""
+        if self.image_kind == "image":
+            return np.stack([decode_image(v, f"{ep.data_file}: {self.image_key}[{i}]") for i, v in enumerate(rows[self.image_key])])
+        if "timestamp" not in rows:
+            raise DataFormatError(f"{ep.data_file}: column 'timestamp' missing; video frames are found by timestamp")
+        assert ep.video_file is not None
+        times = ep.from_timestamp + np.asarray(rows["timestamp"], dtype=np.float64)
+        return read_video_frames(ep.video_file, times, tolerance=0.5 / self.fps)
+
+
+def decode_image(value: Any, where: str) -> np.ndarray:
+    """A LeRobot ``image`` cell ({'bytes': PNG/JPEG, 'path': ...} or raw bytes) -> (H, W, 3) uint8."""
+    from PIL import Image
+
+    data = value.get("bytes") if isinstance(value, dict) else value
+    if not isinstance(data, (bytes, bytearray)) or not data:
+        raise DataFormatError(f"{where}: no embedded image bytes (got {type(data).__name__}); images stored by path are not supported")
+    try:
+        with Image.open(io.BytesIO(data)) as img:
+            return np.asarray(img.convert("RGB"), dtype=np.uint8)
+    except Exception as exc:  # PIL raises many types for bad data
+        raise DataFormatError(f"{where}: cannot decode image ({exc})") from exc
+
+
+def read_video_frames(path: Path, times: np.ndarray, tolerance: float) -> np.ndarray:
+    """Frames (len(times), H, W, 3) uint8 of ``path`` nearest to ``times`` (s); each must lie within ``tolerance``."""
+    import av
+
+    if not path.is_file():
+        raise DataFormatError(f"{path}: video file not found")
+    start, end = float(times.min()), float(times.max())
+    got_t, got_f = [], []
+    try:
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            if start > 0 and stream.time_base is not None:
+                container.seek(int(max(start - 1.0, 0) / stream.time_base), stream=stream, backward=True)
+            for frame in container.decode(stream):
+                t = float(frame.time) if frame.time is not None else math.nan
+                if t > end + tolerance:
+                    break
+                if t >= start - tolerance:
+                    got_t.append(t)
+                    got_f.append(frame.to_ndarray(format="rgb24"))
+    except av.error.FFmpegError as exc:
+        raise DataFormatError(f"{path}: cannot decode video ({exc})") from exc
+    if not got_f:
+        raise DataFormatError(f"{path}: no frames between {start:.3f} s and {end:.3f} s")
+    tt = np.asarray(got_t)
+    nearest = np.abs(tt[None, :] - times[:, None]).argmin(axis=1)
+    off = np.abs(tt[nearest] - times)
+    if off.max() > tolerance:
+        i = int(off.argmax())
+        raise DataFormatError(f"{path}: no frame within {tolerance:.3f} s of t = {times[i]:.3f} s (nearest {tt[nearest[i]]:.3f} s)")
+    return np.stack([got_f[j] for j in nearest])
+
+
+# ---- mapping to swim episodes ------------------------------------------------------------------------------
+
+
+def map_actions(raw: np.ndarray, cfg: LeRobotImportConfig, where: str) -> tuple[np.ndarray, int]:
+    """(T, S) source actions -> (T, 9) canonical swim actions and the number of rotations snapped."""
+    if raw.ndim != 2:
+        raise DataFormatError(f"{where}: actions of shape {raw.shape}; expected one vector per frame")
+    index = cfg.index_map
+    too_big = {A.NAMES[k]: s for k, s in index.items() if s >= raw.shape[1]}
+    if too_big:
+        raise DataFormatError(f"{where}: action map {cfg.action_map!r} reads entries {too_big} but the actions have {raw.shape[1]}")
+    out = np.zeros((raw.shape[0], A.DIM), dtype=np.float32)
+    for ours, src in index.items():
+        out[:, ours] = raw[:, src]
+    mode = out[:, 0]
+    if not np.all(np.isin(mode, A.MODES)):
+        bad = sorted(set(np.unique(mode).tolist()) - set(A.MODES))
+        raise DataFormatError(f"{where}: mode entry (source index {index[0]}) holds {bad[:5]}; modes must be 0 or 1. Fix --action-map")
+    aff = mode == A.MODE_AFFORDANCE
+    values = np.asarray(A.ROTATION_VALUES, dtype=np.float32)
+    rot = out[:, 1:3]
+    snapped = values[np.abs(rot[..., None] - values).argmin(-1)]
+    n_snapped = int((np.abs(snapped - rot) > 1e-4)[aff].sum())
+    out[:, 1:3] = snapped
+    out[aff & (out[:, 5] <= 0), 5] = cfg.depth_placeholder
+    pix = out[aff, 3:5]
+    if pix.size and (pix.min() < -1e-3 or pix.max() > 1 + 1e-3):
+        raise DataFormatError(
+            f"{where}: pixel entries span {pix.min():.3f}..{pix.max():.3f}; normalised pixels lie in 0..1. "
+            "Check --action-map (are u, v at other indices, or in pixel units?)"
+        )
+    out[:, 3:5] = out[:, 3:5].clip(0, 1)
+    out = A.canonicalize(out, A.spec_for(cfg.robot))
+    return out, n_snapped
+
+
+def to_episode(ds: LeRobotDataset, ep: SourceEpisode, cfg: LeRobotImportConfig) -> Episode:
+    """One LeRobot episode as a swim :class:`Episode` (placeholders flagged in ``info``)."""
+    rows = ds.read_rows(ep, [ds.image_key if ds.image_kind == "image" else "timestamp", cfg.action_key])
+    rgb = ds.frames(ep, rows)
+    if cfg.image_size:
+        from PIL import Image
+
+        rgb = np.stack([np.asarray(Image.fromarray(f).resize((cfg.image_size, cfg.image_size), Image.BILINEAR)) for f in rgb])
+    raw = np.asarray([np.asarray(a, dtype=np.float32).reshape(-1) for a in rows[cfg.action_key]])
+    actions, n_snapped = map_actions(raw[:-1], cfg, f"{ep.data_file}: episode {ep.index}, column {cfg.action_key!r}")
+    H, W = rgb.shape[1:3]
+    info = {
+        "source": {"dataset": ds.name, "root": str(ds.root), "episode_index": ep.index, "format": ds.info.get("codebase_version")},
+        "placeholders": {"depth": cfg.depth_placeholder, "intrinsics_fovy_deg": cfg.fovy_deg, "extrinsics": "identity"},
+        "action_map": cfg.action_map,
+        "action_key": cfg.action_key,
+        "rotations_snapped": n_snapped,
+    }
+    return Episode(
+        rgb=rgb.astype(np.uint8),
+        depth=np.full(rgb.shape[:3], cfg.depth_placeholder, dtype=np.float32),
+        actions=actions,
+        intrinsics=Intrinsics.from_fovy(cfg.fovy_deg, W, H),
+        extrinsics=Extrinsics(np.eye(4)),
+        robot=cfg.robot,
+        task=cfg.task or ep.task or ds.name,
+        seed=ep.index,
+        success=False,
+        step_outcomes=["ok"] * actions.shape[0],
+        policy=f"lerobot:{ds.name}",
+        info=info,
+    )
+
+
+def iter_import(root: str | Path, out: str | Path, cfg: LeRobotImportConfig) -> Iterator[Path]:
+    """Import episodes of ``root`` into ``out`` one at a time (yields each record's path); resumes."""
+    ds = LeRobotDataset(root, cfg.image_key)
+    sources = ds.episodes()
+    if cfg.max_episodes:
+        sources = sources[: cfg.max_episodes]
+    if not sources:
+        raise DataFormatError(f"{root}: the dataset lists no episodes")
+    writer = EpisodeWriter(out)
+    done = len(writer)
+    if done:
+        last = read_episode(sorted(Path(out).glob("episode_*.npz"))[-1]).info.get("source", {})
+        if done > len(sources) or last.get("episode_index") != sources[done - 1].index or last.get("dataset") != ds.name:
+            raise DataFormatError(
+                f"{out}: holds {done} episodes that are not the first {done} of {root}; import into an empty directory"
+            )
+    for ep in sources[done:]:
+        yield writer.append(to_episode(ds, ep, cfg))
+
+
+def import_lerobot(root: str | Path, out: str | Path, cfg: LeRobotImportConfig | None = None) -> list[Path]:
+    """Import a whole LeRobot dataset; returns the paths of the records written in this call."""
+    return list(iter_import(root, out, cfg or LeRobotImportConfig()))
