@@ -67,7 +67,7 @@ class ExtractionConfig(Config):
     min_overlap: float = 0.02  # hand-object box intersection, as a fraction of the hand box
     contact_min_frames: int = 4  # a contact must last this many frames (filters false contacts)
     contact_max_gap: int = 1  # missed detections tolerated inside a contact run
-    grasp_frames: int = 5  # frames of the contact run whose grasp points are pooled
+    grasp_frames: int = 3  # first frames of the contact run whose grasp points are pooled
     track_max_gap: int = 5
     max_waypoints: int = 8
     max_contact_points: int = 16
@@ -76,7 +76,7 @@ class ExtractionConfig(Config):
     min_skin_pixels: int = 6
     object_tolerance: float = 0.05  # the object box is grown by this fraction when testing outline pixels
     compensate_camera: bool = True
-    homography_stride: int = 2  # chain frames every this many frames (plus the frames points come from)
+    homography_stride: int = 4  # chain frames every this many frames (plus t1 and t2); only they are decoded
     orb_features: int = 500
     homography_scale: float = 1.0
     ransac_threshold: float = 2.0
@@ -188,16 +188,18 @@ def extract_clip(
     if run is None:
         raise Rejected("no_contact", f"{action.narration_id}: no hand in contact for {cfg.contact_min_frames} frames in {start}..{window.stop}")
     t1 = run[0].frame
-    grasp = run[: cfg.grasp_frames]
     boxes = track_hand(detections, run[0], frames, cfg.hand_score, cfg.track_max_gap)
     after = [f for f in sorted(boxes) if f > t1]
     if not after:
         raise Rejected("hand_lost", f"{action.narration_id}: the hand in contact at frame {t1} is not detected afterwards")
     t2 = after[-1]
-    way_frames = _pick(after, cfg.max_waypoints)
-
-    needed = {start, t2, *(c.frame for c in grasp), *way_frames}
-    chain = sorted(needed | (set(range(start, t2 + 1, cfg.homography_stride)) if cfg.compensate_camera else set()))
+    # only chain frames are decoded: waypoints are taken among them; the grasp frames (the first of the
+    # contact run, before the object moves) are added
+    stride = cfg.homography_stride if cfg.compensate_camera else 1
+    grid = set(range(start, t2 + 1, stride)) | {start, t1, t2}
+    grasp = run[: cfg.grasp_frames]
+    way_frames = _pick([f for f in after if f in grid], cfg.max_waypoints)
+    chain = sorted({start, *(c.frame for c in grasp), *way_frames} | (grid if cfg.compensate_camera else set()))
     images = source.read_many(chain)
     Himg, Wimg = images[start].shape[:2]
     to_first = _chain_homographies(action, chain, images, detections, cfg)

@@ -17,7 +17,11 @@ cv2.setNumThreads(1)  # extraction parallelises over processes; OpenCV's own thr
 
 
 class FrameError(ValueError):
-    """A frame that is missing or does not decode (the message names the file)."""
+    """A frame that does not decode (the message names the file)."""
+
+
+class MissingFrameError(FrameError):
+    """A frame (or a whole video) that is not there."""
 
 
 class FrameSource(Protocol):
@@ -53,7 +57,7 @@ def read_jpeg(path: str | Path) -> np.ndarray:
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        raise FrameError(f"{path}: missing frame") from None
+        raise MissingFrameError(f"{path}: missing frame") from None
     except OSError as e:
         raise FrameError(f"{path}: cannot read frame ({e.strerror})") from None
     return decode_jpeg(data, path)
@@ -75,7 +79,7 @@ class FrameFolder:
 
     def read(self, frame: int) -> np.ndarray:
         if frame < 1:
-            raise FrameError(f"{self.dir}: frame number {frame}; EPIC frames are 1-indexed")
+            raise MissingFrameError(f"{self.dir}: frame number {frame}; EPIC frames are 1-indexed")
         return read_jpeg(self.path(frame))
 
     def read_many(self, frames: Sequence[int]) -> dict[int, np.ndarray]:

@@ -12,7 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
-from swim.video.frames import FrameError, check_same_size
+from swim.video.frames import FrameError, MissingFrameError, check_same_size
 
 
 class VideoFile:
@@ -24,7 +24,7 @@ class VideoFile:
         self.path = Path(path)
         self.video_id = video_id or self.path.stem
         if not self.path.is_file():
-            raise FrameError(f"{self.path}: missing video file")
+            raise MissingFrameError(f"{self.path}: missing video file")
         try:
             with av.open(str(self.path)) as c:
                 if not c.streams.video:
@@ -64,7 +64,7 @@ class VideoFile:
             raise FrameError(f"{self.path}: decoding failed near frame {start} ({e}); the file is corrupt or truncated") from None
         missing = [f for f in range(start, stop + 1) if f not in out]
         if missing:
-            raise FrameError(f"{self.path}: frame {missing[0]} missing (video has fewer frames or is truncated)")
+            raise MissingFrameError(f"{self.path}: frame {missing[0]} missing (video has fewer frames or is truncated)")
         return [out[f] for f in range(start, stop + 1)]
 
     def read_many(self, frames: Sequence[int]) -> dict[int, np.ndarray]:
