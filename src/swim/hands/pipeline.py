@@ -80,22 +80,27 @@ def load_actions(epic: Path, annotations: list[Path] | None = None) -> list[Epic
 
 # --- worker side ------------------------------------------------------------------------------
 
-_cache: dict[str, object] = {}  # per worker process: the detections (or the error) of the last video read
+_cache: dict[tuple, object] = {}  # per worker process: the detections (or the error) of the last video read
 
 
 def _detections(inputs: Inputs, video_id: str) -> dict[int, FrameDetections]:
-    if video_id not in _cache:
+    path = inputs.detections_file(video_id)
+    try:
+        st = path.stat()
+        key: tuple = (str(path), video_id, st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = (str(path), video_id, None, None)
+    if key not in _cache:
         _cache.clear()
-        path = inputs.detections_file(video_id)
         try:
-            if not path.is_file():
+            if key[2] is None:
                 raise Rejected("missing_detections", f"{path}: no detections file for video {video_id} (pass --detections DIR)")
-            _cache[video_id] = read_video_detections(path, expected_video_id=video_id)
+            _cache[key] = read_video_detections(path, expected_video_id=video_id)
         except DetectionFormatError as e:
-            _cache[video_id] = Rejected("bad_detections", str(e))
+            _cache[key] = Rejected("bad_detections", str(e))
         except Rejected as e:
-            _cache[video_id] = e
-    got = _cache[video_id]
+            _cache[key] = e
+    got = _cache[key]
     if isinstance(got, Rejected):
         raise got
     return got  # type: ignore[return-value]
