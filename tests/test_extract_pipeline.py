@@ -216,3 +216,29 @@ def test_cli_end_to_end(toy: Path, tmp_path: Path, capsys: pytest.CaptureFixture
     assert img is not None and img.shape[0] == 128 and img.shape[1] == 3 * 128
     assert main(["extract", "--epic", str(tmp_path / "nothing"), "--out", str(out)]) == 2
     assert "not a directory" in capsys.readouterr().err
+
+
+def test_video_file_with_detections_beside_it(toy: Path, tmp_path: Path) -> None:
+    import av
+
+    epic = _copy(toy, tmp_path)
+    folder = FrameFolder(epic, "P01_01")
+    n = len(list(folder.dir.glob("frame_*.jpg")))
+    video = epic / "P01" / "videos" / "P01_01.MP4"
+    video.parent.mkdir(parents=True)
+    with av.open(str(video), "w") as c:
+        s = c.add_stream("mpeg4", rate=30)
+        s.width, s.height, s.pix_fmt = 456, 256, "yuv420p"
+        s.bit_rate = 8_000_000
+        for f in range(1, n + 1):
+            for pkt in s.encode(av.VideoFrame.from_ndarray(folder.read(f), format="rgb24")):
+                c.mux(pkt)
+        for pkt in s.encode():
+            c.mux(pkt)
+    shutil.rmtree(epic / "P01" / "rgb_frames")
+    shutil.move(str(detections_path(epic / "hand-objects", "P01_01")), str(video.with_suffix(".pkl")))
+    out = tmp_path / "clips"
+    s = pipeline.run_extraction(epic, out, ExtractionConfig(image_size=32))
+    assert s["kept"] == 3, s
+    m = evaluate(out, toy)
+    assert m["contact_error_median"] < 0.02 and m["trajectory_error_median"] < 0.03, m
