@@ -1,0 +1,176 @@
+"""Proposals from G for a robot's RGB-D view: hybrid action sequences (eq. 1), what data collection and planning call.
+
+A proposal is a grasp (mode 0: pixel from a mixture over G's keypoints plus noise, as VRB samples; depth
+read from the depth image there; rotation from the robot's set) followed by ``waypoints`` post-grasp
+mode-0 actions (pixels along G's trajectory for that grasp plus noise; depth around the grasp depth with a
+bias towards the camera, i.e. away from the surface, as the paper's appendix "Data Collection" says).
+All N proposals share one encoder pass; the trajectory head runs once on the N grasps as a batch.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from swim import actions
+from swim.actions import RobotActionSpec
+from swim.affordance.config import SampleConfig
+from swim.affordance.data import prepare_image
+from swim.affordance.model import AffordanceModel, autocast
+
+Box = tuple[float, float, float, float]
+
+
+class Prediction(NamedTuple):
+    """G's outputs for one image, in the full image's normalised coordinates. K keypoints, W waypoints."""
+
+    keypoints: np.ndarray  # (K, 2) (u, v)
+    weights: np.ndarray  # (K,) mixture weights (sum 1)
+    trajectory: np.ndarray  # (W, 2) post-grasp waypoints from the best keypoint
+    heatmap: np.ndarray  # (h, w) mixture heatmap over the (cropped) input, sums to 1
+
+
+def _check_box(box: Box | None) -> Box:
+    if box is None:
+        return (0.0, 0.0, 1.0, 1.0)
+    u0, v0, u1, v1 = (float(b) for b in box)
+    if not (0.0 <= u0 < u1 <= 1.0 and 0.0 <= v0 < v1 <= 1.0):
+        raise ValueError(f"crop box {box}: expected normalised (u0, v0, u1, v1) with 0 <= u0 < u1 <= 1, 0 <= v0 < v1 <= 1")
+    return (u0, v0, u1, v1)
+
+
+def _crop(rgb: np.ndarray, box: Box) -> np.ndarray:
+    H, W = rgb.shape[:2]
+    x0, x1 = int(np.floor(box[0] * W)), max(int(np.floor(box[0] * W)) + 1, int(np.ceil(box[2] * W)))
+    y0, y1 = int(np.floor(box[1] * H)), max(int(np.floor(box[1] * H)) + 1, int(np.ceil(box[3] * H)))
+    return rgb[y0:y1, x0:x1]
+
+
+def _pixel_box(rgb: np.ndarray, box: Box) -> Box:
+    """The box snapped to whole pixels (what :func:`_crop` cuts), normalised."""
+    H, W = rgb.shape[:2]
+    x0, x1 = int(np.floor(box[0] * W)), max(int(np.floor(box[0] * W)) + 1, int(np.ceil(box[2] * W)))
+    y0, y1 = int(np.floor(box[1] * H)), max(int(np.floor(box[1] * H)) + 1, int(np.ceil(box[3] * H)))
+    return (x0 / W, y0 / H, x1 / W, y1 / H)
+
+
+def _to_full(points: np.ndarray, box: Box) -> np.ndarray:
+    return np.stack([box[0] + points[..., 0] * (box[2] - box[0]), box[1] + points[..., 1] * (box[3] - box[1])], -1)
+
+
+def _check_rgb(rgb: np.ndarray) -> None:
+    if rgb.ndim != 3 or rgb.shape[-1] != 3 or rgb.shape[0] < 2 or rgb.shape[1] < 2:
+        raise ValueError(f"rgb of shape {rgb.shape}: expected (H, W, 3) uint8")
+
+
+@torch.no_grad()
+def _encode(model: AffordanceModel, rgb: np.ndarray, box: Box, precision: str):
+    device = next(model.parameters()).device
+    x = prepare_image(_crop(rgb, box), model.config.image_size)[None].to(device)
+    with autocast(precision, device):
+        return model.encode(x)
+
+
+@torch.no_grad()
+def predict(model: AffordanceModel, rgb: np.ndarray, *, box: Box | None = None, precision: str = "fp32") -> Prediction:
+    """G on one (H, W, 3) image (optionally only the crop ``box``), mapped back to full-image coordinates."""
+    _check_rgb(rgb)
+    box = _pixel_box(rgb, _check_box(box))
+    model.eval()
+    enc = _encode(model, rgb, box, precision)
+    best = model.best_keypoint(enc)
+    with autocast(precision, best.device):
+        traj = model.trajectory(enc.memory, best)
+    mix = torch.logsumexp(enc.log_weights[:, :, None, None] + enc.log_heatmaps, dim=1)[0].exp()
+    return Prediction(
+        keypoints=_to_full(enc.keypoints[0].cpu().numpy(), box),
+        weights=enc.log_weights[0].exp().cpu().numpy(),
+        trajectory=_to_full(traj[0].float().cpu().numpy(), box),
+        heatmap=mix.cpu().numpy(),
+    )
+
+
+def depth_at(depth: np.ndarray, pixels: np.ndarray, window: int) -> np.ndarray:
+    """(N,) depth at normalised ``pixels`` (N, 2): median of the valid (finite, > 0) depths in a (2w+1)^2 window.
+
+    Raises ValueError when a window holds no valid depth (a hole in the depth image).
+    """
+    H, W = depth.shape
+    cols = np.clip(np.floor(pixels[:, 0] * W).astype(int), 0, W - 1)
+    rows = np.clip(np.floor(pixels[:, 1] * H).astype(int), 0, H - 1)
+    off = np.arange(-window, window + 1)
+    rr = np.clip(rows[:, None, None] + off[None, :, None], 0, H - 1)
+    cc = np.clip(cols[:, None, None] + off[None, None, :], 0, W - 1)
+    patch = depth[rr, cc].reshape(len(pixels), -1).astype(np.float64)
+    patch[~(np.isfinite(patch) & (patch > 0))] = np.nan
+    bad = np.all(np.isnan(patch), axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"depth image has no valid depth (finite, > 0) within {window} px of pixel (col {cols[i]}, row {rows[i]}); "
+            "fill depth holes or raise SampleConfig.depth_window"
+        )
+    return np.nanmedian(patch, axis=1)
+
+
+def propose(
+    model: AffordanceModel,
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    spec: RobotActionSpec,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    config: SampleConfig = SampleConfig(),
+    box: Box | None = None,
+    greedy_first: bool = False,
+    precision: str = "fp32",
+) -> np.ndarray:
+    """N proposals (n, 1 + config.waypoints, 9) float32 of mode-0 hybrid actions for an RGB-D view.
+
+    rgb (H, W, 3) uint8, depth (H, W) metres along the optical axis (0 / NaN = no reading), ``spec`` the
+    robot (rotation axes, depth range). ``box`` (u0, v0, u1, v1) restricts proposals to a crop around an
+    object (G sees only the crop). ``greedy_first``: proposal 0 is G's best keypoint and its trajectory,
+    without noise and with rotation 0 (the "top proposal"). Every action passes ``actions.validate(.., spec)``.
+    """
+    _check_rgb(rgb)
+    if depth.shape != rgb.shape[:2]:
+        raise ValueError(f"depth of shape {depth.shape} does not match rgb {rgb.shape[:2]}; register depth to the colour image")
+    if n < 1:
+        raise ValueError(f"n = {n}: ask for at least one proposal")
+    box = _pixel_box(rgb, _check_box(box))
+    model.eval()
+    enc = _encode(model, rgb, box, precision)
+    weights = enc.log_weights[0].double().exp().cpu().numpy()
+    keypoints = enc.keypoints[0].cpu().numpy()
+    k = rng.choice(len(weights), size=n, p=weights / weights.sum())
+    grasp = keypoints[k] + rng.normal(0.0, config.pixel_noise, (n, 2))
+    if greedy_first:
+        grasp[0] = keypoints[int(np.argmax(weights))]
+    grasp = np.clip(grasp, 0.0, 1.0).astype(np.float32)
+    device = enc.memory.device
+    with torch.no_grad(), autocast(precision, device):
+        traj = model.trajectory(enc.memory, torch.from_numpy(grasp).to(device), torch.zeros(n, dtype=torch.long, device=device))
+    traj = traj.float().cpu().numpy()  # (n, W, 2) in crop coordinates
+    W = traj.shape[1]
+    m = config.waypoints
+    picks = np.round(np.linspace(0, W - 1, m + 1)[1:]).astype(int) if m > 0 else np.zeros(0, int)
+    way = traj[:, picks] + rng.normal(0.0, config.waypoint_noise, (n, m, 2))
+    if greedy_first and m > 0:
+        way[0] = traj[0, picks]
+    pixels_c = np.concatenate([grasp[:, None], way], axis=1)  # (n, 1 + m, 2)
+    # a pixel exactly on the right / bottom border would index past the image: keep it just inside
+    pixels = np.clip(_to_full(np.clip(pixels_c, 0.0, 1.0), box), 0.0, np.nextafter(np.float32(1.0), np.float32(0.0)))
+    lo, hi = spec.depth_range
+    d_grasp = np.clip(depth_at(depth, pixels[:, 0], config.depth_window), lo, hi)
+    offsets = rng.normal(-config.depth_bias, config.depth_std, (n, m))  # negative: towards the camera
+    if greedy_first and m > 0:
+        offsets[0] = -config.depth_bias
+    depths = np.clip(np.concatenate([d_grasp[:, None], d_grasp[:, None] + offsets], axis=1), lo, hi)
+    rotation = actions.sample_rotation(rng, n, spec)
+    if greedy_first:
+        rotation[0] = 0.0
+    out = actions.affordance(pixels.astype(np.float32), depths.astype(np.float32), np.repeat(rotation[:, None], 1 + m, axis=1))
+    return actions.validate(out, spec, name="affordance proposal")

@@ -1,0 +1,139 @@
+"""Training loop of G: streamed clip batches, AdamW with warm-up + cosine decay, bf16 autocast, checkpoints, resume, DDP.
+
+Layout of ``OUT``: ``checkpoint/`` (config.json, model.safetensors, state.pt; replaced atomically),
+``metrics.jsonl`` and ``tb/`` (TensorBoard). Rerunning the same command resumes from ``checkpoint/`` and
+continues bitwise as if never stopped (CPU, fp32 or bf16, same number of processes). Under
+``torchrun --nproc_per_node K`` each process trains on its slice of every global batch (gradients
+averaged by DDP); only rank 0 writes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Callable
+
+import torch
+
+from swim.affordance.config import AffordanceConfig
+from swim.affordance.data import ClipSamples, StepBatches
+from swim.affordance.losses import losses
+from swim.affordance.model import AffordanceModel, autocast
+from swim.config import ConfigError
+from swim.progress import progress_bar
+from swim.training import checkpoint, distributed
+from swim.training.metrics import MetricsWriter
+from swim.training.rng import seed_everything
+
+CHECKPOINT = "checkpoint"
+
+
+def learning_rate(step: int, config: AffordanceConfig) -> float:
+    """Linear warm-up over 5% of the steps, then cosine decay to 10% of ``train.lr``."""
+    t = config.train
+    warm = max(1, t.steps // 20)
+    if step < warm:
+        return t.lr * (step + 1) / warm
+    frac = (step - warm) / max(1, t.steps - warm)
+    return t.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, frac))))
+
+
+def _check_resumable(saved: AffordanceConfig, config: AffordanceConfig, path: Path) -> None:
+    # a resumed run may train longer (steps), nothing else may change under it
+    a = {**saved.to_dict(), "train": {**saved.train.to_dict(), "steps": 0}}
+    b = {**config.to_dict(), "train": {**config.train.to_dict(), "steps": 0}}
+    if a != b:
+        diff = sorted(
+            f"{part}.{k}" for part in a for k in a[part] if a[part][k] != b[part].get(k)
+        )
+        raise ConfigError(f"{path}: holds a run with another config (differs in {diff}); use a new --out or the same settings")
+
+
+def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def train(
+    clips: str | Path,
+    out: str | Path,
+    config: AffordanceConfig,
+    *,
+    stop_after: int | None = None,
+    log: Callable[[str], None] = print,
+) -> dict[str, float]:
+    """Train G on the clips in ``clips`` into ``out`` (resuming if ``out/checkpoint`` exists).
+
+    ``stop_after``: stop once this many steps are done in total (as an interruption would; for tests).
+    Returns the last logged metrics.
+    """
+    out = Path(out)
+    t = config.train
+    info = distributed.init(t.device)
+    data = ClipSamples(clips, config)
+    seed_everything(t.seed)
+    model = AffordanceModel(config.model).to(info.device)
+    decay = [p for n, p in model.named_parameters() if p.ndim > 1]
+    other = [p for n, p in model.named_parameters() if p.ndim <= 1]
+    optimizer = torch.optim.AdamW(
+        [{"params": decay, "weight_decay": t.weight_decay}, {"params": other, "weight_decay": 0.0}], lr=t.lr
+    )
+    ckpt = out / CHECKPOINT
+    start = 0
+    if checkpoint.exists(ckpt):
+        _check_resumable(checkpoint.read_config(ckpt, AffordanceConfig), config, ckpt)
+        start = checkpoint.load(ckpt, model, optimizer).step
+        if info.is_main:
+            log(f"resuming {ckpt} at step {start}")
+    ddp = distributed.wrap(model, info)
+    end = t.steps if stop_after is None else min(t.steps, stop_after)
+    sampler = StepBatches(len(data), t.batch_size, t.seed, start, end, distributed.shard_batch(t.batch_size, info))
+    loader = torch.utils.data.DataLoader(
+        data, batch_sampler=sampler, num_workers=t.workers, persistent_workers=t.workers > 0,
+        pin_memory=info.device.type == "cuda",
+    )
+    metrics = MetricsWriter(out, resume_step=start if start else None, enabled=info.is_main)
+    last: dict[str, float] = {}
+    sums: dict[str, float] = {}
+    count = 0
+    tick = time.perf_counter()
+    step = start
+    model.train()
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task("train G", total=t.steps, completed=start, status="")
+            for batch in loader:
+                batch = _to(batch, info.device)
+                lr = learning_rate(step, config)
+                for group in optimizer.param_groups:
+                    group["lr"] = lr
+                with autocast(t.precision, info.device):
+                    enc, traj = ddp(batch["image"], batch["grasp"])
+                terms = losses(enc, traj, batch, t)
+                optimizer.zero_grad(set_to_none=True)
+                terms["total"].backward()
+                grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
+                optimizer.step()
+                step += 1
+                for k, v in terms.items():
+                    sums[f"train/loss/{k}"] = sums.get(f"train/loss/{k}", 0.0) + float(v.detach())
+                sums["train/grad_norm"] = sums.get("train/grad_norm", 0.0) + float(grad_norm)
+                count += 1
+                if step % t.log_every == 0 or step == end:
+                    now = time.perf_counter()
+                    last = {k: v / count for k, v in sums.items()}
+                    last["train/lr"] = lr
+                    last["train/clips_per_s"] = count * t.batch_size / max(now - tick, 1e-9)
+                    metrics.write(step, last)
+                    bar.update(task, completed=step, status=f"loss {last['train/loss/total']:.4f}")
+                    sums, count, tick = {}, 0, now
+                else:
+                    bar.update(task, completed=step)
+                if info.is_main and (step % t.checkpoint_every == 0 or step == end):
+                    checkpoint.save(ckpt, config=config, model=model, optimizer=optimizer, step=step)
+                distributed.barrier(info)
+    finally:
+        metrics.close()
+    if step == start and info.is_main and not checkpoint.exists(ckpt):
+        checkpoint.save(ckpt, config=config, model=model, optimizer=optimizer, step=step)
+    return last
