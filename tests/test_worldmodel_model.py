@@ -46,6 +46,11 @@ def test_shapes(over: dict[str, str]) -> None:
     assert feats.shape == (7, 5, F) and feats.dtype == torch.float32
     assert m.reward(feats).shape == (7, 5)
     assert m.features(b["images"][:, 0]).shape == (3, F)
+    # channels-last frames (as environments give them) are the same images
+    torch.testing.assert_close(m.features(b["images"][:, 0].movedim(1, -1)), m.features(b["images"][:, 0]))
+    one = m.observe(b["images"][:1], b["actions"][:1])  # (1, T): imagine starts from its last frame
+    acts = torch.rand(2, 3, 9)
+    assert torch.equal(m.imagine(one, acts, precision="float32"), m.imagine(one[0, -1], acts, precision="float32"))
     assert m.decode(feats).shape == (7, 5, 3, 16, 16)
     loss, metrics = m(b, m.rssm.draw_noise((3, 4)), TRAIN)
     assert loss.ndim == 0 and {"loss/image", "loss/kl", "loss/reward", "loss/total"} <= set(metrics)
@@ -70,6 +75,9 @@ def test_imagine_float32_equals_prior_steps() -> None:
             state = m.rssm.prior_step(state, proj[:, t])
             ref.append(state.feature)
     torch.testing.assert_close(feats, torch.stack(ref, 1), atol=1e-5, rtol=1e-5)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert not torch.equal(m.imagine(start, acts), feats)  # follows the caller's autocast
+    assert torch.equal(m.imagine(start, acts), feats)  # float32 by default
     bf16 = m.imagine(start, acts, precision="bfloat16")
     assert (bf16 - feats).abs().max() < 0.1  # bf16 is close, not equal
     assert not torch.equal(bf16, feats)
@@ -159,8 +167,8 @@ def test_bad_inputs_give_clear_errors() -> None:
         m.observe(imgs, b["actions"], b["mask"])
     with pytest.raises(WorldModelInputError, match=r"expected \(\.\.\., 3, 16, 16\).*resize"):
         m.features(torch.zeros(2, 3, 32, 32))
-    with pytest.raises(WorldModelInputError, match="channels first"):
-        m.features(torch.zeros(2, 16, 16, 3))
+    with pytest.raises(WorldModelInputError, match=r"or \(\.\.\., 16, 16, 3\)"):
+        m.features(torch.zeros(2, 16, 3, 16))
     with pytest.raises(WorldModelInputError, match="actions"):
         m.observe(b["images"], b["actions"][:, :2], b["mask"])
     with pytest.raises(WorldModelInputError, match="padding must come at the end"):

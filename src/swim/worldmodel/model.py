@@ -70,14 +70,17 @@ class WorldModel(nn.Module):
 
     # --- input checks and conversions ----------------------------------------------------------
     def preprocess(self, images: Tensor, name: str = "images") -> Tensor:
-        """uint8 0..255 or float 0..1 images (..., 3, H, W) -> float32 in [-0.5, 0.5] (a new tensor)."""
+        """uint8 0..255 or float 0..1 images, channels first (..., 3, H, W) or last (..., H, W, 3)
+        -> float32 (..., 3, H, W) in [-0.5, 0.5] (a new tensor)."""
         if not isinstance(images, Tensor):
             raise WorldModelInputError(f"{name}: expected a torch.Tensor, got {type(images).__name__}")
         s = self.cfg.image_size
+        if images.ndim >= 3 and tuple(images.shape[-3:]) == (s, s, 3):
+            images = images.movedim(-1, -3)
         if images.ndim < 3 or tuple(images.shape[-3:]) != (3, s, s):
             raise WorldModelInputError(
-                f"{name}: shape {tuple(images.shape)}, expected (..., 3, {s}, {s}) channels first; resize with "
-                f"swim.worldmodel.data.to_model_images(frames, {s}) or train a model with image_size={images.shape[-1]}"
+                f"{name}: shape {tuple(images.shape)}, expected (..., 3, {s}, {s}) or (..., {s}, {s}, 3); resize with "
+                f"swim.worldmodel.data.to_model_images(frames, {s}) or train a model with image_size={images.shape[-2]}"
             )
         if images.dtype == torch.uint8:
             return images.to(self.device, torch.float32) / 255.0 - 0.5
@@ -179,18 +182,26 @@ class WorldModel(nn.Module):
             return img.clamp(0, 1).reshape(*features.shape[:-1], *img.shape[1:])
 
     # --- imagination (the planner's inner loop) -------------------------------------------------
-    def imagine(self, state: RSSMState, action_seqs: Tensor, *, precision: str = "bfloat16",
+    def imagine(self, state: RSSMState, action_seqs: Tensor, *, precision: str | None = None,
                 sample: bool = False, generator: torch.Generator | None = None) -> Tensor:
         """Prior rollouts from ONE state under many action sequences.
 
-        state: leading shape () or (1,) (e.g. ``observe(...).last(mask)[i]``); action_seqs (N, H, 9)
+        state: leading shape () or (1,) (e.g. ``observe(...).last(mask)[i]``), or (1, T) as
+        ``observe`` returns for one sequence (its last frame is the start); action_seqs (N, H, 9)
         -> features (N, H, F) after each action, float32. The prior mean (discrete: mode) is used
-        unless ``sample``. ``precision='bfloat16'`` runs on bf16 copies of the weights (AMX GEMMs);
-        'float32' matches the training-time prior to float rounding."""
+        unless ``sample``. ``precision='bfloat16'`` runs on bf16 copies of the weights (AMX GEMMs),
+        'float32' matches the training-time prior to float rounding; None follows the caller's
+        autocast (bf16 inside ``torch.autocast('cpu', torch.bfloat16)``, else float32)."""
         if action_seqs.ndim != 3:
             raise WorldModelInputError(f"action_seqs: shape {tuple(action_seqs.shape)}, expected (N, H, 9)")
+        if state.deter.ndim == 3 and state.shape[0] == 1:
+            state = state[0, -1]
         if state.shape not in (torch.Size([]), torch.Size([1])):
-            raise WorldModelInputError(f"state: leading shape {tuple(state.shape)}, expected () or (1,): one start state")
+            raise WorldModelInputError(
+                f"state: leading shape {tuple(state.shape)}, expected (), (1,) or (1, T): one start state")
+        if precision is None:
+            ambient = torch.is_autocast_enabled(self.device.type) and torch.get_autocast_dtype(self.device.type) == torch.bfloat16
+            precision = "bfloat16" if ambient else "float32"
         if precision not in _DTYPES:
             raise WorldModelInputError(f"precision {precision!r}: choose float32 or bfloat16")
         dtype = _DTYPES[precision]
