@@ -24,16 +24,23 @@ from swim.worldmodel.model import WorldModel
 from swim.worldmodel.rssm import RSSMState
 
 
+WALL: dict[int, float] = {}
+
+
 def timeit(fn: Callable[[], object], reps: int, warmup: int = 1) -> float:
-    """Median wall time (s) of ``fn`` over ``reps`` runs."""
+    """Seconds per call of ``fn``: the best over ``reps`` of this process's CPU time divided by the
+    thread count (on a machine shared with other jobs, wall time measures their load more than this
+    code; CPU time counts only the cycles this process got). The median wall time goes to WALL."""
     for _ in range(warmup):
         fn()
-    times = []
+    cpu, wall = [], []
     for _ in range(reps):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - t)
+        cpu.append((time.process_time() - c) / torch.get_num_threads())
+    WALL[id(fn)] = statistics.median(wall)
+    return min(cpu)
 
 
 def flops(fn: Callable[[], object]) -> int:
@@ -74,10 +81,14 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--proposals", type=int, default=2000)
     ap.add_argument("--horizon", type=int, default=12)
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's choice)")
     ap.add_argument("--json", help="write the results here too")
     args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    out: dict[str, object] = {"threads": torch.get_num_threads(), "note": "shared 2-core machine: compare ratios within this run"}
+    out: dict[str, object] = {"threads": torch.get_num_threads(),
+                              "note": "shared machine: seconds are CPU seconds per thread; compare ratios within this run"}
 
     ceil32, ceil16 = gemm_ceiling(torch.float32, args.reps), gemm_ceiling(torch.bfloat16, args.reps)
     out["gemm_gflops"] = {"float32": ceil32, "bfloat16": ceil16}
