@@ -26,11 +26,10 @@ from swim.worldmodel.trainer import train
 
 
 def steps_to_reach(curve: list[tuple[int, float]], level: float) -> int | None:
-    """First step whose (3-point smoothed) loss is <= level."""
-    vals = np.array([v for _, v in curve])
-    smooth = np.convolve(vals, np.ones(3) / 3, mode="same") if len(vals) >= 3 else vals
-    for (step, _), v in zip(curve, smooth):
-        if v <= level:
+    """First step whose trailing 3-point mean loss is <= level."""
+    vals = [v for _, v in curve]
+    for i, (step, _) in enumerate(curve):
+        if np.mean(vals[max(0, i - 2) : i + 1]) <= level:
             return step
     return None
 
@@ -42,6 +41,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=40)
     ap.add_argument("--pretrain-steps", type=int, default=300)
     ap.add_argument("--finetune-steps", type=int, default=150)
+    ap.add_argument("--log-every", type=int, default=5)
     ap.add_argument("--set", action="append", default=[])
     args = ap.parse_args()
     os.environ.setdefault("SWIM_PROGRESS", "0")
@@ -53,7 +53,7 @@ def main() -> None:
 
     def job(steps: int):  # type: ignore[no-untyped-def]
         return base.with_overrides({"train.iterations": "1", "train.batches_per_iteration": str(steps),
-                                    "train.log_every": "5", "train.pictures": "true"})
+                                    "train.log_every": str(args.log_every), "train.pictures": "true"})
 
     train(job(args.pretrain_steps), ClipSequences(str(clips), size, base.train.clip_depth_range), out / "pretrain")
     robot = EpisodeSequences([str(eps)], size, base.train.seq_len)

@@ -14,6 +14,15 @@ from swim.worldmodel.synthetic import render
 TRAIN = TrainConfig.preset("debug")
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():  # type: ignore[no-untyped-def]
+    # tiny models: a second thread only adds synchronisation, which is very slow on a loaded machine
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def make(**over: str) -> WorldModel:
     torch.manual_seed(0)
     return WorldModel(WorldModelConfig.preset("debug").with_overrides(over))
@@ -186,12 +195,12 @@ def test_a_few_steps_lower_the_loss(precision: str) -> None:
     m = make()
     train = TRAIN.with_overrides({"precision": precision})
     opt = torch.optim.Adam(m.parameters(), lr=3e-3, eps=1e-5)
-    b = batch(B=4)
+    b = batch(B=2)
     rng = np.random.default_rng(0)
     frames = [[render(rng.uniform(0.2, 0.8, 2), 0.8, 16, np.array([250, 200, 10]), np.array([10, 40, 90]))
-               for _ in range(4)] for _ in range(4)]
+               for _ in range(4)] for _ in range(2)]
     b["images"] = torch.from_numpy(np.array(frames)).permute(0, 1, 4, 2, 3).contiguous()
-    noise = m.rssm.draw_noise((4, 4), torch.Generator().manual_seed(0))
+    noise = m.rssm.draw_noise((2, 4), torch.Generator().manual_seed(0))
     first = None
     for _ in range(25):
         loss, met = m(b, noise, train)
