@@ -190,3 +190,11 @@ def test_cli_pretrain_finetune_rollout(data: dict[str, Path], tmp_path: Path, ca
     assert main(["worldmodel", "finetune", "--episodes", str(data["episodes"]), "--init", str(pre), "--out",
                  str(tmp_path / "bad"), "--preset", "debug", "--set", "model.deter=8"]) == 2
     assert "model config differs" in capsys.readouterr().err
+
+
+def test_cli_empty_clips_is_a_clean_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ClipWriter(tmp_path / "clips")
+    assert main(["worldmodel", "pretrain", "--clips", str(tmp_path / "clips"), "--out", str(tmp_path / "o"),
+                 "--preset", "debug"]) == 2
+    err = capsys.readouterr().err
+    assert "no affordance clips" in err and "swim extract" in err
