@@ -1,0 +1,105 @@
+"""The executor: hybrid actions (:mod:`swim.actions`) -> simulated robot motion, one action at a time.
+
+Semantics of one action ``a`` (9,), checked first with ``swim.actions.validate(a, robot.action_spec)``
+(a NaN, an off-image pixel, a bad mode or a wrong shape raises :class:`~swim.actions.ActionError`):
+
+* **mode 0, nothing held (grasp)**: the pixel (u, v) and depth d are deprojected through the
+  world's camera into the robot base frame, giving p. The gripper rotation R comes from the action's
+  (roll, pitch). The robot opens its gripper, goes to the pre-grasp point
+  ``p - approach_distance * approach_axis`` at R, then straight to p, then closes
+  (:meth:`Robot.grasp`). If it grips a graspable body, that body is held from now on.
+* **mode 0, something held (post-grasp waypoint)**: the gripper carries what it holds along the
+  straight line to p at R.
+* **mode 1 (Cartesian)**: the gripper moves by ``(dx, dy, dz)`` in the base frame, keeping its rotation.
+
+Outcomes (one string per step, recorded in episodes; never exceptions):
+
+============== ==========================================================================
+``ok``         the motion was done (and for a grasp: something is now held)
+``unreachable`` no IK solution within tolerance for a required pose: the robot did not move
+``blocked``    the robot moved but ended > ``Robot.block_tolerance`` from the target (contact)
+``grasp_failed`` the gripper reached the point and closed on nothing graspable
+============== ==========================================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from swim import actions as A
+from swim.camera import deproject
+from swim.sim.world import World
+
+OUTCOMES = ("ok", "unreachable", "blocked", "grasp_failed")
+#: straight-line pieces of a move while holding something
+HOLD_SEGMENTS = 4
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one action did. ``target`` (3,) is the commanded base-frame point (None if none)."""
+
+    outcome: str
+    mode: int
+    target: np.ndarray | None
+    holding: str | None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Executor:
+    """Executes hybrid actions on ``world``'s robot with the world's current camera."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.robot = world.robot
+
+    def target_point(self, action: np.ndarray) -> np.ndarray:
+        """(3,) base-frame point of a mode-0 action's pixel and depth."""
+        a = A.decode(np.asarray(action, dtype=np.float64))
+        return deproject(a.pixel, a.depth, self.world.intrinsics(), self.world.extrinsics())
+
+    def execute(self, action: Any) -> StepResult:
+        """Validate and run one action (9,); returns its :class:`StepResult`."""
+        arr = np.asarray(action, dtype=np.float32)
+        if arr.shape != (A.DIM,):
+            raise A.ActionError(
+                f"action: shape {arr.shape}, expected ({A.DIM},) laid out as [{', '.join(A.NAMES)}]; the executor takes one action at a time"
+            )
+        A.validate(arr, self.robot.action_spec)
+        a = A.decode(arr.astype(np.float64))
+        mode = int(a.mode)
+        robot = self.robot
+        if mode == A.MODE_CARTESIAN:
+            target = robot.ee_pose()[0] + a.delta
+            segments = HOLD_SEGMENTS if robot.holding else 1
+            move = robot.move_to(target, None, segments=segments)
+            return StepResult(move.outcome, mode, target, robot.holding, {"pos_error": move.pos_error})
+        target = self.target_point(arr)
+        R = robot.rotation_matrix(a.rotation)
+        if robot.holding is not None:
+            move = robot.move_to(target, R, segments=HOLD_SEGMENTS)
+            return StepResult(move.outcome, mode, target, robot.holding, {"pos_error": move.pos_error})
+        return self._grasp_at(target, R)
+
+    def _grasp_at(self, target: np.ndarray, R: np.ndarray) -> StepResult:
+        robot = self.robot
+        approach = R[:, 2]
+        pre = target - robot.approach_distance * approach
+        # both poses must be reachable before anything moves
+        for p in (pre, target):
+            ik = robot.solve_ik(p, R)
+            if not ik.reachable:
+                return StepResult("unreachable", 0, target, None, {"pos_error": ik.pos_error})
+        robot.open_gripper()
+        first = robot.move_to(pre, R)
+        if first.outcome == "unreachable":
+            return StepResult("unreachable", 0, target, None, {"pos_error": first.pos_error})
+        reach = robot.move_to(target, R)
+        held = robot.grasp()
+        info = {"pos_error": reach.pos_error, "reach": reach.outcome}
+        if held is None:
+            return StepResult("grasp_failed", 0, target, None, info)
+        return StepResult("ok", 0, target, held, info)

@@ -1,0 +1,1 @@
+"""The six tasks (one module each) and their registry (:mod:`swim.sim.tasks.base`)."""
