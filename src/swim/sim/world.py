@@ -70,10 +70,13 @@ class World:
             raise ValueError(f"task {task.name}: its scene has no camera named {task.camera!r}") from exc
         self._renderer: Renderer | None = None
         self.seed: int | None = None
+        #: the task's privileged state right after the last reset (None while resetting)
+        self.initial_privileged: dict[str, np.ndarray] | None = None
 
     # ---- reset ----------------------------------------------------------------------------------
     def reset(self, seed: int) -> None:
         """Pristine model, zero state, the robot at home, the seed's randomisation, objects settled."""
+        self.initial_privileged = None
         for f, v in self._pristine.items():
             getattr(self.model, f)[...] = v
         mujoco.mj_resetData(self.model, self.data)

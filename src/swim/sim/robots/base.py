@@ -203,12 +203,22 @@ class Robot(ABC):
     def solve_ik(self, pos_base: np.ndarray, R_base: np.ndarray | None, q_init: np.ndarray | None = None) -> IKResult:
         """Damped least squares on ``mj_jacSite`` for the site at ``pos_base`` (3,) with orientation
         ``R_base`` (3, 3) (None: position only), from ``q_init`` (default: the current arm joints),
-        restarting once from home if that fails. Runs on a scratch MjData; the world is untouched."""
-        first = self._solve_ik_from(pos_base, R_base, self.arm_qpos if q_init is None else np.asarray(q_init, dtype=np.float64))
-        if first.reachable:
-            return first
-        second = self._solve_ik_from(pos_base, R_base, self.home_qpos.copy())
-        return second if second.pos_error + 0.1 * second.rot_error < first.pos_error + 0.1 * first.rot_error else first
+        then from each of :meth:`ik_seeds` until one converges (the best attempt is returned if none
+        does). Runs on a scratch MjData; the world is untouched."""
+        start = self.arm_qpos if q_init is None else np.asarray(q_init, dtype=np.float64)
+        best: IKResult | None = None
+        for q0 in [start, *self.ik_seeds(np.asarray(pos_base, dtype=np.float64), R_base)]:
+            res = self._solve_ik_from(pos_base, R_base, q0)
+            if res.reachable:
+                return res
+            if best is None or res.pos_error + 0.1 * res.rot_error < best.pos_error + 0.1 * best.rot_error:
+                best = res
+        assert best is not None
+        return best
+
+    def ik_seeds(self, pos_base: np.ndarray, R_base: np.ndarray | None) -> list[np.ndarray]:
+        """Further IK starting points (n_arm,) tried in order after the first fails; default: home."""
+        return [self.home_qpos]
 
     def _solve_ik_from(self, pos_base: np.ndarray, R_base: np.ndarray | None, q: np.ndarray) -> IKResult:
         m, s = self.model, self._scratch
@@ -310,14 +320,16 @@ class Robot(ABC):
         eq = self.welds[body]
         m, d = self.model, self.data
         b1, b2 = m.eq_obj1id[eq], m.eq_obj2id[eq]
-        # weld data: anchor (3, in body2), relpose pos (3) and quat (4) of body2 in body1, torquescale
-        R1 = d.xmat[b1].reshape(3, 3)
-        rel_pos = R1.T @ (d.xpos[b2] - d.xpos[b1])
+        # weld data: anchor point in body2's frame (3), the same point in body1's frame (3), the
+        # relative orientation body1 -> body2 (4), torquescale. The anchor is the grasp point (the ee
+        # site), so a position-only weld pins the handle at the fingers, not the door at its hinge.
+        point = d.site_xpos[self.site_id]
+        R1, R2 = d.xmat[b1].reshape(3, 3), d.xmat[b2].reshape(3, 3)
         q1_inv, rel_quat = np.zeros(4), np.zeros(4)
         mujoco.mju_negQuat(q1_inv, d.xquat[b1])
         mujoco.mju_mulQuat(rel_quat, q1_inv, d.xquat[b2])
-        m.eq_data[eq, 0:3] = 0.0
-        m.eq_data[eq, 3:6] = rel_pos
+        m.eq_data[eq, 0:3] = R2.T @ (point - d.xpos[b2])
+        m.eq_data[eq, 3:6] = R1.T @ (point - d.xpos[b1])
         m.eq_data[eq, 6:10] = rel_quat
         d.eq_active[eq] = 1
         self._holding = body
