@@ -81,6 +81,8 @@ SUCTION_REACH = 0.01
 SUCTION_MAX_TILT = math.radians(35.0)
 #: servo set-point speed limits of base_x, lift, arm (m/s) and roll (rad/s)
 MAX_SPEED = np.array([0.8, 0.8, 0.8, 4.0])
+#: joints slower than this (m/s, rad/s) count as at rest when a move settles
+SETTLED_SPEED = 0.01
 #: geom group of the robot parts the head camera never sees (MuJoCo renders groups 0-2 by default)
 HIDDEN_GROUP = 3
 #: joint order of ``arm_joints`` / IK solutions
@@ -268,7 +270,7 @@ class Stretch(Robot):
     def drive_to(self, q_target: np.ndarray, steps: int | None = None, settle: int | None = None) -> None:
         """Ramp the set-points to ``q_target`` no faster than :data:`MAX_SPEED` (and over at least
         ``steps`` steps), then settle for ``settle`` steps and on until the joints are within
-        ``pos_tolerance`` of their set-points (at most :attr:`max_settle_steps`)."""
+        ``pos_tolerance`` of their set-points or at rest (at most :attr:`max_settle_steps` more)."""
         m, d = self.model, self.data
         q_target = np.clip(np.asarray(q_target, dtype=np.float64), self.qlo, self.qhi)
         dist = np.abs(q_target - d.ctrl[self.act_ids])
@@ -279,7 +281,10 @@ class Stretch(Robot):
             return
         stride = self.control_stride
         for _ in range(self.max_settle_steps // stride):
+            # done when at the set-points, or at rest short of them (held by a constraint or a contact)
             if np.max(np.abs(d.qpos[self.qadr] - q_target)) < self.pos_tolerance * 0.5:
+                break
+            if np.max(np.abs(d.qvel[self.dadr])) < SETTLED_SPEED:
                 break
             mujoco.mj_step(m, d, nstep=stride)
 

@@ -47,6 +47,8 @@ PALETTES: dict[str, tuple[tuple[float, float, float], ...]] = {
     "bin": ((0.7, 0.72, 0.74), (0.2, 0.5, 0.3), (0.16, 0.32, 0.62), (0.26, 0.26, 0.28), (0.9, 0.9, 0.88)),
     "lid": ((0.85, 0.2, 0.15), (0.95, 0.75, 0.1), (0.1, 0.1, 0.1), (0.8, 0.8, 0.82)),
     "bag": ((0.05, 0.05, 0.06), (0.2, 0.35, 0.2)),
+    "tub": ((0.62, 0.64, 0.66), (0.5, 0.52, 0.55)),
+    "plates": ((0.95, 0.95, 0.93), (0.9, 0.88, 0.8), (0.7, 0.8, 0.9)),
 }
 COLOUR_JITTER = 0.03
 #: only the suction cups collide; every kitchen geom is a passive collider (contype 0, conaffinity 1)
