@@ -36,6 +36,8 @@ from swim.sim.world import World
 OUTCOMES = ("ok", "unreachable", "blocked", "grasp_failed")
 #: straight-line pieces of a move while holding something
 HOLD_SEGMENTS = 4
+#: straight-line pieces of the move to a pre-grasp pose
+PRE_GRASP_SEGMENTS = 3
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,7 @@ class Executor:
             if not ik.reachable:
                 return StepResult("unreachable", 0, target, None, {"pos_error": ik.pos_error})
         robot.open_gripper()
-        first = robot.move_to(pre, R)
+        first = robot.move_to(pre, R, segments=PRE_GRASP_SEGMENTS)
         if first.outcome == "unreachable":
             return StepResult("unreachable", 0, target, None, {"pos_error": first.pos_error})
         reach = robot.move_to(target, R)

@@ -183,7 +183,8 @@ class MJCFScene:
         element(self.root, "option", timestep=timestep, integrator="implicitfast", cone="elliptic", impratio=5)
         visual = element(self.root, "visual")
         element(visual, "global", offwidth=offscreen, offheight=offscreen)
-        element(visual, "quality", shadowsize=0)
+        # no multisampling and coarse tessellation: software GL renders 64-128 px frames ~5x faster
+        element(visual, "quality", shadowsize=0, offsamples=0, numslices=12, numstacks=6)
         element(visual, "headlight", ambient=(0.25, 0.25, 0.25), diffuse=(0.35, 0.35, 0.35), specular=(0.05, 0.05, 0.05))
         element(visual, "map", znear=0.01, zfar=20)
         self.default = element(self.root, "default")

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from swim.camera import Extrinsics, Intrinsics
-from swim.sim.rendering import Renderer
+from swim.sim.rgbd import RGBDRenderer
 
 if TYPE_CHECKING:
     from swim.sim.tasks.base import Task
@@ -68,7 +68,7 @@ class World:
             self.camera_id = self.model.camera(task.camera).id
         except KeyError as exc:
             raise ValueError(f"task {task.name}: its scene has no camera named {task.camera!r}") from exc
-        self._renderer: Renderer | None = None
+        self._renderer: RGBDRenderer | None = None
         self.seed: int | None = None
         #: the task's privileged state right after the last reset (None while resetting)
         self.initial_privileged: dict[str, np.ndarray] | None = None
@@ -110,17 +110,17 @@ class World:
         return Extrinsics(T)
 
     @property
-    def renderer(self) -> Renderer:
+    def renderer(self) -> RGBDRenderer:
         if self._renderer is None:
-            self._renderer = Renderer(self.model, self.image_size, self.image_size)
+            self._renderer = RGBDRenderer(self.model, self.image_size, self.image_size)
         return self._renderer
 
     def observe(self) -> dict[str, np.ndarray]:
         """``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 m, ``intrinsics`` (6,), ``extrinsics`` (4, 4)."""
-        r = self.renderer
+        rgb, depth = self.renderer.render(self.data, self.camera_id)
         return {
-            "rgb": r.rgb(self.data, self.camera_id),
-            "depth": r.depth(self.data, self.camera_id),
+            "rgb": rgb,
+            "depth": depth,
             "intrinsics": self.intrinsics().to_array(),
             "extrinsics": self.extrinsics().T_base_cam.copy(),
         }

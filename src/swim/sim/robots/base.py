@@ -69,6 +69,18 @@ class MoveResult:
     ik: IKResult
 
 
+def interpolate_rotation(R0: np.ndarray, R1: np.ndarray, t: float) -> np.ndarray:
+    """(3, 3) rotation a fraction ``t`` of the way from ``R0`` to ``R1`` (geodesic, like slerp)."""
+    q0, q1, w = np.zeros(4), np.zeros(4), np.zeros(3)
+    mujoco.mju_mat2Quat(q0, np.asarray(R0, dtype=np.float64).reshape(-1))
+    mujoco.mju_mat2Quat(q1, np.asarray(R1, dtype=np.float64).reshape(-1))
+    mujoco.mju_subQuat(w, q1, q0)  # q1 = q0 * exp(w), w in q0's frame
+    mujoco.mju_quatIntegrate(q0, w, t)
+    out = np.zeros(9)
+    mujoco.mju_quat2Mat(out, q0)
+    return out.reshape(3, 3)
+
+
 class Robot(ABC):
     """Base of the simulated robots. Subclasses set the class attributes and the abstract methods.
 
@@ -87,7 +99,7 @@ class Robot(ABC):
     #: a move ending farther than this from its target is ``blocked``
     block_tolerance: float = 0.03  # m
     #: physics steps of one move: the set-point ramp, then settling with the final set-point
-    move_steps: int = 60
+    move_steps: int = 40
     settle_steps: int = 15
     #: steps per Python-side set-point update (``mj_step(nstep=...)`` in between)
     control_stride: int = 5
@@ -280,18 +292,22 @@ class Robot(ABC):
     def move_to(self, pos_base: np.ndarray, R_base: np.ndarray | None = None, segments: int = 1, steps: int | None = None, settle: int | None = None) -> MoveResult:
         """Move the ee site to ``pos_base`` (3,) at ``R_base`` (default: keep :attr:`rotation_target`).
 
-        ``segments > 1`` follows the straight line from the current site position in that many
-        IK-solved pieces (used while holding something, so a door handle travels as commanded).
+        ``segments > 1`` follows the straight line from the current site position (and turns
+        from the current orientation) in that many IK-solved pieces: used while holding something,
+        so a door handle travels as commanded, and on the way to a pre-grasp pose, so the hand does
+        not sweep through the scene as a joint-space move would.
         Every piece is solved before the robot moves: if any is unreachable the robot stays put.
         """
         R = self.rotation_target if R_base is None else np.asarray(R_base, dtype=np.float64)
-        start = self.ee_pose()[0]
+        start, R_start = self.ee_pose()
         goal = np.asarray(pos_base, dtype=np.float64)
         plan: list[np.ndarray] = []
         q = self.arm_qpos
         ik = None
         for k in range(1, segments + 1):
-            ik = self.solve_ik(start + (goal - start) * (k / segments), R, q_init=q)
+            t = k / segments
+            R_k = R if k == segments else interpolate_rotation(R_start, R, t)
+            ik = self.solve_ik(start + (goal - start) * t, R_k, q_init=q)
             if not ik.reachable:
                 return MoveResult("unreachable", ik.pos_error, ik)
             plan.append(ik.qpos)

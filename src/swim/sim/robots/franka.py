@@ -78,7 +78,7 @@ class Franka(Robot):
 
     name = "franka"
     action_spec = FRANKA
-    close_steps = 30  # physics steps the fingers get to close
+    close_steps = 20  # physics steps the fingers get to close
     grip_force = 40.0  # N, finger servo force limit
     # home: the Panda "ready" pose, gripper pointing down above the counter, out of the camera's way
     _HOME = np.array([0.0, -0.6, 0.0, -2.4, 0.0, 1.8, math.pi / 4])
@@ -100,7 +100,7 @@ class Franka(Robot):
         for i, (a, d, alpha, lo, hi) in enumerate(PANDA_DH, start=1):
             p, q = _dh_pose(a, d, alpha)
             link = mjcf.body(parent, n(f"link{i}"), pos=p, quat=q, gravcomp=1)
-            mjcf.hinge(link, n(f"joint{i}"), axis=(0, 0, 1), range_=(lo, hi), damping=60.0 if i <= 4 else 25.0, armature=0.1)
+            mjcf.hinge(link, n(f"joint{i}"), axis=(0, 0, 1), range_=(lo, hi), damping=2.0, armature=0.1)
             mjcf.cylinder(link, None, LINK_RADII[i - 1] + 0.004, half_length=0.05, rgba=DARK, mass=0.8, **NO_COLLISION)
             if i < 7:
                 a_next, d_next, alpha_next = PANDA_DH[i][:3]
@@ -116,13 +116,13 @@ class Franka(Robot):
         mjcf.box(hand, n("hand_box"), (0.025, 0.095, 0.025), pos=(0, 0, 0.03), rgba=WHITE, mass=0.6, **GRIPPER_COLLISION)
         for side, sign in (("left", 1.0), ("right", -1.0)):
             finger = mjcf.body(hand, n(f"{side}_finger"), pos=(0, 0, 0.0584), gravcomp=1)
-            mjcf.slide(finger, n(f"finger_{side}"), axis=(0, sign, 0), range_=(0.0, FINGER_TRAVEL), damping=5.0, armature=0.01)
+            mjcf.slide(finger, n(f"finger_{side}"), axis=(0, sign, 0), range_=(0.0, FINGER_TRAVEL), damping=20.0, armature=0.01)
             mjcf.box(finger, None, (0.01, 0.006, 0.02), pos=(0, sign * 0.012, 0.012), rgba=DARK, mass=0.03, **NO_COLLISION)
             mjcf.box(
                 finger,
                 n(f"{side}_pad"),
-                (0.009, 0.006, 0.022),
-                pos=(0, sign * 0.006, 0.045),
+                (0.009, 0.006, 0.018),
+                pos=(0, sign * 0.006, 0.0450),
                 rgba=PAD,
                 mass=0.02,
                 friction=(1.5, 0.02, 0.002),
@@ -131,7 +131,9 @@ class Franka(Robot):
             )
         mjcf.site(hand, n("ee"), pos=(0, 0, TCP_OFFSET))
         for i, (_, _, _, lo, hi) in enumerate(PANDA_DH, start=1):
-            mjcf.position_actuator(scene.actuator, n(f"joint{i}"), n(f"joint{i}"), kp=2500.0 if i <= 4 else 1200.0, ctrlrange=(lo, hi))
+            # critically damped servos (kv in the actuator is integrated implicitly: stable at 5 ms)
+            big = i <= 4
+            mjcf.position_actuator(scene.actuator, n(f"joint{i}"), n(f"joint{i}"), kp=2500.0 if big else 1200.0, kv=80.0 if big else 30.0, ctrlrange=(lo, hi))
         for side in ("left", "right"):
             mjcf.position_actuator(
                 scene.actuator, n(f"finger_{side}"), n(f"finger_{side}"), kp=800.0, ctrlrange=(0.0, FINGER_TRAVEL), forcerange=(-self.grip_force, self.grip_force)
@@ -187,8 +189,13 @@ class Franka(Robot):
         return float(np.sum(self.data.qpos[self.finger_qadr]))
 
     def grasp(self) -> str | None:
-        self.data.ctrl[self.finger_act] = 0.0
-        mujoco.mj_step(self.model, self.data, nstep=self.close_steps)
+        # ramp the fingers shut (~2 mm per step): a step change would let the pads tunnel through thin objects
+        start = self.data.ctrl[self.finger_act].copy()
+        n = max(1, self.close_steps // self.control_stride)
+        for k in range(1, n + 1):
+            self.data.ctrl[self.finger_act] = start * (1.0 - k / n)
+            mujoco.mj_step(self.model, self.data, nstep=self.control_stride)
+        mujoco.mj_step(self.model, self.data, nstep=self.control_stride)
         touched = self.touching()
         both = touched["left"] & touched["right"]
         if not both:

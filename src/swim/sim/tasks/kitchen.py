@@ -82,6 +82,13 @@ class PlayKitchenTask(Task):
         mjcf.light(wb, "key", pos=(0.3, -0.6, 1.6), dir_=(0.2, 0.4, -1.0), diffuse=(0.6, 0.6, 0.6))
         mjcf.light(wb, "fill", pos=(0.9, 0.5, 1.4), dir_=(-0.3, -0.3, -1.0), diffuse=(0.3, 0.3, 0.3))
         mjcf.box(wb, "floor", (2.0, 2.0, 0.01), pos=(0.4, 0, -0.81), rgba=(0.5, 0.5, 0.52, 1))
+        # a closed room, so every pixel has a finite depth of a few metres
+        room = (0.55, 0.55, 0.52, 1)
+        mjcf.box(wb, "room_left", (2.0, 0.01, 1.5), pos=(0.4, -2.0, 0.7), rgba=room, contype=0, conaffinity=0)
+        mjcf.box(wb, "room_right", (2.0, 0.01, 1.5), pos=(0.4, 2.0, 0.7), rgba=room, contype=0, conaffinity=0)
+        mjcf.box(wb, "room_back", (0.01, 2.0, 1.5), pos=(-1.6, 0, 0.7), rgba=room, contype=0, conaffinity=0)
+        mjcf.box(wb, "room_front", (0.01, 2.0, 1.5), pos=(2.4, 0, 0.7), rgba=room, contype=0, conaffinity=0)
+        mjcf.box(wb, "room_ceiling", (2.0, 2.0, 0.01), pos=(0.4, 0, 2.2), rgba=room, contype=0, conaffinity=0)
         mjcf.box(wb, "counter", (0.36, 0.62, 0.03), pos=(0.56, 0, COUNTER_TOP - 0.03), rgba=(0.9, 0.88, 0.84, 1), friction=(0.8, 0.01, 0.001))
         mjcf.box(wb, "counter_front", (0.36, 0.62, 0.37), pos=(0.56, 0, -0.43), rgba=(0.7, 0.55, 0.4, 1), contype=0, conaffinity=0)
         mjcf.box(wb, "back_wall", (0.02, 0.62, 0.4), pos=(0.94, 0, 0.4), rgba=(0.85, 0.9, 0.95, 1))

@@ -48,7 +48,7 @@ class Veggies(PlayKitchenTask):
         pos = world.body_pos(name)
         axis = world.robot.T_world_base()[:3, :3].T @ world.data.xmat[world.model.body(name).id].reshape(3, 3)[:, 0]
         rot = self.best_rotation(world, 0.0, axis, across=True)
-        grasp = pos + np.array([0.0, 0.0, 0.004])
+        grasp = pos + np.array([0.0, 0.0, 0.006])
         up = np.array([pos[0], pos[1], COUNTER_TOP + self.hold_z])
         acts = [
             self.point_action(world, grasp, rot),

@@ -1,0 +1,142 @@
+"""Episodes: a policy plans hybrid actions from the first observation, the env runs them open loop.
+
+A policy is anything with a ``name`` and ``plan(env, obs, rng) -> (T, 9) actions``: it sees the
+first observation of the episode (and, for the oracle, the privileged simulator state through the
+env) and returns every action at once; :func:`run_episode` executes them one by one, recording one
+observation before each action and one after the last, the per-step outcomes, and success at the end.
+This is the paper's protocol: "the robots run open loop trajectories" of 3-4 mode-0 actions then
+6-10 mode-1 actions.
+
+Policies are looked up by name in :data:`POLICIES` (``make_policy("random")``); a new one (the
+affordance model's) registers a factory with :func:`register_policy` and ``swim collect --policy``
+offers it.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from swim import actions as A
+from swim.camera import Extrinsics, Intrinsics, pixel_index
+from swim.data.episodes import Episode
+from swim.sim.env import SwimEnv
+
+#: the paper's episode structure
+N_AFFORDANCE = (3, 4)
+N_CARTESIAN = (6, 10)
+
+
+class Policy(Protocol):
+    name: str
+
+    def plan(self, env: SwimEnv, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
+        """(T, 9) hybrid actions for the episode that starts with observation ``obs``."""
+        ...
+
+
+class RandomPolicy:
+    """The paper's data collection with random pixels instead of the affordance model.
+
+    3-4 mode-0 actions: pixels uniform over the image, depth read from the depth image at the pixel
+    (for the first, the grasp) or that depth moved towards the camera by |N(0, ``lift_std``)| (the
+    later, post-grasp ones: "a bias towards moving away from the surface"), clipped to the robot's
+    depth range; rotations uniform from the robot's set. Then 6-10 mode-1 actions with dy ~ N(0, 0.05).
+    """
+
+    name = "random"
+
+    def __init__(self, lift_std: float = 0.1, delta_std: float = A.DELTA_STD) -> None:
+        self.lift_std = lift_std
+        self.delta_std = delta_std
+
+    def plan(self, env: SwimEnv, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
+        spec = env.robot_spec
+        n0 = int(rng.integers(N_AFFORDANCE[0], N_AFFORDANCE[1] + 1))
+        n1 = int(rng.integers(N_CARTESIAN[0], N_CARTESIAN[1] + 1))
+        intr = Intrinsics.from_array(obs["intrinsics"])
+        uv = A.sample_pixel(rng, n0)
+        rows, cols = pixel_index(uv, intr)
+        depth = obs["depth"][rows, cols].astype(np.float64)
+        depth[1:] -= np.abs(rng.normal(0.0, self.lift_std, n0 - 1))
+        lo, hi = spec.depth_range
+        depth = np.clip(depth, lo, hi)
+        rot = A.sample_rotation(rng, n0, spec)
+        first = A.affordance(uv, depth.astype(np.float32), rot)
+        rest = A.sample_cartesian(rng, n1, self.delta_std, spec)
+        return np.concatenate([first, rest]).astype(np.float32)
+
+
+class OraclePolicy:
+    """The task's scripted oracle (privileged state), through the same executor."""
+
+    name = "oracle"
+
+    def plan(self, env: SwimEnv, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
+        return env.oracle_actions()
+
+
+POLICIES: dict[str, Callable[..., Policy]] = {}
+
+
+def register_policy(name: str, factory: Callable[..., Policy]) -> None:
+    """Make ``make_policy(name, **kwargs)`` call ``factory(**kwargs)``."""
+    POLICIES[name] = factory
+
+
+def make_policy(name: str, **kwargs: Any) -> Policy:
+    try:
+        factory = POLICIES[name]
+    except KeyError:
+        raise ValueError(f"unknown policy {name!r}; known: {', '.join(sorted(POLICIES))}") from None
+    return factory(**kwargs)
+
+
+register_policy("random", RandomPolicy)
+register_policy("oracle", OraclePolicy)
+
+
+def policy_rng(seed: int, policy: str) -> np.random.Generator:
+    """The policy's random stream for episode ``seed`` (independent of the world's)."""
+    salt = int.from_bytes(policy.encode()[:8].ljust(8, b"\0"), "little")
+    return np.random.default_rng(np.random.SeedSequence([int(seed), salt]))
+
+
+def run_episode(env: SwimEnv, policy: Policy, seed: int) -> Episode:
+    """Reset ``env`` with ``seed``, plan with ``policy``, execute open loop; the recorded :class:`Episode`.
+
+    ``info`` holds ``target_moved``, ``holding``, ``final`` (the privileged state at the end, as
+    lists) and ``image_size``: nothing that varies between runs, so a seed's episode is reproducible
+    bit for bit.
+    """
+    obs, info = env.reset(seed=seed)
+    actions = np.asarray(policy.plan(env, obs, policy_rng(seed, policy.name)), dtype=np.float32)
+    if actions.ndim != 2 or actions.shape[1] != A.DIM or len(actions) == 0:
+        raise A.ActionError(f"policy {policy.name!r} planned actions of shape {actions.shape}; expected (T >= 1, {A.DIM})")
+    rgb, depth, outcomes = [obs["rgb"]], [obs["depth"]], []
+    for a in actions:
+        obs, _, _, _, info = env.step(a)
+        rgb.append(obs["rgb"])
+        depth.append(obs["depth"])
+        outcomes.append(info["outcome"])
+    w = env.world
+    return Episode(
+        rgb=np.stack(rgb),
+        depth=np.stack(depth).astype(np.float32),
+        actions=actions,
+        intrinsics=w.intrinsics(),
+        extrinsics=Extrinsics(np.asarray(obs["extrinsics"])),
+        robot=w.robot.name,
+        task=env.task.name,
+        seed=int(seed),
+        success=bool(info["success"]),
+        step_outcomes=outcomes,
+        policy=policy.name,
+        info={
+            "target_moved": bool(info["target_moved"]),
+            "holding": info["holding"],
+            "final": {k: np.asarray(v).tolist() for k, v in info["privileged"].items()},
+            "image_size": w.image_size,
+        },
+    )
