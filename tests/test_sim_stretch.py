@@ -118,6 +118,15 @@ def test_reset_observation_and_privileged_state(world):
     assert abs(obs["depth"][row, col] - depth) < 0.05
 
 
+def test_closed_parts_stay_closed_when_left_alone(world):
+    import mujoco
+
+    world.reset(6)
+    mujoco.mj_step(world.model, world.data, nstep=200)  # one second, nobody touching anything
+    assert abs(world.task.joint_value(world)) < 0.005
+    assert not world.task.target_moved(world)
+
+
 def test_oracle_succeeds_through_the_executor(world):
     task = world.task
     for seed in (0, 1, 2):

@@ -164,8 +164,8 @@ class Stretch(Robot):
     pos_tolerance = 0.005
     rot_tolerance = 0.05
     block_tolerance = 0.03
-    move_steps = 40
-    settle_steps = 10
+    move_steps = 30
+    settle_steps = 5
 
     @property
     def arm_joints(self) -> tuple[str, ...]:

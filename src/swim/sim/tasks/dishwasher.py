@@ -1,8 +1,8 @@
 """Task **dishwasher** (Stretch): open a built-in dishwasher's door, hinged at its bottom edge.
 
 The door turns towards the robot about a horizontal axis at its bottom edge (``dishwasher/hinge``,
-0 .. 1.5 rad); a spring balances most of its weight, as in a real dishwasher, so it stays where it
-is left. The handle is a wide bar under the control strip at the top of the door. Success: the door
+0 .. 1.5 rad); a preloaded spring about balances its weight, as in a real dishwasher, and holds it
+shut when closed. The handle is a wide bar under the control strip at the top of the door. Success: the door
 is open by more than 0.45 rad (26 degrees). The robot has to follow the handle's arc: towards itself
 and down.
 """
@@ -52,8 +52,9 @@ class DishwasherTask(ArticulatedTask):
         mj.box(dw, self.part("kick", "interior"), (w, 0.01, HINGE_Z / 2 - 0.005), pos=(0, -0.03, HINGE_Z / 2), rgba=(0.1, 0.1, 0.1, 1), **STATIC)
 
         door = mj.body(dw, "dishwasher/door", pos=(0, 0.0, HINGE_Z))
-        # -x: the door's top turns towards the robot (+y); the spring holds it closed against gravity
-        mj.hinge(door, self.joint, axis=(-1, 0, 0), range_=HINGE_RANGE, damping=3, stiffness=12, springref=0, armature=0.05)
+        # -x: the door's top turns towards the robot (+y). A preloaded spring (rest angle -0.15 rad)
+        # about balances the door's weight (~9.7 N m/rad) and keeps it shut at 0 like a latch.
+        mj.hinge(door, self.joint, axis=(-1, 0, 0), range_=HINGE_RANGE, damping=3, stiffness=10, springref=-0.15, armature=0.05)
         dx, dy, dz = DOOR_HALF
         mj.box(door, self.part("panel", "appliance"), DOOR_HALF, pos=(0, dy, dz), rgba=(0.75, 0.75, 0.77, 1), mass=2.5, **STATIC)
         mj.box(door, self.part("inner", "appliance"), (dx - 0.02, 0.002, dz - 0.02), pos=(0, -0.002, dz), rgba=(0.6, 0.6, 0.62, 1), mass=0.01, **VISUAL)
