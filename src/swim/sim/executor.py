@@ -34,10 +34,16 @@ from swim.camera import deproject
 from swim.sim.world import World
 
 OUTCOMES = ("ok", "unreachable", "blocked", "grasp_failed")
-#: straight-line pieces of a move while holding something
-HOLD_SEGMENTS = 4
-#: straight-line pieces of the move to a pre-grasp pose
-PRE_GRASP_SEGMENTS = 3
+#: a move while holding something, or to a pre-grasp pose, follows the straight line in pieces of
+#: at most this length (m), and at most MAX_SEGMENTS of them
+SEGMENT_LENGTH = 0.05
+MAX_SEGMENTS = 6
+
+
+def segments_for(start: np.ndarray, goal: np.ndarray) -> int:
+    """Straight-line pieces for a move from ``start`` to ``goal`` (3,) (1 for a short move)."""
+    dist = float(np.linalg.norm(np.asarray(goal) - np.asarray(start)))
+    return int(min(MAX_SEGMENTS, max(1, np.ceil(dist / SEGMENT_LENGTH))))
 
 
 @dataclass(frozen=True)
@@ -75,14 +81,14 @@ class Executor:
         mode = int(a.mode)
         robot = self.robot
         if mode == A.MODE_CARTESIAN:
-            target = robot.ee_pose()[0] + a.delta
-            segments = HOLD_SEGMENTS if robot.holding else 1
-            move = robot.move_to(target, None, segments=segments)
+            here = robot.ee_pose()[0]
+            target = here + a.delta
+            move = robot.move_to(target, None, segments=segments_for(here, target) if robot.holding else 1)
             return StepResult(move.outcome, mode, target, robot.holding, {"pos_error": move.pos_error})
         target = self.target_point(arr)
         R = robot.rotation_matrix(a.rotation)
         if robot.holding is not None:
-            move = robot.move_to(target, R, segments=HOLD_SEGMENTS)
+            move = robot.move_to(target, R, segments=segments_for(robot.ee_pose()[0], target))
             return StepResult(move.outcome, mode, target, robot.holding, {"pos_error": move.pos_error})
         return self._grasp_at(target, R)
 
@@ -90,13 +96,12 @@ class Executor:
         robot = self.robot
         approach = R[:, 2]
         pre = target - robot.approach_distance * approach
-        # both poses must be reachable before anything moves
-        for p in (pre, target):
-            ik = robot.solve_ik(p, R)
-            if not ik.reachable:
-                return StepResult("unreachable", 0, target, None, {"pos_error": ik.pos_error})
+        # the grasp pose must be reachable before anything moves (move_to checks the pre-grasp path)
+        ik = robot.solve_ik(target, R)
+        if not ik.reachable:
+            return StepResult("unreachable", 0, target, None, {"pos_error": ik.pos_error})
         robot.open_gripper()
-        first = robot.move_to(pre, R, segments=PRE_GRASP_SEGMENTS)
+        first = robot.move_to(pre, R, segments=segments_for(robot.ee_pose()[0], pre))
         if first.outcome == "unreachable":
             return StepResult("unreachable", 0, target, None, {"pos_error": first.pos_error})
         reach = robot.move_to(target, R)

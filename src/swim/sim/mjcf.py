@@ -174,13 +174,14 @@ class MJCFScene:
     """An MJCF document under construction: sections robots and tasks append to.
 
     ``timestep`` (s) and the integrator are fixed here for every swim world (``implicitfast``: stable
-    with stiff position servos at a 5 ms step, so each action needs few physics steps).
+    with stiff position servos at a 5 ms step, so each action needs few physics steps; pyramidal
+    friction cones, the cheaper kind: grasps are held by welds, not by friction alone).
     """
 
     def __init__(self, name: str, timestep: float = 0.005, offscreen: int = 256) -> None:
         self.root = element(None, "mujoco", model=name)
         element(self.root, "compiler", angle="radian", autolimits=True)
-        element(self.root, "option", timestep=timestep, integrator="implicitfast", cone="elliptic", impratio=5)
+        element(self.root, "option", timestep=timestep, integrator="implicitfast", cone="pyramidal")
         visual = element(self.root, "visual")
         element(visual, "global", offwidth=offscreen, offheight=offscreen)
         # no multisampling and coarse tessellation: software GL renders 64-128 px frames ~5x faster

@@ -25,6 +25,7 @@ hand, as a pinched handle does.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Sequence
@@ -245,31 +246,40 @@ class Robot(ABC):
         quat_t, quat_c, quat_e = np.zeros(4), np.zeros(4), np.zeros(4)
         if target_R is not None:
             mujoco.mju_mat2Quat(quat_t, target_R.reshape(-1))
-        lam2 = self.ik_damping**2
-        pe = re = np.inf
+        damp = self.ik_damping**2 * np.eye(n_rows)
+        jac = np.zeros((n_rows, m.nv))
+        sol = np.zeros(n_rows)
+        jacp, jacr = jac[:3], (jac[3:] if target_R is not None else self._jacr)
+        dadr, qadr, site = self.dadr, self.qadr, self.site_id
+        p_tol, r_tol = self.pos_tolerance * 0.5, self.rot_tolerance * 0.5
+        pe = re = math.inf
         it = 0
         for it in range(1, self.ik_iterations + 1):
-            s.qpos[self.qadr] = q
+            s.qpos[qadr] = q
             mujoco.mj_kinematics(m, s)
-            err[:3] = target_p - s.site_xpos[self.site_id]
-            pe = float(np.linalg.norm(err[:3]))
+            err[:3] = target_p - s.site_xpos[site]
+            pe = math.sqrt(err[0] * err[0] + err[1] * err[1] + err[2] * err[2])
             re = 0.0
             if target_R is not None:
-                mujoco.mju_mat2Quat(quat_c, s.site_xmat[self.site_id])
+                mujoco.mju_mat2Quat(quat_c, s.site_xmat[site])
                 mujoco.mju_negQuat(quat_e, quat_c)
                 mujoco.mju_mulQuat(quat_e, quat_t, quat_e)
                 mujoco.mju_quat2Vel(err[3:], quat_e, 1.0)
-                re = float(np.linalg.norm(err[3:]))
-            if pe < self.pos_tolerance * 0.5 and re < self.rot_tolerance * 0.5:
+                re = math.sqrt(err[3] * err[3] + err[4] * err[4] + err[5] * err[5])
+            if pe < p_tol and re < r_tol:
                 break
             mujoco.mj_comPos(m, s)
-            mujoco.mj_jacSite(m, s, self._jacp, self._jacr, self.site_id)
-            J = self._jacp[:, self.dadr] if target_R is None else np.vstack([self._jacp[:, self.dadr], self._jacr[:, self.dadr]])
-            dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(n_rows), err)
-            step = np.max(np.abs(dq))
+            mujoco.mj_jacSite(m, s, jacp, jacr, site)
+            J = jac[:, dadr]
+            A_ = J @ J.T + damp
+            # Cholesky through MuJoCo: numpy's solve costs more in call overhead than in arithmetic here
+            mujoco.mju_cholFactor(A_, 0.0)
+            mujoco.mju_cholSolve(sol, A_, err)
+            dq = J.T @ sol
+            step = np.abs(dq).max()
             if step > 0.5:  # keep linearisation steps small
                 dq *= 0.5 / step
-            q = np.clip(q + dq, self.qlo, self.qhi)
+            q = np.minimum(np.maximum(q + dq, self.qlo), self.qhi)
         ok = pe < self.pos_tolerance and re < self.rot_tolerance
         return IKResult(q.copy(), bool(ok), pe, re, it)
 

@@ -1,0 +1,87 @@
+"""``swim collect``: record robot episodes in a simulated task (``swim.episodes`` format).
+
+Episode ``i`` of a run uses seed ``SEED + i``; episodes are appended one at a time (each written
+atomically), so a killed run keeps what it finished and the same command resumes where it stopped,
+producing exactly the episodes an uninterrupted run would. Policies come from
+:data:`swim.sim.rollout.POLICIES` (``random``, ``oracle``; later stages register more).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from swim.cli.common import print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from swim.sim.rollout import POLICIES
+
+    p = sub.add_parser("collect", help="record episodes of a policy in a simulated task")
+    p.add_argument("--task", required=True, help="task name (see `swim tasks`)")
+    p.add_argument("--policy", required=True, help=f"one of: {', '.join(sorted(POLICIES))}")
+    p.add_argument("--episodes", type=int, required=True, help="total episodes wanted in --out (resumes if some exist)")
+    p.add_argument("--out", required=True, help="episode directory (created; appended to)")
+    p.add_argument("--seed", type=int, default=0, help="episode i uses seed SEED + i")
+    p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.set_defaults(func=run)
+
+
+def check_resumable(out: Path, task: str, policy: str, seed: int, image_size: int) -> int:
+    """Number of episodes already in ``out``; raises ValueError if they come from another run."""
+    from swim.data.episodes import EpisodeDataset, episode_paths
+
+    if not episode_paths(out):
+        return 0
+    ds = EpisodeDataset(out)
+    first, last = ds.meta(0), ds.meta(len(ds) - 1)
+    expected = {"task": task, "policy": policy, "seed": seed}
+    for key, want in expected.items():
+        if first.get(key) != want:
+            raise ValueError(
+                f"{out}: its episodes were recorded with {key} = {first.get(key)!r}, this run asks for {want!r}; "
+                "use another --out or the same --task/--policy/--seed to resume"
+            )
+    size = first.get("info", {}).get("image_size")
+    if size is not None and size != image_size:
+        raise ValueError(f"{out}: its episodes have --image-size {size}, this run asks for {image_size}; use another --out")
+    if last.get("seed") != seed + len(ds) - 1:
+        raise ValueError(f"{out}: episode {len(ds) - 1} has seed {last.get('seed')}, expected {seed + len(ds) - 1}; the directory was not written by one run")
+    return len(ds)
+
+
+def run(args: argparse.Namespace) -> int:
+    from swim.data.episodes import EpisodeWriter
+    from swim.progress import progress_bar
+    from swim.sim.env import SwimEnv
+    from swim.sim.rollout import make_policy, run_episode
+    from swim.sim.tasks.base import get_task
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes = {args.episodes}: collect at least one episode")
+    get_task(args.task)
+    policy = make_policy(args.policy)
+    out = Path(args.out)
+    done = check_resumable(out, args.task, args.policy, args.seed, args.image_size)
+    writer = EpisodeWriter(out)
+    successes = 0
+    if done < args.episodes:
+        env = SwimEnv(args.task, image_size=args.image_size)
+        try:
+            with progress_bar() as bar:
+                job = bar.add_task(f"{args.task}/{args.policy}", total=args.episodes, completed=done, status="")
+                for i in range(done, args.episodes):
+                    ep = run_episode(env, policy, args.seed + i)
+                    writer.append(ep)
+                    successes += ep.success
+                    bar.update(job, advance=1, status=f"success {successes}/{i + 1 - done}")
+        finally:
+            env.close()
+    summary = {"out": str(out), "task": args.task, "policy": args.policy, "episodes": len(writer), "new": args.episodes - done if done < args.episodes else 0, "new_successes": successes}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"{out}: {summary['episodes']} episodes ({summary['new']} new, {successes} of them successful)")
+    return 0

@@ -1,0 +1,176 @@
+"""swim.sim core: MJCF helpers, camera conventions, executor validation and outcomes, env, rollout determinism."""
+
+from __future__ import annotations
+
+import math
+
+import swim.sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+from swim import actions as A
+from swim.camera import deproject, project
+from swim.sim import mjcf
+from swim.sim.env import SwimEnv
+from swim.sim.rendering import Renderer
+from swim.sim.rollout import make_policy, run_episode
+from swim.sim.tasks.base import get_task, task_names
+
+
+@pytest.fixture(scope="module")
+def env() -> SwimEnv:
+    e = SwimEnv("veggies", image_size=64)
+    yield e
+    e.close()
+
+
+def test_mjcf_scene_compiles_with_joints_cameras_and_lights() -> None:
+    sc = mjcf.MJCFScene("t")
+    mjcf.light(sc.worldbody, "l", pos=(0, 0, 2))
+    b = mjcf.body(sc.worldbody, "door", pos=(0.5, 0, 0.3))
+    mjcf.hinge(b, "h", axis=(0, 0, 1), range_=(0, 1.5))
+    mjcf.box(b, "panel", (0.01, 0.2, 0.2), rgba=(1, 0, 0, 1))
+    s = mjcf.body(sc.worldbody, "drawer", pos=(0.5, 0.5, 0.3))
+    mjcf.slide(s, "sl", axis=(1, 0, 0), range_=(0, 0.3))
+    mjcf.capsule(s, None, 0.02, fromto=(0, 0, 0, 0.1, 0, 0))
+    eye, target = np.array([0.0, -1.0, 1.0]), np.array([0.5, 0.0, 0.3])
+    mjcf.camera(sc.worldbody, "cam", pos=eye, xyaxes=mjcf.look_at_xyaxes(eye, target), fovy=50)
+    m = mujoco.MjModel.from_xml_string(sc.to_xml())
+    assert m.njnt == 2 and m.ncam == 1 and m.nlight == 1
+    assert tuple(m.jnt_range[m.joint("h").id]) == (0.0, 1.5)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    # the camera looks down its -z at the target
+    forward = -d.cam_xmat[0].reshape(3, 3)[:, 2]
+    assert np.allclose(forward, (target - eye) / np.linalg.norm(target - eye), atol=1e-6)
+
+
+def test_fmt_formats_numbers_and_sequences() -> None:
+    assert mjcf.fmt((1, 2.5, 1e-7)) == "1 2.5 1e-07"
+    assert mjcf.fmt(True) == "true"
+    q = mjcf.euler_quat(0, 0, math.pi / 2)
+    assert np.allclose(q, [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)])
+
+
+def test_rendered_depth_deprojects_onto_the_true_surfaces() -> None:
+    """MuJoCo camera -> swim.camera: pixels of the counter deproject onto its top plane z = 0, pixels
+    of the back wall onto its face x = 0.92, and a known geom centre projects onto that geom's pixels."""
+    env = SwimEnv("cabinet", image_size=128)
+    try:
+        obs, _ = env.reset(seed=3)
+        w = env.world
+        seg = Renderer(w.model, 128, 128).segmentation(w.data, w.camera_id)[..., 0]
+        intr, extr = w.intrinsics(), w.extrinsics()
+        rows, cols = np.mgrid[0:128, 0:128]
+        uv = np.stack([(cols + 0.5) / 128, (rows + 0.5) / 128], axis=-1)
+        points = deproject(uv, obs["depth"], intr, extr)
+        counter = seg == w.model.geom("counter").id
+        wall = seg == w.model.geom("back_wall").id
+        assert counter.sum() > 500 and wall.sum() > 300
+        assert np.abs(points[counter][:, 2] - 0.0).max() < 0.004
+        assert np.abs(points[wall][:, 0] - 0.92).max() < 0.004
+        # the centre of the door panel's front face projects onto the panel, at the rendered depth
+        door = w.model.geom("cabinet/door_panel").id
+        normal = w.robot.T_world_base()[:3, :3].T @ w.data.geom_xmat[door].reshape(3, 3)[:, 0]
+        front = w.geom_pos("cabinet/door_panel") - w.model.geom_size[door][0] * normal
+        uv_c, depth_c = project(front, intr, extr)
+        r, c = int(uv_c[1] * 128), int(uv_c[0] * 128)
+        assert seg[r, c] == door
+        assert obs["depth"][r, c] == pytest.approx(depth_c, abs=0.02)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (np.full(9, np.nan, dtype=np.float32), "mode"),
+        (A.affordance(np.array([np.nan, 0.5]), 0.8), "not finite"),
+        (A.affordance(np.array([1.2, 0.5]), 0.8), "off the image"),
+        (np.zeros(7, dtype=np.float32), "shape"),
+        (np.zeros((2, 9), dtype=np.float32), "one action at a time"),
+        (np.array([2, 0, 0, 0.5, 0.5, 0.8, 0, 0, 0], dtype=np.float32), "mode"),
+        (A.affordance(np.array([0.5, 0.5]), 0.8, np.array([0.3, 0.0])), "rotations come from"),
+    ],
+)
+def test_bad_actions_raise_clear_errors(env: SwimEnv, action: np.ndarray, message: str) -> None:
+    env.reset(seed=0)
+    q = env.world.data.qpos.copy()
+    with pytest.raises(A.ActionError, match=message):
+        env.step(action)
+    assert np.array_equal(env.world.data.qpos, q)  # nothing moved
+
+
+def test_unreachable_target_is_an_outcome_and_the_robot_stays(env: SwimEnv) -> None:
+    env.reset(seed=0)
+    q = env.world.robot.arm_qpos
+    _, _, _, _, info = env.step(A.affordance(np.array([0.5, 0.05]), 2.9))  # far behind the kitchen
+    assert info["outcome"] == "unreachable"
+    assert np.allclose(env.world.robot.arm_qpos, q, atol=1e-3)
+
+
+def test_grasp_on_empty_counter_fails_and_holds_nothing(env: SwimEnv) -> None:
+    obs, _ = env.reset(seed=0)
+    point = np.array([0.45, 0.15, 0.0])  # bare counter between the block and the vegetables
+    uv, d = project(point, env.world.intrinsics(), env.world.extrinsics())
+    _, _, _, _, info = env.step(A.affordance(uv, d, (0.0, 0.0)))
+    assert info["outcome"] in ("grasp_failed", "blocked")
+    assert info["outcome"] == "grasp_failed"
+    assert info["holding"] is None
+    # mode-1 afterwards moves the gripper by the delta
+    before = env.world.robot.ee_pose()[0]
+    _, _, _, _, info = env.step(A.cartesian(np.array([0.0, 0.0, 0.05])))
+    assert info["outcome"] == "ok"
+    assert np.allclose(env.world.robot.ee_pose()[0] - before, [0, 0, 0.05], atol=0.01)
+
+
+def test_same_seed_same_episode_bitwise_and_reset_forgets_history() -> None:
+    e1, e2 = SwimEnv("knife"), SwimEnv("knife")
+    try:
+        policy = make_policy("random")
+        run_episode(e1, policy, 11)  # some history in e1
+        a, b = run_episode(e1, policy, 5), run_episode(e2, policy, 5)
+        for field in ("rgb", "depth", "actions"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+        assert a.step_outcomes == b.step_outcomes and a.info == b.info
+        c = run_episode(e2, policy, 6)
+        assert not np.array_equal(a.rgb[0], c.rgb[0])
+    finally:
+        e1.close()
+        e2.close()
+
+
+def test_random_policy_follows_the_paper_structure(env: SwimEnv) -> None:
+    ep = run_episode(env, make_policy("random"), 2)
+    modes = ep.actions[:, 0]
+    n0 = int((modes == 0).sum())
+    assert 3 <= n0 <= 4 and np.all(modes[:n0] == 0) and np.all(modes[n0:] == 1)
+    assert 6 <= len(modes) - n0 <= 10
+    assert ep.rgb.shape == (len(modes) + 1, 64, 64, 3) and ep.depth.shape == (len(modes) + 1, 64, 64)
+    # the grasp's depth is the depth image's value at its pixel
+    row, col = int(ep.actions[0, 4] * 64), int(ep.actions[0, 3] * 64)
+    assert ep.actions[0, 5] == pytest.approx(float(np.clip(ep.depth[0, row, col], 0.05, 3.0)), abs=1e-5)
+    assert set(ep.step_outcomes) <= {"ok", "unreachable", "blocked", "grasp_failed"}
+
+
+def test_gym_registration_and_observation_layout() -> None:
+    e = gym.make("swim/Knife-v0")
+    try:
+        obs, info = e.reset(seed=1)
+        assert obs["rgb"].shape == (64, 64, 3) and obs["rgb"].dtype == np.uint8
+        assert obs["depth"].shape == (64, 64) and obs["depth"].dtype == np.float32
+        assert obs["intrinsics"].shape == (6,) and obs["extrinsics"].shape == (4, 4)
+        assert {"success", "privileged", "outcome", "holding", "target_moved"} <= set(info)
+        assert info["success"] is False and info["target_moved"] is False
+    finally:
+        e.close()
+
+
+def test_registry_lists_franka_tasks_and_rejects_unknown() -> None:
+    names = task_names()
+    assert names[:3] == ["cabinet", "veggies", "knife"]
+    with pytest.raises(ValueError, match="known tasks"):
+        get_task("fridge")
