@@ -30,7 +30,7 @@ import numpy as np
 from swim import actions as A
 from swim.sim import mjcf as mj
 from swim.sim.robots.base import Robot, SimError
-from swim.sim.robots.stretch import CAMERA_POS, Stretch
+from swim.sim.robots.stretch import CAMERA_POS, Stretch, show_whole_robot
 from swim.sim.tasks.base import Task
 from swim.sim.world import World
 
@@ -58,6 +58,8 @@ COUNTER_HEIGHT = 0.9
 COUNTER_DEPTH = 0.6
 CAMERA_JITTER_POS = 0.01  # m
 CAMERA_JITTER_ROT = math.radians(1.5)
+#: a world camera that sees the robot and the task object from the side (pictures only)
+OVERVIEW_CAMERA = "kitchen/overview"
 
 
 def geom_name(task: str, part: str, group: str | None = None) -> str:
@@ -78,8 +80,6 @@ class StretchKitchenTask(Task):
     #: the run's x offset and yaw jitter per seed
     x_jitter: float = 0.12
     yaw_jitter: float = 0.06
-    #: offscreen multisampling (MuJoCo's default is 4)
-    offsamples: int = 0
 
     def make_robot(self) -> Robot:
         return Stretch()
@@ -90,14 +90,12 @@ class StretchKitchenTask(Task):
     # ---- scene ----------------------------------------------------------------------------------
     def scene_mjcf(self, robot: Robot) -> str:
         scene = mj.MJCFScene(self.name)
-        # no multisampling: halves the cost of a frame (software GL), edges alias a little at 64x64
-        scene.root.find("visual/quality").set("offsamples", str(self.offsamples))
         world = scene.worldbody
         mj.light(world, "kitchen/light_main", pos=(0.3, -0.5, 2.6), dir_=(0, 0.1, -1), diffuse=(0.55, 0.55, 0.55))
         mj.light(world, "kitchen/light_fill", pos=(1.8, 1.2, 2.0), dir_=(-0.6, -0.6, -0.5), diffuse=(0.3, 0.3, 0.3))
         mj.geom(world, self.part("floor", "floor"), "plane", (4, 4, 0.5), rgba=(0.6, 0.5, 0.4, 1), **STATIC)
-        eye, target = np.array([1.55, 0.35, 1.55]), np.array([0.0, -0.5, 0.55])
-        mj.camera(world, "kitchen/overview", pos=eye, xyaxes=mj.look_at_xyaxes(eye, target), fovy=60)
+        eye, target = np.array([1.0, 1.1, 1.65]), np.array([-0.05, -0.5, 0.5])
+        mj.camera(world, OVERVIEW_CAMERA, pos=eye, xyaxes=mj.look_at_xyaxes(eye, target), fovy=60)
         run = mj.body(world, "kitchen/run", pos=(0, self.front_y, 0))
         self._build_run(run)
         self.build_object(scene, run)
@@ -107,7 +105,7 @@ class StretchKitchenTask(Task):
     def _build_run(self, run) -> None:
         """Wall, counter top and plain cabinets around the slot (run frame: front at y = 0, +y to the robot)."""
         d, h = COUNTER_DEPTH, COUNTER_HEIGHT
-        mj.box(run, self.part("wall", "wall"), (2.5, 0.02, 1.2), pos=(0, -d - 0.02, 1.2), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
+        mj.box(run, self.part("wall", "wall"), (4.0, 0.02, 1.2), pos=(0, -d - 0.02, 1.2), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
         mj.box(run, self.part("backsplash", "wall"), (2.5, 0.005, 0.25), pos=(0, -d + 0.005, h + 0.27), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
         mj.box(run, self.part("countertop", "counter"), (2.5, d / 2 + 0.015, 0.02), pos=(0, -d / 2 + 0.015, h - 0.02), rgba=(0.2, 0.2, 0.2, 1), **STATIC)
         mj.box(run, self.part("toe_kick", "interior"), (2.5, 0.01, 0.05), pos=(0, -0.06, 0.05), rgba=(0.1, 0.1, 0.1, 1), **STATIC)
@@ -250,6 +248,17 @@ class ArticulatedTask(StretchKitchenTask):
         deltas = np.diff(points[n_way:], axis=0)
         actions += [A.cartesian(d.astype(np.float32)) for d in deltas]
         return np.stack(actions).astype(np.float32)
+
+
+def render_overview(world: World, size: int = 128) -> np.ndarray:
+    """(size, size, 3) uint8: the scene from the kitchen's overview camera, the whole robot shown
+    (the head camera's view hides the base and mast, which it cannot see). For pictures, not observations."""
+    renderer = mujoco.Renderer(world.model, size, size)
+    try:
+        renderer.update_scene(world.data, OVERVIEW_CAMERA, scene_option=show_whole_robot(mujoco.MjvOption()))
+        return renderer.render().copy()
+    finally:
+        renderer.close()
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
