@@ -24,12 +24,13 @@ external D415 cameras); targets and Cartesian deltas are all in this frame.
 Suction (modelling choice). :meth:`Stretch.grasp` turns the suction on. A cup seals when the surface
 straight ahead of its centre (a ray along the approach axis) is within ``SUCTION_REACH`` of the cup
 face and faces the cup (within ``SUCTION_MAX_TILT``): a small handle seen edge-on, or a cup half off
-it, does not seal. The sealed body (if graspable) is attached by a position-only weld anchored at the
-tool point (a rubber cup holds the point but lets the surface turn, so a door swings about its hinge
-while held). Suction on nothing, or on the fixed kitchen, is a failed grasp (None).
+it, does not seal. The sealed body (if graspable) is attached by :meth:`Robot.attach`; the tasks
+declare their parts ``Graspable(..., rigid=False)``, a position-only weld anchored at the tool point
+(a rubber cup holds the point but lets the surface turn, so a door swings about its hinge while held).
+Suction on nothing, or on the fixed kitchen, is a failed grasp (None).
 
 Motion. Moves ramp the servo set-points at most ``MAX_SPEED`` per joint (m/s, rad/s), then settle
-until the joints are within ``pos_tolerance`` or ``max_settle_steps`` have run.
+until the joints are within ``pos_tolerance`` of them or at rest (at most ``max_settle_steps``).
 """
 
 from __future__ import annotations
@@ -89,7 +90,7 @@ HIDDEN_GROUP = 3
 JOINTS = ("base_x", "lift", "arm", "roll")
 Q_LO = np.array([BASE_RANGE[0], LIFT_RANGE[0], ARM_RANGE[0], ROLL_RANGE[0]])
 Q_HI = np.array([BASE_RANGE[1], LIFT_RANGE[1], ARM_RANGE[1], ROLL_RANGE[1]])
-HOME = np.array([0.0, 0.45, 0.0, 0.0])  # arm retracted below the camera's view of the workspace
+HOME = np.array([0.0, 0.45, 0.0, 0.0])  # arm retracted, cups level at 0.62 m (their tips in view)
 #: the ee-site orientation at roll 0 (columns: site x, y, z in the base frame)
 R_ROLL0 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 ROLL_AXIS = np.array([0.0, -1.0, 0.0])
@@ -328,21 +329,6 @@ class Stretch(Robot):
         if body is not None:
             self.attach(body)
         return body
-
-    def attach(self, body: str) -> None:
-        """Position-only welds (``torquescale = 0``) are anchored at the tool point, so the held surface
-        turns about the cup; rigid ones as in :meth:`Robot.attach`."""
-        super().attach(body)
-        eq = self.welds[body]
-        m, d = self.model, self.data
-        if m.eq_data[eq, 10] != 0.0:
-            return
-        b1, b2 = m.eq_obj1id[eq], m.eq_obj2id[eq]
-        p = d.site_xpos[self.site_id]
-        R1, R2 = d.xmat[b1].reshape(3, 3), d.xmat[b2].reshape(3, 3)
-        # the weld point: in body2's frame (anchor) and in body1's frame (relpose position)
-        m.eq_data[eq, 0:3] = R2.T @ (p - d.xpos[b2])
-        m.eq_data[eq, 3:6] = R1.T @ (p - d.xpos[b1])
 
 
 def _mat_quat(R: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ TAB_OVERHANG = 0.03  # how far the tab's face stands in front of the bin's front
 @register_task
 class CanTask(ArticulatedTask):
     name = "can"
-    description = "lift the garbage can's lid by its small handle: success when it is open by more than 0.5 rad"
+    description = "lift the garbage can's lid by its small handle (success: it opens past 0.5 rad, ~29 deg)"
     graspables = (Graspable("can/lid", rigid=False),)
     joint = "can/lid_hinge"
     handle_site = "can/handle_grasp"

@@ -25,7 +25,7 @@ HANDLE_Z = 0.6  # above the hinge
 @register_task
 class DishwasherTask(ArticulatedTask):
     name = "dishwasher"
-    description = "open the dishwasher door (hinged at the bottom): success when it is open by more than 0.45 rad"
+    description = "open the dishwasher door, hinged at its bottom (success: it opens past 0.45 rad, ~26 deg)"
     graspables = (Graspable("dishwasher/door", rigid=False),)
     joint = "dishwasher/hinge"
     handle_site = "dishwasher/handle_grasp"

@@ -22,7 +22,7 @@ HANDLE_STANDOFF = 0.03  # gap between the drawer front and the bar
 @register_task
 class DrawerTask(ArticulatedTask):
     name = "drawer"
-    description = "pull the kitchen drawer out by its handle: success when it is out by more than 0.15 m"
+    description = "pull the kitchen drawer out by its handle (success: it is out by more than 0.15 m)"
     graspables = (Graspable("drawer/drawer", rigid=False),)
     joint = "drawer/slide"
     handle_site = "drawer/handle_grasp"
