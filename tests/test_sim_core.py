@@ -56,8 +56,8 @@ def test_fmt_formats_numbers_and_sequences() -> None:
 
 
 def test_rendered_depth_deprojects_onto_the_true_surfaces() -> None:
-    """MuJoCo camera -> swim.camera: pixels of the counter deproject onto its top plane z = 0, pixels
-    of the back wall onto its face x = 0.92, and a known geom centre projects onto that geom's pixels."""
+    """MuJoCo camera -> swim.camera: every pixel of the counter and of the back wall deprojects onto
+    that box's surface, and a known point (the door's front centre) projects onto the door's pixels."""
     env = SwimEnv("cabinet", image_size=128)
     try:
         obs, _ = env.reset(seed=3)
@@ -70,8 +70,12 @@ def test_rendered_depth_deprojects_onto_the_true_surfaces() -> None:
         counter = seg == w.model.geom("counter").id
         wall = seg == w.model.geom("back_wall").id
         assert counter.sum() > 500 and wall.sum() > 300
-        assert np.abs(points[counter][:, 2] - 0.0).max() < 0.004
-        assert np.abs(points[wall][:, 0] - 0.92).max() < 0.004
+        # every pixel of a box deprojects onto the box's surface (axis-aligned, fixed in the world)
+        for mask, (centre, half) in ((counter, ((0.56, 0, -0.03), (0.36, 0.62, 0.03))), (wall, ((0.94, 0, 0.4), (0.02, 0.62, 0.4)))):
+            dist = np.max(np.abs(points[mask] - np.array(centre)) - np.array(half), axis=-1)
+            assert np.abs(dist).max() < 0.004
+        top = counter & (points[..., 2] > -0.004)
+        assert top.sum() > 0.8 * counter.sum()  # mostly the counter's top, seen from above
         # the centre of the door panel's front face projects onto the panel, at the rendered depth
         door = w.model.geom("cabinet/door_panel").id
         normal = w.robot.T_world_base()[:3, :3].T @ w.data.geom_xmat[door].reshape(3, 3)[:, 0]

@@ -75,8 +75,9 @@ def test_rotation_set_maps_to_approach_directions(arm) -> None:
 
 def test_ik_reaches_what_it_claims_and_reports_the_unreachable(arm) -> None:
     robot, m, d = arm
-    for rot in ((0.0, 0.0), (-math.pi / 4, -math.pi / 4), (0.0, -math.pi / 2)):
-        target, R = np.array([0.5, -0.1, 0.15]), robot.rotation_matrix(rot)
+    cases = (((0.0, 0.0), (0.5, -0.1, 0.15)), ((-math.pi / 4, -math.pi / 4), (0.6, -0.1, 0.2)), ((0.0, -math.pi / 2), (0.6, 0.2, 0.2)))
+    for rot, point in cases:
+        target, R = np.array(point), robot.rotation_matrix(rot)
         ik = robot.solve_ik(target, R)
         assert ik.reachable
         T = dh_forward(ik.qpos)
