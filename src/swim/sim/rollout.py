@@ -47,14 +47,18 @@ class RandomPolicy:
 
     name = "random"
 
-    def __init__(self, lift_std: float = 0.1, delta_std: float = A.DELTA_STD) -> None:
+    def __init__(self, lift_std: float = 0.1, delta_std: float = A.DELTA_STD, n_affordance: int | None = None, n_cartesian: int | None = None) -> None:
         self.lift_std = lift_std
         self.delta_std = delta_std
+        self.n_affordance = n_affordance  # None: 3-4 drawn per episode
+        self.n_cartesian = n_cartesian  # None: 6-10 drawn per episode
 
     def plan(self, env: SwimEnv, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
         spec = env.robot_spec
         n0 = int(rng.integers(N_AFFORDANCE[0], N_AFFORDANCE[1] + 1))
         n1 = int(rng.integers(N_CARTESIAN[0], N_CARTESIAN[1] + 1))
+        n0 = n0 if self.n_affordance is None else self.n_affordance
+        n1 = n1 if self.n_cartesian is None else self.n_cartesian
         intr = Intrinsics.from_array(obs["intrinsics"])
         uv = A.sample_pixel(rng, n0)
         rows, cols = pixel_index(uv, intr)

@@ -42,13 +42,14 @@ BLADE_HALF = np.array([0.0015, 0.018, 0.055])
 KNIFE_HANDLE_HALF = np.array([0.009, 0.012, 0.045])
 VEGGIES = {
     # name: (radius, half length of the cylinder part, colour, cap colour)
-    "carrot": (0.016, 0.045, (0.95, 0.45, 0.08, 1.0), (0.2, 0.65, 0.15, 1.0)),
-    "eggplant": (0.024, 0.03, (0.42, 0.16, 0.5, 1.0), (0.25, 0.55, 0.2, 1.0)),
+    "carrot": (0.02, 0.055, (0.95, 0.45, 0.08, 1.0), (0.2, 0.65, 0.15, 1.0)),
+    "eggplant": (0.028, 0.035, (0.42, 0.16, 0.5, 1.0), (0.25, 0.55, 0.2, 1.0)),
 }
 VEGGIE_REGION = ((0.36, 0.54), (-0.42, -0.14))  # x, y ranges of their centres
-CAMERA_EYE = np.array([0.18, -0.86, 0.66])
-CAMERA_TARGET = np.array([0.56, 0.04, 0.08])
-CAMERA_FOVY = 58.0
+# behind the robot's left shoulder, high: sees the door's face, the block, the vegetables and the arm
+CAMERA_EYE = np.array([-0.45, -0.95, 1.1])
+CAMERA_TARGET = np.array([0.5, 0.05, 0.05])
+CAMERA_FOVY = 45.0
 
 WOODS = ((0.74, 0.56, 0.38), (0.62, 0.45, 0.3), (0.8, 0.66, 0.48))
 PASTELS = ((0.85, 0.9, 0.95), (0.95, 0.9, 0.8), (0.88, 0.95, 0.86), (0.93, 0.86, 0.9))
@@ -166,7 +167,7 @@ class PlayKitchenTask(Task):
         (x0, x1), (y0, y1) = VEGGIE_REGION
         while True:
             xy = rng.uniform([x0, y0], [x1, y1], size=(2, 2))
-            if np.linalg.norm(xy[0] - xy[1]) > 0.13:
+            if np.linalg.norm(xy[0] - xy[1]) > 0.16:
                 break
         for k, (name, (r, _, rgba, _)) in enumerate(VEGGIES.items()):
             world.set_free_pose(f"{name}_free", np.array([*xy[k], COUNTER_TOP + r]), mjcf.axis_angle_quat((0, 0, 1), rng.uniform(-math.pi, math.pi)))

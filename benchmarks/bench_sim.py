@@ -1,0 +1,100 @@
+"""Simulation speed: wall time of one episode per task at 64x64 and 128x128 RGB-D.
+
+Episodes are 14 steps (4 mode-0 + 10 mode-1 random actions, the longest the paper's collection
+makes; one RGB-D observation per action plus the first) and the task's oracle episode. Reported:
+median seconds per episode and the part spent rendering (one render pass per observation).
+
+    PYTHONPATH=src MUJOCO_GL=egl python benchmarks/bench_sim.py [--tasks all] [--episodes 5] [--json]
+
+The machine is shared: compare numbers from one run (ratios), not across runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+
+import swim.sim  # noqa: F401  (MUJOCO_GL before mujoco)
+
+from swim.sim.env import SwimEnv
+from swim.sim.rollout import OraclePolicy, RandomPolicy, run_episode
+from swim.sim.tasks.base import task_names
+
+
+def time_episodes(env: SwimEnv, policy, seeds: list[int]) -> tuple[float, float, int]:
+    """(median s/episode, median s rendering/episode, steps of the last episode)."""
+    world = env.world
+    render = world.renderer.render
+    spent = [0.0]
+
+    def timed(*a, **k):
+        t = time.perf_counter()
+        out = render(*a, **k)
+        spent[0] += time.perf_counter() - t
+        return out
+
+    world.renderer.render = timed  # type: ignore[method-assign]
+    totals, renders, steps = [], [], 0
+    try:
+        for seed in seeds:
+            spent[0] = 0.0
+            t = time.perf_counter()
+            ep = run_episode(env, policy, seed)
+            totals.append(time.perf_counter() - t)
+            renders.append(spent[0])
+            steps = ep.length
+    finally:
+        world.renderer.render = render  # type: ignore[method-assign]
+    return statistics.median(totals), statistics.median(renders), steps
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--tasks", default="all")
+    ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--sizes", default="64,128")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    tasks = task_names() if args.tasks == "all" else args.tasks.split(",")
+    sizes = [int(s) for s in args.sizes.split(",")]
+    rows = []
+    for task in tasks:
+        for size in sizes:
+            env = SwimEnv(task, image_size=size)
+            try:
+                run_episode(env, OraclePolicy(), 999)  # warm-up: GL context, caches
+                seeds = list(range(args.episodes))
+                r_total, r_render, r_steps = time_episodes(env, RandomPolicy(n_affordance=4, n_cartesian=10), seeds)
+                o_total, o_render, o_steps = time_episodes(env, OraclePolicy(), seeds)
+            finally:
+                env.close()
+            rows.append(
+                {
+                    "task": task,
+                    "image_size": size,
+                    "random14_s": r_total,
+                    "random14_render_s": r_render,
+                    "random_steps": r_steps,
+                    "oracle_s": o_total,
+                    "oracle_render_s": o_render,
+                    "oracle_steps": o_steps,
+                }
+            )
+            if not args.json:
+                r = rows[-1]
+                print(
+                    f"{task:<11} {size:>3}px  14-step random {r_total:.3f} s (render {r_render:.3f})   "
+                    f"oracle {o_steps:>2} steps {o_total:.3f} s (render {o_render:.3f})",
+                    flush=True,
+                )
+    if args.json:
+        print(json.dumps({"rows": rows, "load_average": os.getloadavg(), "cpus": os.cpu_count()}, indent=2))
+    else:
+        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (a shared machine inflates these times)")
+
+
+if __name__ == "__main__":
+    main()
