@@ -9,6 +9,8 @@ the hardest of the Stretch tasks, as in the paper. Success: the lid is open by m
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 from swim.sim import mjcf as mj
 from swim.sim.robots.base import Graspable
 from swim.sim.tasks.base import register_task
@@ -36,7 +38,7 @@ class CanTask(ArticulatedTask):
     front_y = -1.0
     slot_width = 0.0  # the counter run is closed; the can stands in front of it
 
-    def build_object(self, scene: mj.MJCFScene, run) -> None:
+    def build_object(self, scene: mj.MJCFScene, run: ET.Element) -> None:
         bx, by, bz = BIN_HALF
         back, front = BIN_BACK, BIN_BACK + 2 * by
         cy = (back + front) / 2

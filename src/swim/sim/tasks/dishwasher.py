@@ -9,6 +9,8 @@ and down.
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 from swim.sim import mjcf as mj
 from swim.sim.robots.base import Graspable
 from swim.sim.tasks.base import register_task
@@ -35,7 +37,7 @@ class DishwasherTask(ArticulatedTask):
     front_jitter = 0.02
     slot_width = 0.6
 
-    def build_object(self, scene: mj.MJCFScene, run) -> None:
+    def build_object(self, scene: mj.MJCFScene, run: ET.Element) -> None:
         w = self.slot_width / 2
         depth = COUNTER_DEPTH - 0.02
         top = COUNTER_HEIGHT - 0.04

@@ -7,6 +7,8 @@ The drawer slides along the cabinet's outward normal (towards the robot) on ``dr
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+
 from swim.sim import mjcf as mj
 from swim.sim.robots.base import Graspable
 from swim.sim.tasks.base import register_task
@@ -31,7 +33,7 @@ class DrawerTask(ArticulatedTask):
     front_y = -0.88
     slot_width = 0.5
 
-    def build_object(self, scene: mj.MJCFScene, run) -> None:
+    def build_object(self, scene: mj.MJCFScene, run: ET.Element) -> None:
         w = self.slot_width / 2
         h = COUNTER_HEIGHT - 0.04
         depth = COUNTER_DEPTH - 0.02

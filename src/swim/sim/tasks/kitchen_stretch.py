@@ -22,6 +22,8 @@ with mode-0 waypoints, and finishes with mode-1 Cartesian deltas along the same 
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
+from abc import abstractmethod
 from typing import Sequence
 
 import mujoco
@@ -102,7 +104,7 @@ class StretchKitchenTask(Task):
         robot.add_to(scene, (0.0, 0.0, 0.0), 0.0, self.graspables)
         return scene.to_xml()
 
-    def _build_run(self, run) -> None:
+    def _build_run(self, run: ET.Element) -> None:
         """Wall, counter top and plain cabinets around the slot (run frame: front at y = 0, +y to the robot)."""
         d, h = COUNTER_DEPTH, COUNTER_HEIGHT
         mj.box(run, self.part("wall", "wall"), (4.0, 0.02, 1.2), pos=(0, -d - 0.02, 1.2), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
@@ -117,7 +119,7 @@ class StretchKitchenTask(Task):
             rest = 2.5 - half - width
             mj.box(run, self.part(f"run_{side}", "cabinet"), (rest / 2, d / 2 - 0.01, h / 2 - 0.07), pos=(sign * (2.5 - rest / 2), -d / 2 + 0.01, h / 2 + 0.03), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
 
-    def _plain_cabinet(self, run, name: str, cx: float, width: float, with_drawer: bool) -> None:
+    def _plain_cabinet(self, run: ET.Element, name: str, cx: float, width: float, with_drawer: bool) -> None:
         """A closed base cabinet: a door (and a drawer front above it) with small knobs."""
         h = COUNTER_HEIGHT - 0.04
         w = width / 2 - 0.004
@@ -131,9 +133,9 @@ class StretchKitchenTask(Task):
         knob_x = cx - np.sign(cx) * (w - 0.05)
         mj.box(run, self.part(f"{name}_knob", "metal"), (0.008, 0.008, 0.04), pos=(knob_x, 0.03, top - 0.1), rgba=(0.8, 0.8, 0.8, 1), **STATIC)
 
-    def build_object(self, scene: mj.MJCFScene, run) -> None:
-        """Add the task object to ``run`` (run frame); subclasses."""
-        raise NotImplementedError
+    @abstractmethod
+    def build_object(self, scene: mj.MJCFScene, run: ET.Element) -> None:
+        """Add the task object to ``run`` (run frame: counter front at y = 0, +y towards the robot)."""
 
     # ---- randomisation --------------------------------------------------------------------------
     def randomize(self, world: World, rng: np.random.Generator) -> None:
