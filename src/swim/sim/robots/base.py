@@ -100,8 +100,8 @@ class Robot(ABC):
     #: a move ending farther than this from its target is ``blocked``
     block_tolerance: float = 0.03  # m
     #: physics steps of one move: the set-point ramp, then settling with the final set-point
-    move_steps: int = 40
-    settle_steps: int = 15
+    move_steps: int = 30
+    settle_steps: int = 10
     #: steps per Python-side set-point update (``mj_step(nstep=...)`` in between)
     control_stride: int = 5
 
@@ -219,6 +219,8 @@ class Robot(ABC):
         then from each of :meth:`ik_seeds` until one converges (the best attempt is returned if none
         does). Runs on a scratch MjData; the world is untouched."""
         start = self.arm_qpos if q_init is None else np.asarray(q_init, dtype=np.float64)
+        if not self.may_reach(np.asarray(pos_base, dtype=np.float64)):
+            return IKResult(start.copy(), False, math.inf, math.inf, 0)
         best: IKResult | None = None
         for q0 in [start, *self.ik_seeds(np.asarray(pos_base, dtype=np.float64), R_base)]:
             res = self._solve_ik_from(pos_base, R_base, q0)
@@ -232,6 +234,10 @@ class Robot(ABC):
     def ik_seeds(self, pos_base: np.ndarray, R_base: np.ndarray | None) -> list[np.ndarray]:
         """Further IK starting points (n_arm,) tried in order after the first fails; default: home."""
         return [self.home_qpos]
+
+    def may_reach(self, pos_base: np.ndarray) -> bool:
+        """A cheap necessary condition for reachability (False: certainly out of reach); default: True."""
+        return True
 
     def _solve_ik_from(self, pos_base: np.ndarray, R_base: np.ndarray | None, q: np.ndarray) -> IKResult:
         m, s = self.model, self._scratch
@@ -254,6 +260,7 @@ class Robot(ABC):
         p_tol, r_tol = self.pos_tolerance * 0.5, self.rot_tolerance * 0.5
         pe = re = math.inf
         it = 0
+        last = math.inf
         for it in range(1, self.ik_iterations + 1):
             s.qpos[qadr] = q
             mujoco.mj_kinematics(m, s)
@@ -268,6 +275,11 @@ class Robot(ABC):
                 re = math.sqrt(err[3] * err[3] + err[4] * err[4] + err[5] * err[5])
             if pe < p_tol and re < r_tol:
                 break
+            if it % 10 == 0:  # stalled (a joint limit, out of reach): give this start up
+                score = pe + 0.1 * re
+                if score > 0.98 * last:
+                    break
+                last = score
             mujoco.mj_comPos(m, s)
             mujoco.mj_jacSite(m, s, jacp, jacr, site)
             J = jac[:, dadr]

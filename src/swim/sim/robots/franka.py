@@ -52,6 +52,9 @@ TCP_OFFSET = 0.1034  # flange -> between the finger pads
 FINGER_TRAVEL = 0.04  # m per finger
 LINK_RADII = (0.065, 0.06, 0.06, 0.055, 0.055, 0.05, 0.045)
 
+#: shoulder -> TCP distance bound (upper arm + forearm with their offsets, wrist, flange, TCP), m
+MAX_REACH = 0.316 + 0.384 + 2 * 0.0825 + 0.088 + FLANGE_D + TCP_OFFSET
+
 #: last-resort IK seeds: fixed (seeded) joint configurations inside the limits
 N_FIXED_SEEDS = 4
 _FIXED_SEEDS = [
@@ -165,6 +168,11 @@ class Franka(Robot):
         seeds.append(self.home_qpos)
         seeds.extend(_FIXED_SEEDS)
         return seeds
+
+    def may_reach(self, pos_base: np.ndarray) -> bool:
+        """False when the point is farther from the shoulder than the arm plus the hand can stretch."""
+        shoulder = np.array([0.0, 0.0, PANDA_DH[0][1]])
+        return float(np.linalg.norm(pos_base - shoulder)) < MAX_REACH
 
     def rotation_matrix(self, rotation: Sequence[float]) -> np.ndarray:
         # roll 0 = the hand turned as at home (about its axis, the gripper is symmetric under pi)
