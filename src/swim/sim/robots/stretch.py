@@ -61,7 +61,10 @@ MAST_BOTTOM = BASE_Z + BASE_HALF[2]
 LIFT_Z0 = 0.17  # height of the arm axis at lift = 0
 ARM_Y0 = -0.02  # where the arm sleeve starts on the carriage
 ARM_X = MAST_XY[0] + 0.075  # the arm runs along -y in front of the mast
-ARM_SEG_LEN = 0.30  # the fixed sleeve and the sliding inner segment
+ARM_SEG_LEN = 0.30  # the fixed sleeve; at arm = 0 the wrist sits at its end
+#: the sliding inner segment: longer than the arm's travel, so it never leaves the sleeve (at arm = 0
+#: its back end stands a few cm out of the robot's left side, as the real arm's does)
+ARM_INNER_LEN = ARM_RANGE[1] + 0.03
 WRIST_LEN = 0.05
 FINGER_LEN = 0.085
 CUP_RADIUS = 0.013
@@ -216,7 +219,8 @@ class Stretch(Robot):
 
         arm = mj.body(lift, n("arm_link"), pos=(ARM_X - mx, ARM_Y0 - my, 0))
         mj.slide(arm, n("arm"), axis=(0, -1, 0), range_=ARM_RANGE, damping=20, armature=0.5)
-        mj.box(arm, n("arm_inner"), (0.016, seg, 0.015), pos=(0, -seg, 0), rgba=dark, mass=0.5, **ghost)
+        inner = ARM_INNER_LEN / 2
+        mj.box(arm, n("arm_inner"), (0.016, inner, 0.015), pos=(0, -ARM_SEG_LEN + inner, 0), rgba=dark, mass=0.5, **ghost)
 
         wrist = mj.body(arm, n("wrist"), pos=(0, -ARM_SEG_LEN, 0))
         mj.hinge(wrist, n("roll"), axis=ROLL_AXIS, range_=ROLL_RANGE, damping=0.5, armature=0.05)
