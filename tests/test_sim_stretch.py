@@ -264,3 +264,20 @@ def test_env_at_128_pixels_and_goal_image():
         assert d_goal_final < 0.5 * d_goal_first
     finally:
         env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", TASKS)
+def test_oracle_succeeds_on_95_percent_of_50_seeds(name):
+    w = World(get_task(name), 64)
+    try:
+        wins = 0
+        for seed in range(50):
+            w.reset(seed)
+            ex = Executor(w)
+            for a in w.task.oracle(w):
+                ex.execute(a)
+            wins += w.task.success(w)
+        assert wins >= 48, f"{name}: oracle succeeded on {wins}/50 seeds"
+    finally:
+        w.close()
