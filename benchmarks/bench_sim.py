@@ -2,7 +2,9 @@
 
 Episodes are 14 steps (4 mode-0 + 10 mode-1 random actions, the longest the paper's collection
 makes; one RGB-D observation per action plus the first) and the task's oracle episode. Reported:
-median seconds per episode and the part spent rendering (one render pass per observation).
+median wall seconds per episode, median CPU seconds of this process (software-GL threads included:
+on a shared machine the CPU time is what an unloaded one would take, roughly), and the wall time
+spent rendering (one render pass per observation).
 
     PYTHONPATH=src MUJOCO_GL=egl python benchmarks/bench_sim.py [--tasks all] [--episodes 5] [--json]
 
@@ -24,8 +26,9 @@ from swim.sim.rollout import OraclePolicy, RandomPolicy, run_episode
 from swim.sim.tasks.base import task_names
 
 
-def time_episodes(env: SwimEnv, policy, seeds: list[int]) -> tuple[float, float, int]:
-    """(median s/episode, median s rendering/episode, steps of the last episode)."""
+def time_episodes(env: SwimEnv, policy, seeds: list[int]) -> tuple[float, float, float, int]:
+    """(median wall s/episode, median CPU s/episode (this process, GL threads included), median wall
+    s rendering/episode, steps of the last episode)."""
     world = env.world
     render = world.renderer.render
     spent = [0.0]
@@ -37,18 +40,19 @@ def time_episodes(env: SwimEnv, policy, seeds: list[int]) -> tuple[float, float,
         return out
 
     world.renderer.render = timed  # type: ignore[method-assign]
-    totals, renders, steps = [], [], 0
+    totals, cpus, renders, steps = [], [], [], 0
     try:
         for seed in seeds:
             spent[0] = 0.0
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             ep = run_episode(env, policy, seed)
             totals.append(time.perf_counter() - t)
+            cpus.append(time.process_time() - c)
             renders.append(spent[0])
             steps = ep.length
     finally:
         world.renderer.render = render  # type: ignore[method-assign]
-    return statistics.median(totals), statistics.median(renders), steps
+    return statistics.median(totals), statistics.median(cpus), statistics.median(renders), steps
 
 
 def main() -> None:
@@ -67,8 +71,8 @@ def main() -> None:
             try:
                 run_episode(env, OraclePolicy(), 999)  # warm-up: GL context, caches
                 seeds = list(range(args.episodes))
-                r_total, r_render, r_steps = time_episodes(env, RandomPolicy(n_affordance=4, n_cartesian=10), seeds)
-                o_total, o_render, o_steps = time_episodes(env, OraclePolicy(), seeds)
+                r_total, r_cpu, r_render, r_steps = time_episodes(env, RandomPolicy(n_affordance=4, n_cartesian=10), seeds)
+                o_total, o_cpu, o_render, o_steps = time_episodes(env, OraclePolicy(), seeds)
             finally:
                 env.close()
             rows.append(
@@ -76,9 +80,11 @@ def main() -> None:
                     "task": task,
                     "image_size": size,
                     "random14_s": r_total,
+                    "random14_cpu_s": r_cpu,
                     "random14_render_s": r_render,
                     "random_steps": r_steps,
                     "oracle_s": o_total,
+                    "oracle_cpu_s": o_cpu,
                     "oracle_render_s": o_render,
                     "oracle_steps": o_steps,
                 }
@@ -86,8 +92,8 @@ def main() -> None:
             if not args.json:
                 r = rows[-1]
                 print(
-                    f"{task:<11} {size:>3}px  14-step random {r_total:.3f} s (render {r_render:.3f})   "
-                    f"oracle {o_steps:>2} steps {o_total:.3f} s (render {o_render:.3f})",
+                    f"{task:<11} {size:>3}px  14-step random {r_total:.3f} s wall, {r_cpu:.3f} s CPU (render {r_render:.3f} wall)   "
+                    f"oracle {o_steps:>2} steps {o_total:.3f} s wall, {o_cpu:.3f} s CPU (render {o_render:.3f})",
                     flush=True,
                 )
     if args.json:

@@ -90,8 +90,9 @@ def run_oracle(args: argparse.Namespace) -> int:
 
 
 def depth_picture(depth: np.ndarray) -> np.ndarray:
-    """(H, W) metres -> (H, W) uint8, near bright, scaled between the 2nd and 98th percentile."""
-    lo, hi = np.percentile(depth, [2, 98])
+    """(H, W) metres -> (H, W) uint8, near bright, scaled between the 1st and 85th percentile
+    (so the far room does not flatten the contrast of the workspace)."""
+    lo, hi = np.percentile(depth, [1, 85])
     scaled = 1.0 - np.clip((depth - lo) / max(hi - lo, 1e-6), 0.0, 1.0)
     return (scaled * 255).astype(np.uint8)
 

@@ -7,7 +7,9 @@ targets are solved by inverse kinematics on a scratch ``MjData`` (the world's st
 then the joint servos' set-points are ramped there while ``mj_step`` runs.
 
 Frames. Every pose a robot takes or returns is in its **base frame** (the body ``<name>/base``), the
-frame the camera extrinsics are expressed in. The end-effector site ``<name>/ee`` sits where the
+frame the camera extrinsics are expressed in. That body must not move during an episode (a mobile
+base drives a child of it: ``<name>/base`` is the odometry frame at reset), since targets, the ee
+pose and ``T_base_cam`` are all read in it. The end-effector site ``<name>/ee`` sits where the
 gripper grasps (between the finger pads, or on the suction cup face); its local +z is the approach
 direction (from the wrist towards the object) and its local +y the axis the fingers close along.
 
