@@ -73,3 +73,13 @@ def test_collect_oracle_episodes_are_successful(tmp_path: Path) -> None:
     ep = EpisodeDataset(out)[0]
     assert ep.success and ep.policy == "oracle" and ep.robot == "franka" and ep.task == "cabinet"
     assert ep.step_outcomes[0] == "ok"
+
+
+def test_collect_passes_policy_arguments_and_rejects_unknown_ones(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "eps"
+    args = ["collect", "--task", "knife", "--policy", "random", "--episodes", "1", "--out", str(out)]
+    assert main(args + ["--policy-arg", "n_affordance=4", "--policy-arg", "n_cartesian=10"]) == 0
+    assert EpisodeDataset(out)[0].length == 14
+    capsys.readouterr()
+    assert main(args + ["--episodes", "2", "--policy-arg", "wings=2"]) == 2
+    assert "bad arguments" in capsys.readouterr().err

@@ -90,11 +90,15 @@ def register_policy(name: str, factory: Callable[..., Policy]) -> None:
 
 
 def make_policy(name: str, **kwargs: Any) -> Policy:
+    """A policy by name; ``kwargs`` go to its factory (``swim collect --policy-arg KEY=VALUE``)."""
     try:
         factory = POLICIES[name]
     except KeyError:
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(sorted(POLICIES))}") from None
-    return factory(**kwargs)
+    try:
+        return factory(**kwargs)
+    except TypeError as exc:
+        raise ValueError(f"policy {name!r}: bad arguments {sorted(kwargs)} ({exc})") from None
 
 
 register_policy("random", RandomPolicy)

@@ -9,17 +9,23 @@ producing exactly the episodes an uninterrupted run would. Policies come from
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from swim.cli.common import print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from swim.sim.rollout import POLICIES
-
     p = sub.add_parser("collect", help="record episodes of a policy in a simulated task")
     p.add_argument("--task", required=True, help="task name (see `swim tasks`)")
-    p.add_argument("--policy", required=True, help=f"one of: {', '.join(sorted(POLICIES))}")
+    p.add_argument("--policy", required=True, help="random, oracle, or any policy registered in swim.sim.rollout.POLICIES")
+    p.add_argument(
+        "--policy-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword argument for the policy's factory (repeatable), e.g. --policy-arg lift_std=0.05",
+    )
     p.add_argument("--episodes", type=int, required=True, help="total episodes wanted in --out (resumes if some exist)")
     p.add_argument("--out", required=True, help="episode directory (created; appended to)")
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed SEED + i")
@@ -27,6 +33,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.set_defaults(func=run)
+
+
+def parse_policy_args(items: list[str]) -> dict[str, object]:
+    """``["a=1", "b=x"]`` -> ``{"a": 1, "b": "x"}`` (values parsed as JSON when they are JSON)."""
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--policy-arg {item!r}: expected KEY=VALUE")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
 
 
 def check_resumable(out: Path, task: str, policy: str, seed: int, image_size: int) -> int:
@@ -62,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise ValueError(f"--episodes = {args.episodes}: collect at least one episode")
     get_task(args.task)
-    policy = make_policy(args.policy)
+    policy = make_policy(args.policy, **parse_policy_args(args.policy_arg))
     out = Path(args.out)
     done = check_resumable(out, args.task, args.policy, args.seed, args.image_size)
     writer = EpisodeWriter(out)
