@@ -129,6 +129,10 @@ def test_grasp_on_empty_counter_fails_and_holds_nothing(env: SwimEnv) -> None:
     _, _, _, _, info = env.step(A.cartesian(np.array([0.0, 0.0, 0.05])))
     assert info["outcome"] == "ok"
     assert np.allclose(env.world.robot.ee_pose()[0] - before, [0, 0, 0.05], atol=0.01)
+    # pushing 15 cm down into the counter: the fingers stop on it, the move is blocked
+    _, _, _, _, info = env.step(A.cartesian(np.array([0.0, 0.0, -0.15])))
+    assert info["outcome"] == "blocked"
+    assert env.world.robot.ee_pose()[0][2] > -0.02
 
 
 def test_same_seed_same_episode_bitwise_and_reset_forgets_history() -> None:

@@ -16,18 +16,31 @@ import numpy as np
 from swim.sim.rendering import RenderingError, disable_shadows
 
 
+def _gl_context_class() -> type:
+    """The GL context class of the backend ``MUJOCO_GL`` names, imported now: so rendering works even
+    when ``mujoco`` was imported before :mod:`swim.sim` set the variable."""
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    elif backend == "glfw":
+        from mujoco.glfw import GLContext
+    else:
+        raise RenderingError(f"MUJOCO_GL={backend!r}: swim renders offscreen with 'egl' (default) or 'osmesa'")
+    return GLContext
+
+
 class RGBDRenderer:
     """Renders (rgb (H, W, 3) uint8, depth (H, W) float32 m) from a camera of ``model``."""
 
     def __init__(self, model: mujoco.MjModel, height: int, width: int) -> None:
-        from mujoco import gl_context
-
         disable_shadows(model)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         self.model, self.height, self.width = model, int(height), int(width)
         try:
-            self._gl = gl_context.GLContext(width, height)
+            self._gl = _gl_context_class()(width, height)
             self._gl.make_current()
             self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         except Exception as exc:  # mujoco raises plain Exceptions for GL failures

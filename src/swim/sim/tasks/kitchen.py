@@ -22,6 +22,7 @@ import math
 import mujoco
 import numpy as np
 
+from swim.actions import ROTATION_VALUES
 from swim.sim import mjcf
 from swim.sim.robots.base import Graspable, Robot
 from swim.sim.robots.franka import Franka
@@ -56,7 +57,7 @@ PASTELS = ((0.85, 0.9, 0.95), (0.95, 0.9, 0.8), (0.88, 0.95, 0.86), (0.93, 0.86,
 DOORS = ((0.2, 0.45, 0.8), (0.85, 0.3, 0.3), (0.25, 0.65, 0.6), (0.95, 0.75, 0.2))
 
 
-def hsv_jitter(rng: np.random.Generator, rgb: tuple[float, ...], amount: float = 0.06) -> np.ndarray:
+def colour_jitter(rng: np.random.Generator, rgb: tuple[float, ...], amount: float = 0.06) -> np.ndarray:
     """``rgb`` (3 or 4 values) with each channel moved by up to ``amount``, clipped to 0..1."""
     c = np.asarray(rgb[:3], dtype=np.float64) + rng.uniform(-amount, amount, 3)
     return np.clip(c, 0.0, 1.0)
@@ -155,7 +156,7 @@ class PlayKitchenTask(Task):
         cab = m.body("cabinet").id
         m.body_pos[cab, :2] = CABINET_POS + rng.uniform([-0.02, -0.04], [0.02, 0.04])
         m.body_quat[cab] = mjcf.axis_angle_quat((0, 0, 1), rng.uniform(-0.12, 0.12))
-        m.geom_rgba[m.geom("cabinet/door_panel").id, :3] = hsv_jitter(rng, DOORS[rng.integers(len(DOORS))])
+        m.geom_rgba[m.geom("cabinet/door_panel").id, :3] = colour_jitter(rng, DOORS[rng.integers(len(DOORS))])
         # knife block and knife
         blk = m.body("knife_block").id
         bxy = BLOCK_POS + rng.uniform([-0.03, -0.03], [0.03, 0.03])
@@ -171,11 +172,11 @@ class PlayKitchenTask(Task):
                 break
         for k, (name, (r, _, rgba, _)) in enumerate(VEGGIES.items()):
             world.set_free_pose(f"{name}_free", np.array([*xy[k], COUNTER_TOP + r]), mjcf.axis_angle_quat((0, 0, 1), rng.uniform(-math.pi, math.pi)))
-            m.geom_rgba[m.geom(f"{name}_geom").id, :3] = hsv_jitter(rng, rgba, 0.05)
+            m.geom_rgba[m.geom(f"{name}_geom").id, :3] = colour_jitter(rng, rgba, 0.05)
         # surroundings and light
-        m.geom_rgba[m.geom("counter").id, :3] = hsv_jitter(rng, PASTELS[rng.integers(len(PASTELS))], 0.04) * 0.95
-        m.geom_rgba[m.geom("back_wall").id, :3] = hsv_jitter(rng, PASTELS[rng.integers(len(PASTELS))], 0.05)
-        m.geom_rgba[m.geom("counter_front").id, :3] = hsv_jitter(rng, WOODS[rng.integers(len(WOODS))], 0.04)
+        m.geom_rgba[m.geom("counter").id, :3] = colour_jitter(rng, PASTELS[rng.integers(len(PASTELS))], 0.04) * 0.95
+        m.geom_rgba[m.geom("back_wall").id, :3] = colour_jitter(rng, PASTELS[rng.integers(len(PASTELS))], 0.05)
+        m.geom_rgba[m.geom("counter_front").id, :3] = colour_jitter(rng, WOODS[rng.integers(len(WOODS))], 0.04)
         for light in ("key", "fill"):
             lid = m.light(light).id
             m.light_pos[lid] += rng.uniform(-0.25, 0.25, 3)
@@ -199,8 +200,6 @@ class PlayKitchenTask(Task):
     def best_rotation(self, world: World, pitch: float, finger_axis_base: np.ndarray | None, across: bool) -> np.ndarray:
         """(roll, pitch) with roll from the rotation set that best aligns the finger closing axis with
         ``finger_axis_base`` (``across=False``) or makes it perpendicular to it (``across=True``)."""
-        from swim.actions import ROTATION_VALUES
-
         if finger_axis_base is None:
             return np.array([0.0, pitch])
         axis = np.asarray(finger_axis_base, dtype=np.float64)
