@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from swim import actions as A
@@ -70,7 +71,13 @@ class Executor:
         return deproject(a.pixel, a.depth, self.world.intrinsics(), self.world.extrinsics())
 
     def execute(self, action: Any) -> StepResult:
-        """Validate and run one action (9,); returns its :class:`StepResult`."""
+        """Validate and run one action (9,); returns its :class:`StepResult`. Afterwards the world's
+        derived quantities (body poses, contacts) match its state, for observing and judging it."""
+        result = self._execute(action)
+        mujoco.mj_forward(self.world.model, self.world.data)
+        return result
+
+    def _execute(self, action: Any) -> StepResult:
         arr = np.asarray(action, dtype=np.float32)
         if arr.shape != (A.DIM,):
             raise A.ActionError(
