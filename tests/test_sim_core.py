@@ -164,6 +164,14 @@ def test_random_policy_follows_the_paper_structure(env: SwimEnv) -> None:
     assert set(ep.step_outcomes) <= {"ok", "unreachable", "blocked", "grasp_failed"}
 
 
+def test_random_policy_pixel_box(env: SwimEnv) -> None:
+    ep = run_episode(env, make_policy("random", pixel_box=(0.4, 0.5, 0.6, 0.7)), 4)
+    first = ep.actions[ep.actions[:, 0] == 0]
+    assert np.all((first[:, 3] >= 0.4) & (first[:, 3] <= 0.6) & (first[:, 4] >= 0.5) & (first[:, 4] <= 0.7))
+    with pytest.raises(A.ActionError, match="pixel box"):
+        make_policy("random", pixel_box=(0.6, 0.0, 0.4, 1.0))
+
+
 def test_gym_registration_and_observation_layout() -> None:
     e = gym.make("swim/Knife-v0")
     try:

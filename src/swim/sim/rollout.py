@@ -39,7 +39,7 @@ class Policy(Protocol):
 class RandomPolicy:
     """The paper's data collection with random pixels instead of the affordance model.
 
-    3-4 mode-0 actions: pixels uniform over the image, depth read from the depth image at the pixel
+    3-4 mode-0 actions: pixels uniform over the image (or over ``pixel_box``), depth read from the depth image at the pixel
     (for the first, the grasp) or that depth moved towards the camera by |N(0, ``lift_std``)| (the
     later, post-grasp ones: "a bias towards moving away from the surface"), clipped to the robot's
     depth range; rotations uniform from the robot's set. Then 6-10 mode-1 actions with dy ~ N(0, 0.05).
@@ -47,7 +47,16 @@ class RandomPolicy:
 
     name = "random"
 
-    def __init__(self, lift_std: float = 0.1, delta_std: float = A.DELTA_STD, n_affordance: int | None = None, n_cartesian: int | None = None) -> None:
+    def __init__(
+        self,
+        lift_std: float = 0.1,
+        delta_std: float = A.DELTA_STD,
+        n_affordance: int | None = None,
+        n_cartesian: int | None = None,
+        pixel_box: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0),
+    ) -> None:
+        self.pixel_box = tuple(float(x) for x in pixel_box)  # (u0, v0, u1, v1): the paper's "Pix" crop
+        A.sample_pixel(np.random.default_rng(0), 1, self.pixel_box)  # validates the box now
         self.lift_std = lift_std
         self.delta_std = delta_std
         self.n_affordance = n_affordance  # None: 3-4 drawn per episode
@@ -60,7 +69,7 @@ class RandomPolicy:
         n0 = n0 if self.n_affordance is None else self.n_affordance
         n1 = n1 if self.n_cartesian is None else self.n_cartesian
         intr = Intrinsics.from_array(obs["intrinsics"])
-        uv = A.sample_pixel(rng, n0)
+        uv = A.sample_pixel(rng, n0, self.pixel_box)
         rows, cols = pixel_index(uv, intr)
         depth = obs["depth"][rows, cols].astype(np.float64)
         depth[1:] -= np.abs(rng.normal(0.0, self.lift_std, n0 - 1))
