@@ -129,6 +129,10 @@ def test_grasp_on_empty_counter_fails_and_holds_nothing(env: SwimEnv) -> None:
     _, _, _, _, info = env.step(A.cartesian(np.array([0.0, 0.0, 0.05])))
     assert info["outcome"] == "ok"
     assert np.allclose(env.world.robot.ee_pose()[0] - before, [0, 0, 0.05], atol=0.01)
+    # pushing 15 cm down into the counter: the fingers stop on it, the move is blocked
+    _, _, _, _, info = env.step(A.cartesian(np.array([0.0, 0.0, -0.15])))
+    assert info["outcome"] == "blocked"
+    assert env.world.robot.ee_pose()[0][2] > -0.02
 
 
 def test_same_seed_same_episode_bitwise_and_reset_forgets_history() -> None:
@@ -158,6 +162,14 @@ def test_random_policy_follows_the_paper_structure(env: SwimEnv) -> None:
     row, col = int(ep.actions[0, 4] * 64), int(ep.actions[0, 3] * 64)
     assert ep.actions[0, 5] == pytest.approx(float(np.clip(ep.depth[0, row, col], 0.05, 3.0)), abs=1e-5)
     assert set(ep.step_outcomes) <= {"ok", "unreachable", "blocked", "grasp_failed"}
+
+
+def test_random_policy_pixel_box(env: SwimEnv) -> None:
+    ep = run_episode(env, make_policy("random", pixel_box=(0.4, 0.5, 0.6, 0.7)), 4)
+    first = ep.actions[ep.actions[:, 0] == 0]
+    assert np.all((first[:, 3] >= 0.4) & (first[:, 3] <= 0.6) & (first[:, 4] >= 0.5) & (first[:, 4] <= 0.7))
+    with pytest.raises(A.ActionError, match="pixel box"):
+        make_policy("random", pixel_box=(0.6, 0.0, 0.4, 1.0))
 
 
 def test_gym_registration_and_observation_layout() -> None:
