@@ -57,6 +57,14 @@ class ActionBounds:
         mask = tuple(bool(b) for b in spec.rotation_mask)
         return cls(depth_range=tuple(spec.depth_range), max_delta=float(spec.max_delta), rotation_mask=mask)  # type: ignore[arg-type]
 
+    def limits(self, dtype: torch.dtype, device: torch.device | str) -> tuple[Tensor, Tensor]:
+        """Per-entry lower and upper bounds (9,) (rotations are snapped separately: unbounded here)."""
+        inf = float("inf")
+        d = self.max_delta
+        lo = torch.tensor([0.0, -inf, -inf, 0.0, 0.0, self.depth_range[0], -d, -d, -d], dtype=dtype, device=device)
+        hi = torch.tensor([1.0, inf, inf, 1.0, 1.0, self.depth_range[1], d, d, d], dtype=dtype, device=device)
+        return lo, hi
+
     def used_mask(self, modes: Tensor) -> Tensor:
         """(..., 9) bool: entries that actions of ``modes`` (...,) in {0, 1} use (the mode entry included)."""
         m0 = torch.zeros(A.DIM, dtype=torch.bool, device=modes.device)
@@ -73,15 +81,11 @@ def project(seqs: Tensor, bounds: ActionBounds) -> Tensor:
     deltas clipped, entries the mode does not use set to 0. Returns a new tensor."""
     if seqs.shape[-1] != A.DIM:
         raise PlanningError(f"action sequences have shape {tuple(seqs.shape)}; the last dimension must be {A.DIM}")
-    out = seqs.clone()
-    out[..., 0] = (out[..., 0] >= 0.5).to(out.dtype)
+    lo, hi = bounds.limits(seqs.dtype, seqs.device)
+    out = torch.maximum(torch.minimum(seqs, hi), lo)  # one pass for mode, pixels, depth, deltas
+    out[..., 0] = out[..., 0].round()
     values = torch.tensor(bounds.rotation_values, dtype=out.dtype, device=out.device)
-    rot = out[..., 1:3]
-    nearest = (rot[..., None] - values).abs().argmin(dim=-1)
-    out[..., 1:3] = values[nearest]
-    out[..., 3:5] = out[..., 3:5].clamp(0.0, 1.0)
-    out[..., 5] = out[..., 5].clamp(*bounds.depth_range)
-    out[..., 6:9] = out[..., 6:9].clamp(-bounds.max_delta, bounds.max_delta)
+    out[..., 1:3] = values[(seqs[..., 1:3, None] - values).abs().argmin(dim=-1)]
     return torch.where(bounds.used_mask(out[..., 0]), out, torch.zeros((), dtype=out.dtype, device=out.device))
 
 
