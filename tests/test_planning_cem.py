@@ -111,6 +111,18 @@ def test_plan_is_deterministic_for_a_seed_and_uses_the_config():
     assert a.diagnostics()["cem/evaluations"] == a.evaluations
 
 
+def test_plan_sets_and_restores_torch_threads():
+    before = torch.get_num_threads()
+    seen = []
+
+    def objective(seqs):
+        seen.append(torch.get_num_threads())
+        return bowl(target_seq())(seqs)
+
+    plan(objective, random_seqs(40, 8), BOUNDS, PlanningConfig.preset("debug").with_overrides({"threads": "1"}))
+    assert set(seen) == {1} and torch.get_num_threads() == before
+
+
 def test_chunked_evaluation_gives_the_same_plan():
     props = random_seqs(120, 7)
     a = cem(bowl(target_seq()), props, BOUNDS, iterations=2, num_elites=12, chunk=0)

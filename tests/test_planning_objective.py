@@ -182,3 +182,42 @@ def test_affordance_proposals_are_completed_with_cartesian_steps():
 def test_empty_rd_is_a_clear_error():
     with pytest.raises(PlanningError, match="R_D is empty"):
         gmm_proposals(torch.ones(3), [], [], n=10, length=12, bounds=BOUNDS)
+
+
+# ---- Alg. 2 deployment in one call -----------------------------------------------------------------------
+
+class FakeEpisode:
+    def __init__(self, rgb: np.ndarray, actions: np.ndarray) -> None:
+        self.rgb, self.actions = rgb, actions
+
+
+def point_episodes(model: PointWorld, n: int = 8, seed: int = 0) -> list[FakeEpisode]:
+    """Episodes whose frames show (pixel [0, 0]) where the point is after each action."""
+    rng = np.random.default_rng(seed)
+    eps = []
+    for _ in range(n):
+        acts = np.concatenate([A.affordance(rng.uniform(0.1, 0.9, (1, 2)), rng.uniform(0.3, 0.9, 1)),
+                               A.sample_cartesian(rng, 5, std=0.03)])
+        start = torch.tensor([[0.5, 0.5, 0.5]])
+        points = torch.cat([start, model.imagine(start, torch.from_numpy(acts)[None])[0, :, :3]]).clamp(0, 1)
+        eps.append(FakeEpisode(np.stack([image_of(p.tolist()).numpy() for p in points]), acts))
+    return eps
+
+
+def test_plan_to_goal_combines_gmm_and_affordance_proposals():
+    from swim.planning.goal import plan_to_goal
+
+    model = PointWorld()
+    eps = point_episodes(model)
+    goal_point = eps[3].rgb[-1, 0, 0] / 255.0  # where episode 3 ended
+    cfg = PlanningConfig.preset("debug").with_overrides({"reward_head_weight": "0", "iterations": "4"})
+    g_props = proposals(cfg.affordance_proposals, 3, length=2)
+    out = plan_to_goal(model, image_of((0.5, 0.5, 0.5)), image_of(goal_point.tolist()), eps, g_props, cfg,
+                       BOUNDS, length=6)
+    assert out.proposals.shape == (cfg.population, 6, 9) and out.num_gmm == cfg.gmm_proposals
+    assert out.gmm is not None and out.gmm.ranked[0].item() == 3
+    assert out.source in ("gmm", "affordance")
+    final = model.imagine(torch.tensor([[0.5, 0.5, 0.5]]), out.actions[None])[0, -1, :3]
+    torch.testing.assert_close(final, torch.from_numpy(goal_point).float(), atol=0.05, rtol=0)
+    with pytest.raises(PlanningError, match="affordance-model proposals"):
+        plan_to_goal(model, image_of((0.5, 0.5, 0.5)), image_of((0.2, 0.2, 0.2)), eps, g_props[:3], cfg, BOUNDS, 6)

@@ -18,9 +18,10 @@ caller can tell which proposal set (GMM or G) the plan came from.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Iterator
 
 import torch
 from torch import Tensor
@@ -237,17 +238,32 @@ def cem(
 
 
 def plan(objective: Objective, proposals: Tensor, bounds: ActionBounds, config: PlanningConfig) -> CEMResult:
-    """:func:`cem` with the iterations, elites, std floor, momentum, chunking and seed of ``config``."""
+    """:func:`cem` with the iterations, elites, std floor, momentum, chunking, threads and seed of ``config``."""
     generator = torch.Generator(device=proposals.device).manual_seed(config.seed)
-    return cem(
-        objective,
-        proposals,
-        bounds,
-        iterations=config.iterations,
-        num_elites=config.num_elites,
-        population=config.population,
-        min_std=config.min_std,
-        momentum=config.momentum,
-        chunk=config.chunk,
-        generator=generator,
-    )
+    with torch_threads(config.threads):
+        return cem(
+            objective,
+            proposals,
+            bounds,
+            iterations=config.iterations,
+            num_elites=config.num_elites,
+            population=config.population,
+            min_std=config.min_std,
+            momentum=config.momentum,
+            chunk=config.chunk,
+            generator=generator,
+        )
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run with ``n`` torch intra-op threads (0: unchanged), restoring the previous count."""
+    if n <= 0:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)

@@ -43,6 +43,9 @@ class PlanningConfig(Config):
     precision: Literal["float32", "bf16"] = "bf16"
     #: sequences scored per objective call (bounds memory); 0 = the whole population at once
     chunk: int = 0
+    #: torch intra-op threads while planning (0 = leave torch's setting). On a loaded 2-core machine 1 thread
+    #: is 2-3x faster than 2: CEM's many small ops pay for thread synchronisation (benchmarks/bench_planning.py)
+    threads: int = 0
     seed: int = 0
 
     PRESETS = {
@@ -62,6 +65,7 @@ class PlanningConfig(Config):
         self.check(self.top_trajectories >= 1, "top_trajectories", "must be >= 1")
         self.check(self.gmm_components >= 1, "gmm_components", "must be >= 1")
         self.check(self.chunk >= 0, "chunk", "must be >= 0 (0 = no chunking)")
+        self.check(self.threads >= 0, "threads", "must be >= 0 (0 = torch's setting)")
 
     @property
     def population(self) -> int:

@@ -1,0 +1,79 @@
+"""Alg. 2's task deployment as one call: proposals from R_D and G, CEM through the world model, one plan.
+
+:func:`plan_to_goal` ranks R_D's episodes by goal distance (in the world model's feature space by
+default, as the paper does, or any :mod:`swim.features` backend's), draws M proposals from a GMM fitted to
+the top ones, completes G's N proposals with Cartesian steps to the plan length, and runs CEM with the
+goal objective. The plan is executed open-loop by the caller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from swim.planning.cem import ActionBounds, CEMResult, PlanningError, plan
+from swim.planning.config import PlanningConfig
+from swim.planning.objective import GoalObjective, WorldModelAPI
+from swim.planning.proposals import GMMProposals, complete_with_cartesian, episode_frame_features, gmm_proposals
+
+
+@dataclass
+class GoalPlan:
+    """A plan and how it was found."""
+
+    result: CEMResult
+    proposals: Tensor  # (M + N, L, 9): GMM proposals first, then G's
+    num_gmm: int
+    gmm: GMMProposals | None
+
+    @property
+    def actions(self) -> Tensor:
+        """(L, 9) the plan to execute."""
+        return self.result.plan
+
+    @property
+    def source(self) -> str:
+        """Which proposal set the plan descends from: ``gmm`` or ``affordance``."""
+        return "gmm" if self.result.origin < self.num_gmm else "affordance"
+
+
+def plan_to_goal(
+    model: WorldModelAPI,
+    image: Tensor,
+    goal_image: Tensor,
+    episodes: Iterable,
+    affordance_proposals: Tensor | None,
+    config: PlanningConfig,
+    bounds: ActionBounds,
+    length: int,
+    encode: Callable[[np.ndarray], Tensor] | None = None,
+) -> GoalPlan:
+    """Plan ``length`` actions from ``image`` (H, W, 3) uint8 towards ``goal_image`` (H, W, 3) uint8.
+
+    ``episodes``: R_D (objects with ``rgb`` and ``actions``, e.g. an :class:`~swim.data.episodes.EpisodeDataset`);
+    ``affordance_proposals``: G's (N, k, 9) grasp/post-grasp sequences (``config.affordance_proposals`` are used);
+    ``encode``: uint8 (N, H, W, 3) -> (N, F) for ranking R_D; default: the world model's ``features``.
+    """
+    objective = GoalObjective.from_images(model, image, goal_image, config)
+    encode = encode or (lambda imgs: model.features(torch.as_tensor(np.asarray(imgs))))
+    parts, gmm = [], None
+    if config.gmm_proposals > 0:
+        with torch.inference_mode():
+            feats, acts = episode_frame_features(episodes, encode)
+            goal = encode(np.asarray(goal_image)[None])[0]
+        gmm = gmm_proposals(goal, feats, acts, config.gmm_proposals, length, bounds, top=config.top_trajectories,
+                            components=config.gmm_components, rank_by=config.rank_by, seed=config.seed)
+        parts.append(gmm.seqs)
+    n = config.affordance_proposals
+    if n > 0:
+        if affordance_proposals is None or affordance_proposals.shape[0] < n:
+            got = 0 if affordance_proposals is None else affordance_proposals.shape[0]
+            raise PlanningError(f"config asks for {n} affordance-model proposals but {got} were given")
+        generator = torch.Generator().manual_seed(config.seed)
+        parts.append(complete_with_cartesian(affordance_proposals[:n].float(), length, generator, bounds=bounds))
+    proposals = torch.cat(parts)
+    return GoalPlan(plan(objective, proposals, bounds, config), proposals, config.gmm_proposals, gmm)
