@@ -120,3 +120,18 @@ def test_callable_backend_and_unknown_names():
         make_backend("clip")
     with pytest.raises(FeatureError, match="not found"):
         load_efficientnet_lite0("/nonexistent/weights.pth")
+
+
+def test_cli_feature_options_reach_the_backend(tmp_path):
+    import argparse
+
+    from swim.features import add_feature_args, backend_from_args
+
+    parser = argparse.ArgumentParser()
+    add_feature_args(parser)
+    path = tmp_path / "model.pt"
+    write_fake_r3m(path)
+    backend = backend_from_args(parser.parse_args(["--features", "r3m", "--r3m-weights", str(path)]), input_size=32)
+    assert backend.name == "r3m"
+    with pytest.raises(FeatureError, match="--r3m-weights"):
+        backend_from_args(parser.parse_args(["--features", "r3m"]))

@@ -7,6 +7,7 @@ and :class:`CallableFeatures` for the world model's own features.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from swim.features.base import CallableFeatures, FeatureBackend, FeatureError, cosine_distance
@@ -28,4 +29,17 @@ def make_backend(name: str = DEFAULT_BACKEND, weights: str | Path | None = None,
     raise FeatureError(f"unknown feature backend {name!r}; choose one of {', '.join(BACKENDS)} (or wrap a callable in CallableFeatures)")
 
 
-__all__ = ["BACKENDS", "CallableFeatures", "DEFAULT_BACKEND", "FeatureBackend", "FeatureError", "cosine_distance", "make_backend"]
+def add_feature_args(parser: argparse.ArgumentParser) -> None:
+    """``--features NAME`` and ``--r3m-weights PATH`` for commands that compute goal distances."""
+    parser.add_argument("--features", choices=BACKENDS, default=DEFAULT_BACKEND,
+                        help=f"goal-distance feature backend (default {DEFAULT_BACKEND}, loads offline)")
+    parser.add_argument("--r3m-weights", metavar="PATH",
+                        help="R3M ResNet18 checkpoint (model.pt from github.com/facebookresearch/r3m), for --features r3m")
+
+
+def backend_from_args(args: argparse.Namespace, **kw) -> FeatureBackend:
+    """The backend chosen by :func:`add_feature_args`'s options."""
+    return make_backend(args.features, weights=args.r3m_weights if args.features == "r3m" else None, **kw)
+
+
+__all__ = ["add_feature_args", "backend_from_args", "BACKENDS", "CallableFeatures", "DEFAULT_BACKEND", "FeatureBackend", "FeatureError", "cosine_distance", "make_backend"]

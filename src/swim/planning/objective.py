@@ -89,6 +89,7 @@ class GoalObjective:
     @classmethod
     def from_images(cls, model: WorldModelAPI, image: Tensor, goal_image: Tensor, config: PlanningConfig) -> "GoalObjective":
         """Objective for planning from the current ``image`` (H, W, 3) uint8 towards ``goal_image`` (H, W, 3)."""
+        image, goal_image = torch.as_tensor(image), torch.as_tensor(goal_image)
         if image.shape != goal_image.shape:
             raise PlanningError(
                 f"goal image has shape {tuple(goal_image.shape)} but the observation has {tuple(image.shape)}; "
