@@ -8,8 +8,9 @@ iteration's elites).
 The stand-in world model is a Dreamer RSSM at the paper's sizes: GRU 600 (Dreamer's GRU: one linear map of
 [input, h] to three gates), stochastic 50 (Gaussian, the prior mean is used when imagining), an input layer
 and a prior MLP of 600, features [deter, stoch] = 650, and a reward head of 2 x 400. Random weights: the
-timing and the precision agreement do not depend on training. To time another model, pass
-``--factory module:function`` returning ``(model, state, goal_features)`` for :class:`GoalObjective`.
+timing and the precision agreement do not depend on training. ``--world-model random`` or
+``--world-model DIR`` times the real :class:`swim.worldmodel.WorldModel` instead (once merged), and
+``--factory module:function`` any model, returning ``(model, state, goal_features)`` for :class:`GoalObjective`.
 
     PYTHONPATH=src python benchmarks/bench_planning.py [--repeats 3] [--json out.json]
 """
@@ -75,10 +76,11 @@ class StandInRSSM(nn.Module):
         return self.head(features)[..., 0]
 
 
-def step_flops(action_dim: int = A.DIM) -> int:
+def step_flops(deter: int = DETER, stoch: int = STOCH, hidden: int = HIDDEN, reward_hidden: int = REWARD_HIDDEN,
+               action_dim: int = A.DIM) -> int:
     """Multiply-add FLOPs (2 per MAC) of one imagined step of one sequence, reward head included."""
-    macs = (STOCH + action_dim) * HIDDEN + (HIDDEN + DETER) * 3 * DETER + DETER * HIDDEN + HIDDEN * 2 * STOCH
-    macs += (DETER + STOCH) * REWARD_HIDDEN + REWARD_HIDDEN * REWARD_HIDDEN + REWARD_HIDDEN
+    macs = (stoch + action_dim) * hidden + (hidden + deter) * 3 * deter + deter * hidden + hidden * 2 * stoch
+    macs += (deter + stoch) * reward_hidden + reward_hidden * reward_hidden + reward_hidden
     return 2 * macs
 
 
@@ -106,27 +108,36 @@ def proposals(n: int, length: int, seed: int) -> Tensor:
     return torch.from_numpy(np.stack(out))
 
 
-def build(factory: str | None):
-    if factory:
-        module, _, fn = factory.partition(":")
-        return getattr(importlib.import_module(module), fn)()
+def build(args: argparse.Namespace):
+    """(model, start state, goal features, FLOPs per imagined step) of the model to time."""
+    if args.factory:
+        module, _, fn = args.factory.partition(":")
+        model, state, goal = getattr(importlib.import_module(module), fn)()
+        return model, state, goal, step_flops()
     torch.manual_seed(0)
-    model = StandInRSSM().eval()
-    img = torch.zeros(1, 1, 64, 64, 3, dtype=torch.uint8)
+    if args.world_model == "standin":
+        model, flops, size = StandInRSSM().eval(), step_flops(), 64
+    else:  # the real world model (swim.worldmodel, merged from its branch): random weights or a trained one
+        from swim.worldmodel import WorldModel, WorldModelConfig, load_model
+
+        model = WorldModel(WorldModelConfig()).eval() if args.world_model == "random" else load_model(args.world_model)
+        c = model.cfg
+        flops, size = step_flops(c.deter, c.stoch, c.hidden, c.reward_hidden), c.image_size
+    img = torch.zeros(1, 1, size, size, 3, dtype=torch.uint8)
     state = model.observe(img, torch.zeros(1, 0, A.DIM))
-    goal = model.features(torch.full((1, 64, 64, 3), 7, dtype=torch.uint8))[0]
-    return model, state, goal
+    goal = model.features(torch.full((1, size, size, 3), 7, dtype=torch.uint8))[0]
+    return model, state, goal, flops
 
 
 def run(args: argparse.Namespace, threads: int) -> dict:
     """All figures at one intra-op thread count."""
     torch.set_num_threads(threads)
     cfg = PlanningConfig.preset("paper")
-    model, state, goal = build(args.factory)
+    model, state, goal, per_step = build(args)
     props = proposals(cfg.population, args.length, seed=1)
     bounds = ActionBounds.for_robot(A.FRANKA)
     ceilings = {"float32": gemm_ceiling(torch.float32), "bf16": gemm_ceiling(torch.bfloat16)}
-    flops = cfg.iterations * cfg.population * args.length * step_flops()
+    flops = cfg.iterations * cfg.population * args.length * per_step
 
     def objective(precision: str) -> GoalObjective:
         return GoalObjective(model, state, goal, precision=precision, aggregate=cfg.aggregate,
@@ -161,6 +172,7 @@ def run(args: argparse.Namespace, threads: int) -> dict:
     top32, top16 = set(first.topk(k).indices.tolist()), set(first16.topk(k).indices.tolist())
     return {
         "threads": threads,
+        "gflop_per_plan": flops / 1e9,
         "gemm_ceiling_gflops": ceilings,
         "planner_overhead_seconds": overhead,
         "precision": figures,
@@ -182,13 +194,16 @@ def main() -> None:
     parser.add_argument("--length", type=int, default=12)
     parser.add_argument("--repeats", type=int, default=2, help="plans timed per precision (the best is reported)")
     parser.add_argument("--threads", default=str(torch.get_num_threads()), help="comma-separated intra-op thread counts, e.g. 1,2")
+    parser.add_argument("--world-model", default="standin",
+                        help="standin (default), random (swim.worldmodel.WorldModel, default config, random weights) "
+                             "or a trained model directory (swim.worldmodel.load_model)")
     parser.add_argument("--factory", help="module:function returning (model, state, goal_features)")
     parser.add_argument("--json", help="also write the figures here")
     args = parser.parse_args()
     cfg = PlanningConfig.preset("paper")
     report = {
         "plan": {"proposals": cfg.population, "iterations": cfg.iterations, "length": args.length, "elites": cfg.num_elites},
-        "gflop_per_plan": cfg.iterations * cfg.population * args.length * step_flops() / 1e9,
+        "world_model": args.factory or args.world_model,
         "runs": [run(args, int(t)) for t in args.threads.split(",")],
     }
     print(json.dumps(report, indent=2))
