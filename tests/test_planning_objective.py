@@ -221,3 +221,14 @@ def test_plan_to_goal_combines_gmm_and_affordance_proposals():
     torch.testing.assert_close(final, torch.from_numpy(goal_point).float(), atol=0.05, rtol=0)
     with pytest.raises(PlanningError, match="affordance-model proposals"):
         plan_to_goal(model, image_of((0.5, 0.5, 0.5)), image_of((0.2, 0.2, 0.2)), eps, g_props[:3], cfg, BOUNDS, 6)
+
+
+def test_replanning_starts_from_the_last_observed_frame():
+    model = PointWorld()
+    cfg = PlanningConfig.preset("debug").with_overrides({"reward_head_weight": "0"})
+    frames = torch.stack([image_of((0.1, 0.1, 0.5)), image_of((0.3, 0.4, 0.6))])
+    executed = torch.from_numpy(A.affordance(np.array([[0.3, 0.4]]), np.array([0.6])))
+    obj = GoalObjective.from_images(model, frames, image_of((0.5, 0.5, 0.5)), cfg, executed=executed)
+    torch.testing.assert_close(obj.state, torch.tensor([[0.3, 0.4, 0.6]]), atol=3e-3, rtol=0)
+    with pytest.raises(PlanningError, match="executed actions have shape"):
+        GoalObjective.from_images(model, frames, image_of((0.5, 0.5, 0.5)), cfg, executed=executed[:0])

@@ -51,14 +51,17 @@ def plan_to_goal(
     bounds: ActionBounds,
     length: int,
     encode: Callable[[np.ndarray], Tensor] | None = None,
+    executed: Tensor | None = None,
 ) -> GoalPlan:
     """Plan ``length`` actions from ``image`` (H, W, 3) uint8 towards ``goal_image`` (H, W, 3) uint8.
 
     ``episodes``: R_D (objects with ``rgb`` and ``actions``, e.g. an :class:`~swim.data.episodes.EpisodeDataset`);
     ``affordance_proposals``: G's (N, k, 9) grasp/post-grasp sequences (``config.affordance_proposals`` are used);
     ``encode``: uint8 (N, H, W, 3) -> (N, F) for ranking R_D; default: the world model's ``features``.
+    Closed-loop replanning: ``image`` holds the frames so far (T, H, W, 3), ``executed`` the (T - 1, 9)
+    actions between them, and ``length`` the steps still to plan (the paper plans once, open-loop).
     """
-    objective = GoalObjective.from_images(model, image, goal_image, config)
+    objective = GoalObjective.from_images(model, image, goal_image, config, executed=executed)
     encode = encode or (lambda imgs: model.features(torch.as_tensor(np.asarray(imgs))))
     parts, gmm = [], None
     if config.gmm_proposals > 0:

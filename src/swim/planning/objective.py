@@ -87,16 +87,27 @@ class GoalObjective:
         autocast(precision)  # validates the name early
 
     @classmethod
-    def from_images(cls, model: WorldModelAPI, image: Tensor, goal_image: Tensor, config: PlanningConfig) -> "GoalObjective":
-        """Objective for planning from the current ``image`` (H, W, 3) uint8 towards ``goal_image`` (H, W, 3)."""
-        image, goal_image = torch.as_tensor(image), torch.as_tensor(goal_image)
-        if image.shape != goal_image.shape:
+    def from_images(cls, model: WorldModelAPI, image: Tensor, goal_image: Tensor, config: PlanningConfig,
+                    executed: Tensor | None = None) -> "GoalObjective":
+        """Objective for planning from the current ``image`` (H, W, 3) uint8 towards ``goal_image`` (H, W, 3).
+
+        Closed-loop replanning: pass the frames so far as ``image`` (T, H, W, 3) and the ``executed`` actions
+        (T - 1, 9) between them; the world model filters them and plans from the last frame's state."""
+        frames, goal_image = torch.as_tensor(image), torch.as_tensor(goal_image)
+        frames = frames[None] if frames.ndim == 3 else frames
+        executed = torch.zeros(0, A.DIM) if executed is None else torch.as_tensor(executed, dtype=torch.float32)
+        if frames.ndim != 4 or frames.shape[1:] != goal_image.shape:
             raise PlanningError(
-                f"goal image has shape {tuple(goal_image.shape)} but the observation has {tuple(image.shape)}; "
+                f"goal image has shape {tuple(goal_image.shape)} but the observation has {tuple(frames.shape[1:])}; "
                 "give a goal image of the camera's size (resize it to the observation's width x height)"
             )
+        if executed.shape != (frames.shape[0] - 1, A.DIM):
+            raise PlanningError(
+                f"executed actions have shape {tuple(executed.shape)}; expected ({frames.shape[0] - 1}, {A.DIM}) "
+                f"for {frames.shape[0]} frames"
+            )
         with torch.inference_mode():
-            state = model.observe(image[None, None], torch.zeros(1, 0, A.DIM))
+            state = model.observe(frames[None], executed[None])
             goal = model.features(goal_image[None])[0]
         return cls(
             model,
