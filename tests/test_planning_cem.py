@@ -146,3 +146,18 @@ def test_config_presets_and_validation():
     with pytest.raises(ValueError, match="elite_fraction"):
         PlanningConfig(elite_fraction=0.0)
     assert PlanningConfig.from_dict(paper.to_dict()) == paper
+
+
+def test_proposal_picture_marks_grasps_and_the_plan():
+    from swim.planning.pictures import AFFORDANCE_COLOUR, GMM_COLOUR, PLAN_COLOUR, draw_proposals
+
+    props = random_seqs(4, 9)
+    props[:2, 0, 3:5] = torch.tensor([0.25, 0.25])  # GMM proposals grasp top-left
+    props[2:, 0, 3:5] = torch.tensor([0.75, 0.25])  # G's top-right
+    plan_ = props[0].clone()
+    plan_[:2, 3:5] = torch.tensor([[0.5, 0.75], [0.25, 0.75]])
+    pic = draw_proposals(np.zeros((16, 16, 3), np.uint8), props, num_gmm=2, plan=plan_, scale=4)
+    assert pic.shape == (64, 64, 3)
+    assert tuple(pic[16, 16]) == GMM_COLOUR and tuple(pic[16, 48]) == AFFORDANCE_COLOUR
+    assert tuple(pic[48, 32]) == PLAN_COLOUR and tuple(pic[48, 16]) == PLAN_COLOUR
+    assert tuple(pic[2, 2]) == (0, 0, 0)
