@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import time
 
 import numpy as np
@@ -84,17 +85,19 @@ def step_flops(deter: int = DETER, stoch: int = STOCH, hidden: int = HIDDEN, rew
     return 2 * macs
 
 
-def gemm_ceiling(dtype: torch.dtype, m: int = 2000, k: int = 1200, n: int = 1800, repeats: int = 20) -> float:
-    """Best GFLOP/s of an (m, k) @ (k, n) GEMM, the shape of the GRU's gate GEMM at 2000 sequences."""
+def gemm_ceiling(dtype: torch.dtype, m: int = 2000, k: int = 1200, n: int = 1800, repeats: int = 20) -> tuple[float, float]:
+    """Best GFLOP/s of an (m, k) @ (k, n) GEMM (the GRU's gate GEMM at 2000 sequences): by wall time, and by
+    CPU time per thread (what idle cores would give; the machine is shared)."""
     a, b = torch.randn(m, k).to(dtype), torch.randn(k, n).to(dtype)
     for _ in range(3):
         a @ b
-    best = float("inf")
+    wall = cpu = float("inf")
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         a @ b
-        best = min(best, time.perf_counter() - t)
-    return 2 * m * k * n / best / 1e9
+        wall, cpu = min(wall, time.perf_counter() - t), min(cpu, time.process_time() - c)
+    flop = 2 * m * k * n
+    return flop / wall / 1e9, flop / max(cpu / torch.get_num_threads(), 1e-9) / 1e9
 
 
 def proposals(n: int, length: int, seed: int) -> Tensor:
@@ -123,9 +126,9 @@ def build(args: argparse.Namespace):
         model = WorldModel(WorldModelConfig()).eval() if args.world_model == "random" else load_model(args.world_model)
         c = model.cfg
         flops, size = step_flops(c.deter, c.stoch, c.hidden, c.reward_hidden), c.image_size
-    img = torch.zeros(1, 1, size, size, 3, dtype=torch.uint8)
+    img = torch.zeros(1, 1, 3, size, size, dtype=torch.uint8)  # channels-first, as the world model takes them
     state = model.observe(img, torch.zeros(1, 0, A.DIM))
-    goal = model.features(torch.full((1, size, size, 3), 7, dtype=torch.uint8))[0]
+    goal = model.features(torch.full((1, 3, size, size), 7, dtype=torch.uint8))[0]
     return model, state, goal, flops
 
 
@@ -136,30 +139,43 @@ def run(args: argparse.Namespace, threads: int) -> dict:
     model, state, goal, per_step = build(args)
     props = proposals(cfg.population, args.length, seed=1)
     bounds = ActionBounds.for_robot(A.FRANKA)
-    ceilings = {"float32": gemm_ceiling(torch.float32), "bf16": gemm_ceiling(torch.bfloat16)}
+    measured = {"float32": gemm_ceiling(torch.float32), "bf16": gemm_ceiling(torch.bfloat16)}
+    ceilings = {p: wall for p, (wall, _) in measured.items()}
+    cpu_ceilings = {p: cpu for p, (_, cpu) in measured.items()}
     flops = cfg.iterations * cfg.population * args.length * per_step
 
     def objective(precision: str) -> GoalObjective:
         return GoalObjective(model, state, goal, precision=precision, aggregate=cfg.aggregate,
                              reward_head_weight=cfg.reward_head_weight)
 
-    # the planner's own cost: CEM with an objective that costs nothing
-    overhead = min(plan(lambda s: -(s ** 2).sum(dim=(1, 2)), props, bounds, cfg).seconds for _ in range(args.repeats))
+    # the planner's own cost: CEM with an objective that costs nothing (wall and CPU seconds)
+    overhead, overhead_cpu = float("inf"), float("inf")
+    for _ in range(args.repeats):
+        c0 = time.process_time()
+        overhead = min(overhead, plan(lambda s: -(s ** 2).sum(dim=(1, 2)), props, bounds, cfg).seconds)
+        overhead_cpu = min(overhead_cpu, time.process_time() - c0)
     results, figures = {}, {}
     for precision in ("float32", "bf16"):
         small = cfg.with_overrides({"gmm_proposals": "140", "affordance_proposals": "60"})
         plan(objective(precision), props[:200], bounds, small)  # warm-up
-        times = []
+        times, cpu = [], []
         for _ in range(args.repeats):
+            c0 = time.process_time()
             res = plan(objective(precision), props, bounds, cfg)
+            cpu.append(time.process_time() - c0)
             times.append(res.seconds)
         results[precision] = res
         best = min(times)
         figures[precision] = {
             "seconds_per_plan": best,
             "seconds_all": times,
+            # CPU seconds of this process per plan: on a shared machine, wall time includes waiting for the
+            # cores; CPU time / threads estimates the wall time on idle cores
+            "cpu_seconds_per_plan": min(cpu),
+            "cpu_seconds_per_thread": min(cpu) / threads,
             "gflops_per_s": flops / best / 1e9,
             "fraction_of_own_ceiling": flops / best / 1e9 / ceilings[precision],
+            "fraction_of_own_ceiling_cpu_time": flops / (min(cpu) / threads) / 1e9 / cpu_ceilings[precision],
             "iteration_best_scores": res.best_per_iteration,
         }
     f32 = objective("float32")
@@ -174,7 +190,10 @@ def run(args: argparse.Namespace, threads: int) -> dict:
         "threads": threads,
         "gflop_per_plan": flops / 1e9,
         "gemm_ceiling_gflops": ceilings,
+        "gemm_ceiling_gflops_cpu_time": cpu_ceilings,
         "planner_overhead_seconds": overhead,
+        "planner_overhead_cpu_seconds": overhead_cpu,
+        "load_average_1min": os.getloadavg()[0],
         "precision": figures,
         "bf16_speedup": figures["float32"]["seconds_per_plan"] / figures["bf16"]["seconds_per_plan"],
         "agreement": {

@@ -22,7 +22,7 @@ class PointWorld:
         self.head_goal = head_goal
 
     def observe(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return images[:, -1, 0, 0, :3].float() / 255.0  # (1, 3): the start point is painted in the image
+        return images[:, -1, :3, 0, 0].float() / 255.0  # (1, 3): the start point is painted in the image (B, T, 3, H, W)
 
     def imagine(self, state: torch.Tensor, seqs: torch.Tensor) -> torch.Tensor:
         p = state.expand(seqs.shape[0], 3)
@@ -35,7 +35,7 @@ class PointWorld:
         return torch.stack(out, dim=1)
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
-        p = images[:, 0, 0, :3].float() / 255.0
+        p = images[:, :3, 0, 0].float() / 255.0  # (N, 3, H, W)
         return torch.cat([p, torch.ones_like(p[:, :1])], dim=-1)
 
     def reward(self, features: torch.Tensor) -> torch.Tensor:
@@ -45,9 +45,15 @@ class PointWorld:
 
 
 def image_of(p) -> torch.Tensor:
+    """(8, 8, 3) uint8 camera frame (channels-last) with the point p in pixel [0, 0]."""
     img = torch.zeros(8, 8, 3, dtype=torch.uint8)
     img[0, 0] = torch.tensor([round(x * 255) for x in p], dtype=torch.uint8)
     return img
+
+
+def chw(img: torch.Tensor) -> torch.Tensor:
+    """Channels-first, as the world model takes images."""
+    return img.permute(2, 0, 1)
 
 
 def proposals(n: int, seed: int, length: int = 4) -> torch.Tensor:
@@ -76,8 +82,8 @@ def test_reward_head_distance_enters_with_a_minus_sign_and_can_dominate():
     """With the cosine term's goal at A and the head's distance measured to B, a heavy head weight moves the plan to B."""
     goal_a, goal_b = (0.2, 0.2, 0.5), torch.tensor([0.8, 0.7, 0.9])
     model = PointWorld(head_goal=goal_b)
-    state = model.observe(image_of((0.5, 0.5, 0.5))[None, None], torch.zeros(1, 0, 9))
-    goal_feats = model.features(image_of(goal_a)[None])[0]
+    state = model.observe(chw(image_of((0.5, 0.5, 0.5)))[None, None], torch.zeros(1, 0, 9))
+    goal_feats = model.features(chw(image_of(goal_a))[None])[0]
     props = proposals(300, 1)
     finals = {}
     for w in (0.0, 20.0):
@@ -91,7 +97,7 @@ def test_reward_head_distance_enters_with_a_minus_sign_and_can_dominate():
 def test_sum_and_last_aggregates():
     model = PointWorld()
     state = torch.tensor([[0.5, 0.5, 0.5]])
-    goal = model.features(image_of((0.5, 0.5, 0.5))[None])[0]
+    goal = model.features(chw(image_of((0.5, 0.5, 0.5)))[None])[0]
     seq = A.cartesian(np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]]))[None]  # at the goal, then away
     seq = torch.from_numpy(seq)
     s_sum = GoalObjective(model, state, goal, reward_head_weight=0, aggregate="sum")(seq)
@@ -106,7 +112,7 @@ def test_sum_and_last_aggregates():
 def test_bf16_objective_agrees_with_float32():
     model = PointWorld()
     state = torch.tensor([[0.1, 0.2, 0.3]])
-    goal = model.features(image_of((0.4, 0.6, 0.7))[None])[0]
+    goal = model.features(chw(image_of((0.4, 0.6, 0.7)))[None])[0]
     seqs = proposals(200, 2)
     f32 = GoalObjective(model, state, goal, precision="float32")(seqs)
     bf16 = GoalObjective(model, state, goal, precision="bf16")(seqs)

@@ -57,12 +57,13 @@ def plan_to_goal(
 
     ``episodes``: R_D (objects with ``rgb`` and ``actions``, e.g. an :class:`~swim.data.episodes.EpisodeDataset`);
     ``affordance_proposals``: G's (N, k, 9) grasp/post-grasp sequences (``config.affordance_proposals`` are used);
-    ``encode``: uint8 (N, H, W, 3) -> (N, F) for ranking R_D; default: the world model's ``features``.
+    ``encode``: uint8 (N, H, W, 3) -> (N, F) for ranking R_D; default: the world model's ``features``
+    (given channels-first frames).
     Closed-loop replanning: ``image`` holds the frames so far (T, H, W, 3), ``executed`` the (T - 1, 9)
     actions between them, and ``length`` the steps still to plan (the paper plans once, open-loop).
     """
     objective = GoalObjective.from_images(model, image, goal_image, config, executed=executed)
-    encode = encode or (lambda imgs: model.features(torch.as_tensor(np.asarray(imgs))))
+    encode = encode or (lambda imgs: model.features(torch.as_tensor(np.asarray(imgs)).permute(0, 3, 1, 2)))
     parts, gmm = [], None
     if config.gmm_proposals > 0:
         with torch.inference_mode():

@@ -30,10 +30,13 @@ from swim.planning.config import PlanningConfig
 class WorldModelAPI(Protocol):
     """The verbs of the world model the planner uses (shapes as the world model documents them).
 
-    * ``observe(images (B, T, H, W, 3) uint8, actions (B, T - 1, 9)) -> state``: posterior after the frames;
+    * ``observe(images (B, T, 3, H, W) uint8, actions (B, T - 1, 9)) -> state``: posterior after the frames;
     * ``imagine(state, action_seqs (N, L, 9)) -> features (N, L, F)``: open-loop prior rollout from ``state``
       (a state of batch 1 is broadcast to the N sequences);
-    * ``features(images (N, H, W, 3) uint8) -> (N, F)``: features of single frames (goal features);
+    * ``features(images (N, 3, H, W) uint8) -> (N, F)``: features of single frames (goal features);
+
+    Images are channels-first, as :class:`swim.worldmodel.WorldModel` takes them; the planner's own
+    inputs (camera frames, goal images) are channels-last (H, W, 3) and converted here.
     * ``reward(features (..., F)) -> (...)``: the reward head.
     """
 
@@ -107,8 +110,8 @@ class GoalObjective:
                 f"for {frames.shape[0]} frames"
             )
         with torch.inference_mode():
-            state = model.observe(frames[None], executed[None])
-            goal = model.features(goal_image[None])[0]
+            state = model.observe(frames.permute(0, 3, 1, 2)[None], executed[None])
+            goal = model.features(goal_image.permute(2, 0, 1)[None])[0]
         return cls(
             model,
             state,
