@@ -1,0 +1,401 @@
+"""Random MuJoCo kitchens: walls, floor, counters, cabinets with hinged doors and drawers, pots with lids,
+free objects (cups, bottles, vegetables, knives), colours with speckle textures, and lights.
+
+World frame: x to the person's right along the counter, y away from the person (the back wall is at +y),
+z up. The person stands at y < 0 facing +y. Every object a hand can manipulate is a :class:`Graspable`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+COUNTER_TOP = 0.90  # height of the worktop surface (m)
+FRONT_Y = 0.05  # front face of the lower cabinet carcasses
+
+
+@dataclass(frozen=True)
+class Graspable:
+    """An object the hand can grasp, and how (all vectors in the object body's frame).
+
+    ``kind``: ``door`` (hinge joint), ``drawer`` (slide joint), ``lid`` and ``free`` (free joint).
+    The grasp target is a cylinder-like handle of radius ``radius`` centred at ``point`` with its long axis
+    ``axis``; the hand comes in along ``approach`` (pointing into the object).
+    """
+
+    body: str
+    noun: str
+    kind: str
+    joint: str
+    point: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    approach: tuple[float, float, float]
+    radius: float
+    travel: float  # how far the object can move: rad for doors, m for drawers
+
+
+@dataclass
+class Kitchen:
+    xml: str
+    graspables: list[Graspable]
+    x_range: tuple[float, float]  # extent of the counter along x
+
+
+@dataclass
+class _Builder:
+    rng: np.random.Generator
+    assets: list[str] = field(default_factory=list)
+    bodies: list[str] = field(default_factory=list)
+    graspables: list[Graspable] = field(default_factory=list)
+    n_mat: int = 0
+
+    def material(self, rgb: np.ndarray, speckle: float = 0.0, checker: tuple | None = None, repeat: float = 1.0,
+                 specular: float = 0.2) -> str:
+        """A material of colour ``rgb``; ``speckle`` adds random colour variation, ``checker`` tiles two colours
+        (``repeat`` texture periods per metre, each of two tiles)."""
+        name = f"m{self.n_mat}"
+        self.n_mat += 1
+        c1 = " ".join(f"{v:.3f}" for v in np.clip(rgb, 0, 1))
+        if checker is not None:
+            c2 = " ".join(f"{v:.3f}" for v in np.clip(checker, 0, 1))
+            self.assets.append(f'<texture name="t{name}" type="2d" builtin="checker" width="64" height="64" rgb1="{c1}" rgb2="{c2}" '
+                               f'mark="edge" markrgb="{c2}"/>')
+            self.assets.append(f'<material name="{name}" texture="t{name}" texrepeat="{repeat} {repeat}" texuniform="true" specular="{specular}"/>')
+        elif speckle > 0:
+            mark = " ".join(f"{v:.3f}" for v in np.clip(rgb * (1 - 2 * speckle), 0, 1))
+            self.assets.append(f'<texture name="t{name}" type="2d" builtin="flat" width="64" height="64" rgb1="{c1}" '
+                               f'mark="random" random="{0.25 * speckle + 0.02:.3f}" markrgb="{mark}"/>')
+            self.assets.append(f'<material name="{name}" texture="t{name}" texrepeat="{repeat} {repeat}" specular="{specular}"/>')
+        else:
+            self.assets.append(f'<material name="{name}" rgba="{c1} 1" specular="{specular}"/>')
+        return name
+
+    def color(self, lo: float = 0.0, hi: float = 1.0) -> np.ndarray:
+        return self.rng.uniform(lo, hi, 3)
+
+
+def _box(name: str, pos, size, mat: str, extra: str = "") -> str:
+    p = " ".join(f"{v:.4f}" for v in pos)
+    s = " ".join(f"{v:.4f}" for v in size)
+    return f'<geom name="{name}" type="box" pos="{p}" size="{s}" material="{mat}" {extra}/>'
+
+
+def _bar(name: str, centre, axis, length: float, radius: float, standoff_dir, standoff: float, mat: str) -> str:
+    """A bar handle (capsule) with two posts back to the surface it stands off."""
+    c = np.asarray(centre, float)
+    a = np.asarray(axis, float)
+    s = np.asarray(standoff_dir, float)
+    p0, p1 = c - a * length / 2, c + a * length / 2
+    out = [f'<geom name="{name}" type="capsule" fromto="{_v(p0)} {_v(p1)}" size="{radius:.4f}" material="{mat}"/>']
+    for k, end in enumerate((p0 + a * radius, p1 - a * radius)):
+        out.append(f'<geom name="{name}_post{k}" type="capsule" fromto="{_v(end)} {_v(end + s * standoff)}" '
+                   f'size="{radius * 0.7:.4f}" material="{mat}"/>')
+    return "".join(out)
+
+
+def _v(p) -> str:
+    return " ".join(f"{float(v):.4f}" for v in p)
+
+
+def sample_kitchen(rng: np.random.Generator) -> Kitchen:
+    """A random kitchen: a run of lower cabinets under a worktop, maybe wall cabinets, and items on the worktop."""
+    b = _Builder(rng)
+    wall = b.material(b.color(0.55, 0.95), speckle=0.06, repeat=4)
+    floor = b.material(b.color(0.2, 0.8), checker=b.color(0.2, 0.8), repeat=float(rng.uniform(1.2, 2.5)))
+    splash = b.material(b.color(0.5, 1.0), checker=b.color(0.4, 1.0), repeat=float(rng.uniform(3.0, 7.0)), specular=0.4)
+    carcass_rgb = b.color(0.15, 0.95) if rng.random() < 0.5 else np.array([0.62, 0.45, 0.28]) * rng.uniform(0.6, 1.3)
+    front = b.material(carcass_rgb, speckle=0.08, repeat=2)
+    carcass = b.material(carcass_rgb * 0.85, speckle=0.05)
+    top = b.material(b.color(0.1, 0.95), speckle=0.15, repeat=3, specular=0.4)
+    metal = b.material(np.full(3, rng.uniform(0.25, 0.85)) * np.array([1.0, rng.uniform(0.9, 1.0), rng.uniform(0.7, 1.0)]),
+                       specular=0.8)
+    n_units = int(rng.integers(4, 7))
+    widths = rng.uniform(0.40, 0.60, n_units)
+    x0 = -float(widths.sum()) / 2 + rng.uniform(-0.3, 0.3)
+    x1 = x0 + float(widths.sum())
+    depth = 0.60
+    b.bodies += [
+        '<geom name="floor" type="plane" size="6 6 1.0" material="%s"/>' % floor,
+        _box("wall_back", (0, depth + 0.06, 1.4), (4, 0.01, 1.4), wall),
+        _box("wall_left", (x0 - 0.35, -0.5, 1.4), (0.01, 1.2, 1.4), wall),
+        _box("wall_right", (x1 + 0.35, -0.5, 1.4), (0.01, 1.2, 1.4), wall),
+        _box("splash", (0.5 * (x0 + x1), depth + 0.045, 1.17), (0.5 * (x1 - x0) + 0.02, 0.005, 0.27), splash),
+        _box("carcass", (0.5 * (x0 + x1), FRONT_Y + depth / 2, 0.48), (0.5 * (x1 - x0), depth / 2, 0.38), carcass),
+        _box("plinth", (0.5 * (x0 + x1), FRONT_Y + 0.06 + depth / 2, 0.05), (0.5 * (x1 - x0), depth / 2 - 0.05, 0.05), carcass),
+        _box("worktop", (0.5 * (x0 + x1), FRONT_Y - 0.03 + (depth + 0.04) / 2, COUNTER_TOP - 0.02),
+             (0.5 * (x1 - x0) + 0.02, (depth + 0.04) / 2, 0.02), top),
+    ]
+    if rng.random() < 0.5:  # a window: a bright pane in the wall above the worktop
+        glass = b.material(np.array([0.85, 0.92, 1.0]) * rng.uniform(0.8, 1.0))
+        wx = rng.uniform(x0 + 0.4, x1 - 0.4)
+        b.bodies.append(_box("window", (wx, depth + 0.04, 1.75), (rng.uniform(0.3, 0.5), 0.01, 0.3), glass))
+    x = x0
+    for i, w in enumerate(widths):
+        kind = rng.choice(["door", "door", "drawers", "drawer_door"])
+        _lower_unit(b, f"u{i}", kind, x, w, front, metal)
+        x += w
+    if rng.random() < 0.6:
+        _wall_cabinets(b, x0, x1, front, carcass, metal)
+    _worktop_items(b, x0, x1, metal)
+    n_lights = int(rng.integers(1, 4))
+    lights = []
+    for k in range(n_lights):
+        d = rng.uniform(0.25, 0.6)
+        colour = np.clip(d * np.array([1.0, rng.uniform(0.85, 1.0), rng.uniform(0.7, 1.0)]), 0, 1)
+        lights.append(f'<light name="light{k}" pos="{rng.uniform(x0, x1):.3f} {rng.uniform(-1.2, 0.3):.3f} {rng.uniform(2.0, 2.6):.3f}" '
+                      f'dir="0 {rng.uniform(0.1, 0.6):.3f} -1" diffuse="{_v(colour)}" specular="0.1 0.1 0.1" castshadow="false"/>')
+    ambient = rng.uniform(0.15, 0.35)
+    head = rng.uniform(0.2, 0.45)
+    xml = (
+        '<mujoco model="humanvideo_kitchen">'
+        '<compiler angle="radian"/>'
+        '<option gravity="0 0 0"/>'
+        f'<visual><headlight ambient="{ambient:.3f} {ambient:.3f} {ambient:.3f}" diffuse="{head:.3f} {head:.3f} {head:.3f}" specular="0 0 0"/>'
+        '<quality shadowsize="0" offsamples="0"/><map znear="0.01"/></visual>'
+        '<default><geom contype="2" conaffinity="1" condim="1"/></default>'
+        '<asset>' + "".join(b.assets) + "{HAND_ASSET}</asset>"
+        '<worldbody>' + "".join(lights) + "".join(b.bodies) +
+        '<camera name="head" pos="0 -0.6 1.6" fovy="60"/>'
+        "{HAND_BODY}</worldbody></mujoco>"
+    )
+    return Kitchen(xml, b.graspables, (x0, x1))
+
+
+def _lower_unit(b: _Builder, name: str, kind: str, x: float, w: float, front: str, metal: str) -> None:
+    rng = b.rng
+    z_lo, z_hi = 0.11, COUNTER_TOP - 0.045
+    if kind == "door":
+        _door(b, name, x, w, z_lo, z_hi, front, metal, handle_high=True)
+    elif kind == "drawers":
+        n = int(rng.integers(2, 4))
+        edges = np.linspace(z_lo, z_hi, n + 1)
+        for k in range(n):
+            _drawer(b, f"{name}d{k}", x, w, edges[k], edges[k + 1], front, metal)
+    else:  # a drawer on top of a door
+        split = z_hi - rng.uniform(0.16, 0.22)
+        _drawer(b, f"{name}d0", x, w, split, z_hi, front, metal)
+        _door(b, name, x, w, z_lo, split, front, metal, handle_high=True)
+
+
+def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, front: str, metal: str,
+          handle_high: bool, y_face: float = FRONT_Y, noun: str = "cupboard") -> None:
+    """A hinged door in the plane y = y_face spanning [x, x + w] x [z_lo, z_hi], opening towards -y."""
+    rng = b.rng
+    hinge_left = bool(rng.random() < 0.5)
+    t = 0.018
+    hx = x + 0.003 if hinge_left else x + w - 0.003
+    sign = 1.0 if hinge_left else -1.0  # +x points from the hinge to the free edge when hinge_left
+    zc = 0.5 * (z_lo + z_hi)
+    half_w = 0.5 * w - 0.006
+    r = rng.uniform(0.006, 0.011)
+    standoff = rng.uniform(0.03, 0.04)
+    length = min(rng.uniform(0.10, 0.16), 0.8 * (z_hi - z_lo))
+    hz = (z_hi - z_lo) / 2 - length / 2 - 0.04
+    hz = hz if handle_high else -hz
+    # handle: vertical bar near the free edge, in the door body's frame (origin on the hinge axis)
+    hpos = (sign * (2 * half_w - 0.045), -t - standoff, hz)
+    body = f"{name}_door"
+    axis = "0 0 -1" if hinge_left else "0 0 1"
+    b.bodies.append(
+        f'<body name="{body}" pos="{hx:.4f} {y_face:.4f} {zc:.4f}">'
+        f'<joint name="{body}_hinge" type="hinge" axis="{axis}" range="0 2.0"/>'
+        + _box(f"{body}_panel", (sign * half_w, -t / 2, 0), (half_w, t / 2, (z_hi - z_lo) / 2 - 0.004), front)
+        + _bar(f"{body}_handle", hpos, (0, 0, 1), length, r, (0, 1, 0), standoff, metal)
+        + "</body>"
+    )
+    b.graspables.append(Graspable(body, noun, "door", f"{body}_hinge", hpos, (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), r,
+                                  float(rng.uniform(0.7, 1.4))))
+
+
+def _drawer(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, front: str, metal: str) -> None:
+    rng = b.rng
+    t = 0.018
+    zc = 0.5 * (z_lo + z_hi)
+    hh = 0.5 * (z_hi - z_lo) - 0.004
+    r = rng.uniform(0.006, 0.011)
+    standoff = rng.uniform(0.03, 0.04)
+    length = min(rng.uniform(0.10, 0.2), 0.7 * w)
+    hpos = (0.0, -t - standoff, min(0.3 * hh, hh - 0.03))
+    body = f"{name}_drawer"
+    inner = b.material(np.array([0.55, 0.45, 0.35]) * rng.uniform(0.7, 1.3), speckle=0.05)
+    depth, side_h = 0.38, max(hh - 0.03, 0.03)
+    b.bodies.append(
+        f'<body name="{body}" pos="{x + w / 2:.4f} {FRONT_Y:.4f} {zc:.4f}">'
+        f'<joint name="{body}_slide" type="slide" axis="0 -1 0" range="0 0.45"/>'
+        + _box(f"{body}_front", (0, -t / 2, 0), (w / 2 - 0.004, t / 2, hh), front)
+        + _bar(f"{body}_handle", hpos, (1, 0, 0), length, r, (0, 1, 0), standoff, metal)
+        + _box(f"{body}_sidel", (-w / 2 + 0.03, depth / 2, -hh + side_h), (0.006, depth / 2, side_h), inner)
+        + _box(f"{body}_sider", (w / 2 - 0.03, depth / 2, -hh + side_h), (0.006, depth / 2, side_h), inner)
+        + _box(f"{body}_bottom", (0, depth / 2, -hh + 0.01), (w / 2 - 0.03, depth / 2, 0.006), inner)
+        + "</body>"
+    )
+    b.graspables.append(Graspable(body, "drawer", "drawer", f"{body}_slide", hpos, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), r,
+                                  float(rng.uniform(0.15, 0.3))))
+
+
+def _wall_cabinets(b: _Builder, x0: float, x1: float, front: str, carcass: str, metal: str) -> None:
+    rng = b.rng
+    z_lo, z_hi, y_face = 1.42, 2.1, 0.32
+    b.bodies.append(_box("wall_cab", (0.5 * (x0 + x1), 0.5 * (y_face + 0.66), 0.5 * (z_lo + z_hi)),
+                         (0.5 * (x1 - x0), 0.5 * (0.66 - y_face), 0.5 * (z_hi - z_lo)), carcass))
+    n = int(rng.integers(3, 6))
+    edges = np.linspace(x0, x1, n + 1)
+    for k in range(n):
+        _door(b, f"w{k}", edges[k], edges[k + 1] - edges[k], z_lo + 0.005, z_hi - 0.005, front, metal, handle_high=False,
+              y_face=y_face)
+
+
+def _worktop_items(b: _Builder, x0: float, x1: float, metal: str) -> None:
+    """Free objects and pots with lids at random non-overlapping places on the worktop."""
+    rng = b.rng
+    placed: list[tuple[float, float, float]] = []
+
+    def place(radius: float) -> tuple[float, float] | None:
+        for _ in range(40):
+            px, py = rng.uniform(x0 + 0.12, x1 - 0.12), rng.uniform(FRONT_Y + 0.08, FRONT_Y + 0.45)
+            if all((px - qx) ** 2 + (py - qy) ** 2 > (radius + qr + 0.04) ** 2 for qx, qy, qr in placed):
+                placed.append((px, py, radius))
+                return px, py
+        return None
+
+    if rng.random() < 0.6:  # a chopping board or a plate: flat decor
+        spot = place(0.16)
+        if spot:
+            mat = b.material(np.array([0.7, 0.55, 0.35]) * rng.uniform(0.8, 1.2), speckle=0.1)
+            b.bodies.append(f'<geom name="board" type="box" pos="{spot[0]:.3f} {spot[1]:.3f} {COUNTER_TOP + 0.008:.3f}" '
+                            f'size="{rng.uniform(0.12, 0.18):.3f} {rng.uniform(0.09, 0.12):.3f} 0.008" euler="0 0 {rng.uniform(-0.5, 0.5):.3f}" material="{mat}"/>')
+    makers = [_cup, _bottle, _vegetable, _vegetable, _knife, _pot_with_lid]
+    n_items = int(rng.integers(4, 8))
+    for k in range(n_items):
+        make = makers[int(rng.integers(len(makers)))]
+        make(b, f"item{k}", place, metal)
+
+
+def _yaw_quat(yaw: float) -> str:
+    return f"{np.cos(yaw / 2):.5f} 0 0 {np.sin(yaw / 2):.5f}"
+
+
+def _cup(b: _Builder, name: str, place, metal: str) -> None:
+    rng = b.rng
+    r, h = rng.uniform(0.035, 0.045), rng.uniform(0.08, 0.11)
+    spot = place(r + 0.03)
+    if spot is None:
+        return
+    mat = b.material(b.color(0.1, 1.0), speckle=0.03, specular=0.5)
+    yaw = rng.uniform(-np.pi, np.pi)
+    hy = r + 0.012
+    b.bodies.append(
+        f'<body name="{name}" pos="{spot[0]:.4f} {spot[1]:.4f} {COUNTER_TOP + h / 2:.4f}" quat="{_yaw_quat(yaw)}">'
+        f'<freejoint name="{name}_free"/>'
+        f'<geom name="{name}_body" type="cylinder" size="{r:.4f} {h / 2:.4f}" material="{mat}"/>'
+        f'<geom name="{name}_ear" type="capsule" fromto="{hy:.4f} 0 {h * 0.25:.4f} {hy:.4f} 0 {-h * 0.25:.4f}" size="0.007" material="{mat}"/>'
+        f'<geom name="{name}_ear0" type="capsule" fromto="{r - 0.004:.4f} 0 {h * 0.3:.4f} {hy:.4f} 0 {h * 0.3:.4f}" size="0.006" material="{mat}"/>'
+        f'<geom name="{name}_ear1" type="capsule" fromto="{r - 0.004:.4f} 0 {-h * 0.3:.4f} {hy:.4f} 0 {-h * 0.3:.4f}" size="0.006" material="{mat}"/>'
+        "</body>"
+    )
+    _free_graspable(b, name, "cup", (0.0, 0.0, 0.0), r, yaw)
+
+
+def _free_graspable(b: _Builder, name: str, noun: str, point, radius: float, yaw: float, axis=(0.0, 0.0, 1.0),
+                    from_above: bool = False) -> None:
+    """Register a free object; side grasps come from the person's side (-y in the world), seen in the body frame."""
+    if from_above:
+        approach = (0.0, 0.0, -1.0)
+    else:
+        c, s = np.cos(-yaw), np.sin(-yaw)  # world +y rotated into the body frame
+        approach = (float(-s), float(c), 0.0)
+    b.graspables.append(Graspable(name, noun, "free", f"{name}_free", tuple(point), tuple(axis), approach, radius,
+                                  float(b.rng.uniform(0.12, 0.22))))
+
+
+def _bottle(b: _Builder, name: str, place, metal: str) -> None:
+    rng = b.rng
+    r, h = rng.uniform(0.028, 0.038), rng.uniform(0.18, 0.26)
+    spot = place(r)
+    if spot is None:
+        return
+    glassy = b.material(b.color(0.05, 0.9), specular=0.7)
+    cap = b.material(b.color(0.0, 1.0))
+    b.bodies.append(
+        f'<body name="{name}" pos="{spot[0]:.4f} {spot[1]:.4f} {COUNTER_TOP + h / 2:.4f}">'
+        f'<freejoint name="{name}_free"/>'
+        f'<geom name="{name}_body" type="cylinder" size="{r:.4f} {h * 0.35:.4f}" pos="0 0 {-h * 0.15:.4f}" material="{glassy}"/>'
+        f'<geom name="{name}_shoulder" type="ellipsoid" size="{r:.4f} {r:.4f} {h * 0.12:.4f}" pos="0 0 {h * 0.2:.4f}" material="{glassy}"/>'
+        f'<geom name="{name}_neck" type="cylinder" size="{r * 0.4:.4f} {h * 0.1:.4f}" pos="0 0 {h * 0.35:.4f}" material="{glassy}"/>'
+        f'<geom name="{name}_cap" type="cylinder" size="{r * 0.45:.4f} {h * 0.03:.4f}" pos="0 0 {h * 0.47:.4f}" material="{cap}"/>'
+        "</body>"
+    )
+    _free_graspable(b, name, "bottle", (0.0, 0.0, -h * 0.15), r, 0.0)
+
+
+_VEG = {  # noun: (colour, radii (x, y, z) ranges as scale of r, base radius range)
+    "onion": ((0.75, 0.55, 0.3), (1.0, 1.0, 0.9), (0.032, 0.042)),
+    "tomato": ((0.85, 0.12, 0.08), (1.0, 1.0, 0.85), (0.028, 0.038)),
+    "potato": ((0.7, 0.55, 0.35), (1.4, 1.0, 0.8), (0.028, 0.036)),
+    "carrot": ((0.95, 0.45, 0.08), (4.2, 0.75, 0.75), (0.018, 0.022)),
+}
+
+
+def _vegetable(b: _Builder, name: str, place, metal: str) -> None:
+    rng = b.rng
+    noun = list(_VEG)[int(rng.integers(len(_VEG)))]
+    colour, shape, r_range = _VEG[noun]
+    r = rng.uniform(*r_range)
+    size = np.asarray(shape) * r
+    spot = place(float(size.max()))
+    if spot is None:
+        return
+    mat = b.material(np.asarray(colour) * rng.uniform(0.8, 1.15), speckle=0.08, specular=0.35)
+    yaw = rng.uniform(-np.pi, np.pi)
+    b.bodies.append(
+        f'<body name="{name}" pos="{spot[0]:.4f} {spot[1]:.4f} {COUNTER_TOP + size[2]:.4f}" quat="{_yaw_quat(yaw)}">'
+        f'<freejoint name="{name}_free"/>'
+        f'<geom name="{name}_body" type="ellipsoid" size="{_v(size)}" material="{mat}"/>'
+        "</body>"
+    )
+    _free_graspable(b, name, noun, (0.0, 0.0, 0.0), float(size[1]), yaw, axis=(1.0, 0.0, 0.0), from_above=True)
+
+
+def _knife(b: _Builder, name: str, place, metal: str) -> None:
+    rng = b.rng
+    spot = place(0.12)
+    if spot is None:
+        return
+    handle = b.material(b.color(0.0, 0.5), specular=0.3)
+    blade = b.material(np.full(3, rng.uniform(0.6, 0.85)), specular=0.9)
+    hl, hr = rng.uniform(0.045, 0.06), rng.uniform(0.010, 0.013)
+    yaw = rng.uniform(-np.pi, np.pi)
+    b.bodies.append(
+        f'<body name="{name}" pos="{spot[0]:.4f} {spot[1]:.4f} {COUNTER_TOP + hr:.4f}" quat="{_yaw_quat(yaw)}">'
+        f'<freejoint name="{name}_free"/>'
+        f'<geom name="{name}_handle" type="capsule" fromto="{-hl:.4f} 0 0 {hl:.4f} 0 0" size="{hr:.4f}" material="{handle}"/>'
+        f'<geom name="{name}_blade" type="box" pos="{hl + 0.075:.4f} 0 {-hr * 0.4:.4f}" size="0.075 0.0015 {hr * 1.3:.4f}" euler="1.5708 0 0" material="{blade}"/>'
+        "</body>"
+    )
+    _free_graspable(b, name, "knife", (0.0, 0.0, 0.0), hr, yaw, axis=(1.0, 0.0, 0.0), from_above=True)
+
+
+def _pot_with_lid(b: _Builder, name: str, place, metal: str) -> None:
+    rng = b.rng
+    r, h = rng.uniform(0.08, 0.11), rng.uniform(0.08, 0.13)
+    spot = place(r + 0.02)
+    if spot is None:
+        return
+    pot = b.material(b.color(0.1, 0.9), specular=0.6)
+    lid = b.material(b.color(0.1, 0.9) if rng.random() < 0.5 else np.full(3, 0.7), specular=0.7)
+    b.bodies.append(f'<geom name="{name}_pot" type="cylinder" pos="{spot[0]:.4f} {spot[1]:.4f} {COUNTER_TOP + h / 2:.4f}" '
+                    f'size="{r:.4f} {h / 2:.4f}" material="{pot}"/>')
+    yaw = rng.uniform(-np.pi, np.pi)
+    body = f"{name}_lid"
+    hr, standoff, length = rng.uniform(0.007, 0.01), rng.uniform(0.028, 0.036), rng.uniform(0.06, 0.09)
+    hpos = (0.0, 0.0, 0.006 + standoff)
+    b.bodies.append(
+        f'<body name="{body}" pos="{spot[0]:.4f} {spot[1]:.4f} {COUNTER_TOP + h + 0.006:.4f}" quat="{_yaw_quat(yaw)}">'
+        f'<freejoint name="{body}_free"/>'
+        f'<geom name="{body}_disc" type="cylinder" size="{r + 0.004:.4f} 0.006" material="{lid}"/>'
+        + _bar(f"{body}_handle", hpos, (1, 0, 0), length, hr, (0, 0, -1), standoff - 0.006, metal)
+        + "</body>"
+    )
+    b.graspables.append(Graspable(body, "lid", "lid", f"{body}_free", hpos, (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), hr,
+                                  float(rng.uniform(0.12, 0.22))))

@@ -1,0 +1,60 @@
+"""A picture for a person to check a generated clip: frames with the detection boxes and the true contact drawn."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from swim.hands.detections import HandSide, HandState, detections_path, read_video_detections
+from swim.humanvideo import epic
+
+_STATE = {HandState.NO_CONTACT: "N", HandState.SELF_CONTACT: "S", HandState.ANOTHER_PERSON: "O",
+          HandState.PORTABLE_OBJECT: "P", HandState.STATIONARY_OBJECT: "F"}
+
+
+def draw_frame(img: np.ndarray, det, truth_uv: list | None = None) -> np.ndarray:
+    """(H, W, 3) RGB with hand boxes (blue, labelled side/state), object boxes (yellow) and truth points (green)."""
+    out = img.copy()
+    h, w = out.shape[:2]
+
+    def px(b):
+        return (int(b.left * w), int(b.top * h)), (int(b.right * w) - 1, int(b.bottom * h) - 1)
+
+    for o in det.objects:
+        cv2.rectangle(out, *px(o.bbox), (255, 220, 0), 1)
+    for hd in det.hands:
+        p0, p1 = px(hd.bbox)
+        cv2.rectangle(out, p0, p1, (0, 120, 255), 1)
+        label = ("R" if hd.side == HandSide.RIGHT else "L") + _STATE[hd.state]
+        cv2.putText(out, label, (p0[0], max(8, p0[1] - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.3, (0, 120, 255), 1, cv2.LINE_AA)
+    for u, v in truth_uv or []:
+        cv2.circle(out, (int(u * w), int(v * h)), 2, (0, 255, 0), -1)
+    return out
+
+
+def montage(root: str | Path, narration_id: str, out_png: str | Path, n: int = 6, scale: float = 0.5) -> Path:
+    """Write a PNG of ``n`` frames spread over one annotated segment of a generated set."""
+    root = Path(root)
+    truth = json.loads((root / "truth" / f"{narration_id}.json").read_text())
+    vid = truth["video_id"]
+    dets = read_video_detections(detections_path(root / "hand-objects", vid), vid)
+    frames = np.linspace(truth["start_frame"], truth["stop_frame"], n).round().astype(int)
+    tiles = []
+    for f in frames:
+        img = cv2.imread(str(epic.frames_dir(root, vid) / epic.frame_name(int(f))))[..., ::-1]
+        pts = truth["contact_points"] if truth["contact_frame"] is not None and f >= truth["contact_frame"] else None
+        # truth points are in first-frame coordinates: exact on the first frame, approximate later
+        tile = draw_frame(img, dets[int(f)], pts if f == frames[0] or pts else None)
+        cv2.putText(tile, f"{f}", (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        tiles.append(cv2.resize(tile, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))
+    cols = 3
+    while len(tiles) % cols:
+        tiles.append(np.zeros_like(tiles[0]))
+    grid = np.concatenate([np.concatenate(tiles[i:i + cols], 1) for i in range(0, len(tiles), cols)], 0)
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out_png), grid[..., ::-1])
+    return out_png
