@@ -24,7 +24,7 @@ class NoiseConfig(Config):
     false_contact_near: float = 0.15  # ... while the hand is within near_distance of an object
     near_distance: float = 0.08  # m
     spurious_object: float = 0.03  # a random other object is reported
-    min_pixels: int = 30  # fewer visible pixels than this (at the detection resolution): not detected
+    min_area: float = 0.0004  # hands and objects covering less than this fraction of the frame are not detected
 
     PRESETS: ClassVar = {
         "debug": {},
@@ -38,12 +38,13 @@ class NoiseConfig(Config):
             self.check(0.0 <= getattr(self, name) <= 1.0, name, "must be a probability in [0, 1]")
         self.check(0.0 <= self.box_jitter <= 0.5, "box_jitter", "must be in [0, 0.5] (a fraction of the box size)")
         self.check(self.near_distance >= 0, "near_distance", "must be >= 0 (metres)")
-        self.check(self.min_pixels >= 1, "min_pixels", "must be >= 1")
+        self.check(0.0 < self.min_area < 1.0, "min_area", "must be a fraction of the frame in (0, 1)")
 
     @classmethod
     def clean(cls) -> "NoiseConfig":
         """No noise at all: detections equal the rendered truth."""
-        return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return cls(box_jitter=0.0, hand_miss=0.0, object_miss=0.0, wrong_side=0.0, contact_miss=0.0, false_contact=0.0,
+                   false_contact_near=0.0, spurious_object=0.0)
 
 
 @dataclass(frozen=True)

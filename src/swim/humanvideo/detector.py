@@ -71,7 +71,7 @@ class NoisyDetector:
     def detect(self, video_id: str, state: FrameState, labels: np.ndarray) -> FrameDetections:
         n, rng = self.noise, self.rng
         det = FrameDetections(video_id, state.frame)
-        found = boxes(labels, n.min_pixels)
+        found = boxes(labels, max(1, int(round(n.min_area * labels.size))))
         # draw every random number every frame, whatever is visible, so one frame's noise never shifts another's
         u = rng.random(8)
         scores = rng.uniform(0.0, 1.0, 3)

@@ -89,10 +89,12 @@ def truth_record(seg: SegmentTruth, vid: str, cfg: HumanVideoConfig) -> dict:
     cam = seg.camera_start
     assert cam is not None
     contact = project_points(np.asarray(seg.contact_world), cam, intr).tolist() if grasped else []
+    at_contact = project_points(np.asarray(seg.contact_world), seg.camera_contact, intr).tolist() if grasped else []
     path = []
     if grasped:
-        frames = [f for f, _ in seg.hand_path_world]
-        uv = project_points(np.asarray([p for _, p in seg.hand_path_world]), cam, intr)
+        world = seg.hand_path_world()
+        frames = [f for f, _ in world]
+        uv = project_points(np.asarray([p for _, p in world]), cam, intr)
         path = [[int(f), float(u), float(v)] for f, (u, v) in zip(frames, uv)]
     return {
         "narration_id": f"{vid}_{seg.index}", "video_id": vid,
@@ -100,6 +102,7 @@ def truth_record(seg: SegmentTruth, vid: str, cfg: HumanVideoConfig) -> dict:
         "grasp": bool(grasped), "contact_frame": seg.contact_frame,
         "contact_points": [[float(u), float(v)] for u, v in contact],
         "grasp_point": [float(x) for x in np.mean(contact, axis=0)] if contact else None,
+        "contact_points_at_contact_frame": [[float(u), float(v)] for u, v in at_contact],
         "hand_path": path, "object": seg.noun, "verb": seg.verb, "kind": seg.graspable.kind,
         "image_size": [cfg.width, cfg.height],
     }

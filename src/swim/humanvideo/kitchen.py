@@ -52,8 +52,8 @@ class _Builder:
 
     def material(self, rgb: np.ndarray, speckle: float = 0.0, checker: tuple | None = None, repeat: float = 1.0,
                  specular: float = 0.2) -> str:
-        """A material of colour ``rgb``; ``speckle`` adds random colour variation, ``checker`` tiles two colours
-        (``repeat`` texture periods per metre, each of two tiles)."""
+        """A material of colour ``rgb``; ``speckle`` adds random colour variation, ``checker`` tiles two colours;
+        ``repeat`` is texture periods per metre (a checker period holds two tiles)."""
         name = f"m{self.n_mat}"
         self.n_mat += 1
         c1 = " ".join(f"{v:.3f}" for v in np.clip(rgb, 0, 1))
@@ -66,7 +66,8 @@ class _Builder:
             mark = " ".join(f"{v:.3f}" for v in np.clip(rgb * (1 - 2 * speckle), 0, 1))
             self.assets.append(f'<texture name="t{name}" type="2d" builtin="flat" width="64" height="64" rgb1="{c1}" '
                                f'mark="random" random="{0.25 * speckle + 0.02:.3f}" markrgb="{mark}"/>')
-            self.assets.append(f'<material name="{name}" texture="t{name}" texrepeat="{repeat} {repeat}" specular="{specular}"/>')
+            self.assets.append(f'<material name="{name}" texture="t{name}" texrepeat="{repeat} {repeat}" texuniform="true" '
+                               f'specular="{specular}"/>')
         else:
             self.assets.append(f'<material name="{name}" rgba="{c1} 1" specular="{specular}"/>')
         return name
@@ -101,7 +102,7 @@ def _v(p) -> str:
 def sample_kitchen(rng: np.random.Generator) -> Kitchen:
     """A random kitchen: a run of lower cabinets under a worktop, maybe wall cabinets, and items on the worktop."""
     b = _Builder(rng)
-    wall = b.material(b.color(0.55, 0.95), speckle=0.06, repeat=4)
+    wall = b.material(b.color(0.55, 0.95), speckle=0.06, repeat=2)
     floor = b.material(b.color(0.2, 0.8), checker=b.color(0.2, 0.8), repeat=float(rng.uniform(1.2, 2.5)))
     splash = b.material(b.color(0.5, 1.0), checker=b.color(0.4, 1.0), repeat=float(rng.uniform(3.0, 7.0)), specular=0.4)
     carcass_rgb = b.color(0.15, 0.95) if rng.random() < 0.5 else np.array([0.62, 0.45, 0.28]) * rng.uniform(0.6, 1.3)
@@ -218,7 +219,7 @@ def _drawer(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float
     length = min(rng.uniform(0.10, 0.2), 0.7 * w)
     hpos = (0.0, -t - standoff, min(0.3 * hh, hh - 0.03))
     body = f"{name}_drawer"
-    inner = b.material(np.array([0.55, 0.45, 0.35]) * rng.uniform(0.7, 1.3), speckle=0.05)
+    inner = b.material(np.array([0.55, 0.45, 0.35]) * rng.uniform(0.7, 1.3), speckle=0.05, repeat=4)
     depth, side_h = 0.38, max(hh - 0.03, 0.03)
     b.bodies.append(
         f'<body name="{body}" pos="{x + w / 2:.4f} {FRONT_Y:.4f} {zc:.4f}">'
@@ -262,7 +263,7 @@ def _worktop_items(b: _Builder, x0: float, x1: float, metal: str) -> None:
     if rng.random() < 0.6:  # a chopping board or a plate: flat decor
         spot = place(0.16)
         if spot:
-            mat = b.material(np.array([0.7, 0.55, 0.35]) * rng.uniform(0.8, 1.2), speckle=0.1)
+            mat = b.material(np.array([0.7, 0.55, 0.35]) * rng.uniform(0.8, 1.2), speckle=0.1, repeat=6)
             b.bodies.append(f'<geom name="board" type="box" pos="{spot[0]:.3f} {spot[1]:.3f} {COUNTER_TOP + 0.008:.3f}" '
                             f'size="{rng.uniform(0.12, 0.18):.3f} {rng.uniform(0.09, 0.12):.3f} 0.008" euler="0 0 {rng.uniform(-0.5, 0.5):.3f}" material="{mat}"/>')
     makers = [_cup, _bottle, _vegetable, _vegetable, _knife, _pot_with_lid]
@@ -282,7 +283,7 @@ def _cup(b: _Builder, name: str, place, metal: str) -> None:
     spot = place(r + 0.03)
     if spot is None:
         return
-    mat = b.material(b.color(0.1, 1.0), speckle=0.03, specular=0.5)
+    mat = b.material(b.color(0.1, 1.0), speckle=0.03, repeat=12, specular=0.5)
     yaw = rng.uniform(-np.pi, np.pi)
     hy = r + 0.012
     b.bodies.append(
@@ -346,7 +347,7 @@ def _vegetable(b: _Builder, name: str, place, metal: str) -> None:
     spot = place(float(size.max()))
     if spot is None:
         return
-    mat = b.material(np.asarray(colour) * rng.uniform(0.8, 1.15), speckle=0.08, specular=0.35)
+    mat = b.material(np.asarray(colour) * rng.uniform(0.8, 1.15), speckle=0.08, repeat=15, specular=0.35)
     yaw = rng.uniform(-np.pi, np.pi)
     b.bodies.append(
         f'<body name="{name}" pos="{spot[0]:.4f} {spot[1]:.4f} {COUNTER_TOP + size[2]:.4f}" quat="{_yaw_quat(yaw)}">'

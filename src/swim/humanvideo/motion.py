@@ -39,7 +39,14 @@ class SegmentTruth:
     contact_world: list[np.ndarray] = field(default_factory=list)  # (3,) points on the object surface
     grasp_in_hand: np.ndarray | None = None  # (3,) grasp point in the hand frame
     camera_start: Pose | None = None
-    hand_path_world: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    camera_contact: Pose | None = None
+    hand_poses: dict[int, Pose] = field(default_factory=dict)  # palm pose of every frame of the segment
+
+    def hand_path_world(self) -> list[tuple[int, np.ndarray]]:
+        """(frame, (3,) grasp point) from the contact frame to the stop frame; empty without a grasp."""
+        if self.grasp_in_hand is None or self.contact_frame is None:
+            return []
+        return [(f, self.hand_poses[f].apply(self.grasp_in_hand)) for f in range(self.contact_frame, self.stop_frame + 1)]
 
     @property
     def verb(self) -> str:
@@ -193,8 +200,8 @@ class _Performer:
                 seg.camera_start = cam
             if contact and seg.contact_frame is None:
                 seg.contact_frame = self.frame
-            if seg.grasp_in_hand is not None and seg.contact_frame is not None:
-                seg.hand_path_world.append((self.frame, self.hand.apply(seg.grasp_in_hand)))
+                seg.camera_contact = cam
+            seg.hand_poses[self.frame] = self.hand
         return FrameState(self.frame, cam, self.active, contact, near, None if seg is None else seg.index)
 
     def move_hand(self, target: Pose, n: int, then=None) -> Iterator[FrameState]:
