@@ -1,10 +1,12 @@
 """Contact from detections: which hand holds which object in each frame, and when a grasp starts.
 
 A frame is *in contact* when a hand (score >= threshold) reports contact with a portable or stationary
-object and its box overlaps the box of the object its offset vector points at. A grasp starts at the first
-frame of a run of at least ``min_frames`` such frames (gaps of up to ``max_gap`` frames tolerated, for
-missed detections), so a false contact flagged on a frame or two does not count. The hand is then followed
-by box overlap from frame to frame, whatever side the detector says it is.
+object and its box overlaps the box of the object its offset vector points at, or when no object is
+detected at all (a held object is often hidden by the hand; a detected object that does not touch the hand
+box vetoes the contact). A grasp starts at the first frame of a run of at least ``min_frames`` such frames
+(gaps of up to ``max_gap`` frames tolerated, for missed detections) in which at least one frame has the
+object box, so a false contact flagged on a frame or two, or one with nothing to hold, does not count. The
+hand is then followed by box overlap from frame to frame, whatever side the detector says it is.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ class Contact:
 
     frame: int
     hand: HandDetection
-    obj: ObjectDetection
-    overlap: float  # intersection area / hand box area
+    obj: ObjectDetection | None  # None: contact reported but no object detected in the frame
+    overlap: float  # intersection area / hand box area (0 without an object)
 
 
 def iou(a: BBox, b: BBox) -> float:
@@ -49,22 +51,50 @@ def frame_contact(det: FrameDetections | None, hand_score: float, object_score: 
     """The strongest hand-object contact of one frame, or None."""
     if det is None:
         return None
+    any_object = any(o.score >= object_score for o in det.objects)
     best: Contact | None = None
     for h in det.hands:
         if h.score < hand_score or not h.state.is_object_contact:
             continue
         o = matched_object(h, det.objects, object_score)
-        if o is None:
+        overlap = 0.0
+        if o is not None:
+            inter = h.bbox.intersection(o.bbox)
+            overlap = inter.area / max(h.bbox.area, 1e-12) if inter is not None else 0.0
+            if overlap < min_overlap:
+                continue
+        elif any_object:
             continue
-        inter = h.bbox.intersection(o.bbox)
-        if inter is None:
-            continue
-        overlap = inter.area / max(h.bbox.area, 1e-12)
-        if overlap < min_overlap:
-            continue
-        if best is None or h.score * overlap > best.hand.score * best.overlap:
+        if best is None or (h.score, overlap) > (best.hand.score, best.overlap):
             best = Contact(det.frame_number, h, o, overlap)
     return best
+
+
+def _runs(
+    detections: Mapping[int, FrameDetections], frames: Sequence[int], hand_score: float, object_score: float,
+    min_overlap: float, max_gap: int,
+) -> list[list[Contact]]:
+    """Every contact run in ``frames``: consecutive contacts (up to ``max_gap`` frames missing) of one hand."""
+    runs: list[list[Contact]] = []
+    run: list[Contact] = []
+    gap = 0
+    for f in frames:
+        c = frame_contact(detections.get(f), hand_score, object_score, min_overlap)
+        if c is not None and run and iou(c.hand.bbox, run[-1].hand.bbox) <= 0.1:
+            runs.append(run)  # another hand: a new run
+            run, gap = [], 0
+        if c is None:
+            if run:
+                gap += 1
+                if gap > max_gap:
+                    runs.append(run)
+                    run, gap = [], 0
+            continue
+        run.append(c)
+        gap = 0
+    if run:
+        runs.append(run)
+    return runs
 
 
 def find_grasp(
@@ -78,27 +108,12 @@ def find_grasp(
 ) -> list[Contact] | None:
     """The first sustained contact run in ``frames`` (sorted), as the list of its contacts; None if there is none.
 
-    Consecutive contacts of a run must belong to the same hand (boxes overlapping, IoU > 0.1).
+    Sustained: at least ``min_frames`` contacts, at least one of them with the object box.
     """
-    run: list[Contact] = []
-    gap = 0
-    for f in frames:
-        c = frame_contact(detections.get(f), hand_score, object_score, min_overlap)
-        if c is not None and run and iou(c.hand.bbox, run[-1].hand.bbox) <= 0.1:
-            if len(run) >= min_frames:
-                return run
-            run, gap = [], 0  # another hand: a new run
-        if c is None:
-            if run:
-                gap += 1
-                if gap > max_gap:
-                    if len(run) >= min_frames:
-                        return run
-                    run, gap = [], 0
-            continue
-        run.append(c)
-        gap = 0
-    return run if len(run) >= min_frames else None
+    for run in _runs(detections, frames, hand_score, object_score, min_overlap, max_gap):
+        if len(run) >= min_frames and any(c.obj is not None for c in run):
+            return run
+    return None
 
 
 def track_hand(

@@ -74,14 +74,16 @@ class ExtractionConfig(Config):
     skin_lo: tuple[int, int, int] = (0, 135, 80)  # YCrCb lower bound
     skin_hi: tuple[int, int, int] = (255, 175, 130)
     min_skin_pixels: int = 6
-    object_tolerance: float = 0.05  # the object box is grown by this fraction when testing outline pixels
+    object_tolerance: float = 0.05  # the object box is grown by this fraction when testing skin pixels
+    grasp_points: str = "region"  # "region": skin of the hand box inside the object box; "outline": its outline (hoi-forecast)
     compensate_camera: bool = True
     homography_stride: int = 4  # chain frames every this many frames (plus t1 and t2); only they are decoded
     orb_features: int = 500
     homography_scale: float = 1.0
-    ransac_threshold: float = 2.0
+    ransac_threshold: float = 3.0
     min_inliers: int = 15
     keep_inliers: int = 80  # match to the chain's reference frame while it gives this many inliers
+    max_arm_fraction: float = 0.25  # skin connected to a hand covering more of the view is not an arm
     view_margin: float = 0.5  # points further than this outside 0..1 mean the camera chain drifted
 
     PRESETS = {"debug": {"image_size": 64}, "quick": {}, "paper": {}}
@@ -100,6 +102,7 @@ class ExtractionConfig(Config):
         self.check(self.max_contact_points >= 1, "max_contact_points", "must be >= 1")
         self.check(len(self.skin_lo) == 3 and len(self.skin_hi) == 3, "skin_lo", "skin_lo and skin_hi are YCrCb triples")
         self.check(all(0 <= a <= b <= 255 for a, b in zip(self.skin_lo, self.skin_hi)), "skin_hi", "need 0 <= skin_lo <= skin_hi <= 255")
+        self.check(self.grasp_points in ("outline", "region"), "grasp_points", "choose 'outline' or 'region'")
         self.check(self.min_skin_pixels >= 1, "min_skin_pixels", "must be >= 1")
         self.check(self.homography_stride >= 1, "homography_stride", "must be >= 1")
         self.check(self.orb_features >= 50, "orb_features", "must be >= 50")
@@ -107,6 +110,7 @@ class ExtractionConfig(Config):
         self.check(self.ransac_threshold > 0, "ransac_threshold", "must be > 0")
         self.check(self.min_inliers >= 4, "min_inliers", "must be >= 4 (a homography needs 4 points)")
         self.check(self.keep_inliers >= self.min_inliers, "keep_inliers", "must be >= min_inliers")
+        self.check(0 < self.max_arm_fraction <= 1, "max_arm_fraction", "must be in (0, 1]")
         self.check(self.view_margin >= 0, "view_margin", "must be >= 0")
 
     @property
@@ -119,21 +123,33 @@ class ExtractionConfig(Config):
 def _moving_mask(rgb: np.ndarray, det: FrameDetections | None, cfg: ExtractionConfig) -> np.ndarray:
     """(H, W) uint8, 255 where things may move on their own: excluded from the camera-motion features.
 
-    Hand boxes (grown by a quarter), objects touching a hand box (the one held moves with it), and skin
-    (the forearm lies outside the hand box), dilated so that features on their edges go too.
+    Hand boxes grown by half their size (fingers and the wrist stray out of a jittery box), objects touching
+    a hand box (the one held moves with it), and the forearm: the skin-coloured regions connected to a hand
+    box. Where skin colour is not separable from the scene (wooden or red surfaces, which skin ranges include)
+    those regions would blank much of the view; then the forearm is left to RANSAC.
     """
     H, W = rgb.shape[:2]
     mask = np.zeros((H, W), np.uint8)
     hands = [h.bbox for h in det.hands if h.score >= 0.1] if det is not None else []
+    if not hands:
+        return mask
     for b in hands:
-        x0, y0, x1, y1 = box_pixels(b, W, H, pad=0.25)
+        x0, y0, x1, y1 = box_pixels(b, W, H, pad=0.5)
         mask[y0:y1, x0:x1] = 255
     for o in det.objects if det is not None else ():
         if o.score >= cfg.object_score and any(o.bbox.intersection(h) is not None for h in hands):
             x0, y0, x1, y1 = box_pixels(o.bbox, W, H, pad=0.1)
             mask[y0:y1, x0:x1] = 255
-    skin = skin_mask(rgb, cfg.skin_lo, cfg.skin_hi)
-    mask |= cv2.dilate(skin, np.ones((9, 9), np.uint8))
+    # forearm, found on a half-size image (cheap; the mask is dilated anyway)
+    small = cv2.resize(rgb, (W // 2, H // 2), interpolation=cv2.INTER_AREA)
+    skin = skin_mask(small, cfg.skin_lo, cfg.skin_hi)
+    n, lab = cv2.connectedComponents(skin, connectivity=8)
+    if n > 1:
+        touch = np.unique(lab[cv2.resize(mask, (W // 2, H // 2), interpolation=cv2.INTER_NEAREST) > 0])
+        arm = np.isin(lab, touch[touch > 0])
+        if arm.mean() < cfg.max_arm_fraction:
+            arm = cv2.dilate(arm.astype(np.uint8) * 255, np.ones((5, 5), np.uint8))
+            mask |= cv2.resize(arm, (W, H), interpolation=cv2.INTER_NEAREST)
     return mask
 
 
@@ -212,7 +228,10 @@ def extract_clip(
     centres = _smooth_centres(boxes, Wimg, Himg)
     per_frame, first_pts, rel = [], None, None
     for c in grasp:
-        pts = contact_points(images[c.frame], c.hand.bbox, c.obj.bbox, cfg.skin_lo, cfg.skin_hi, cfg.min_skin_pixels, cfg.object_tolerance)
+        pts = contact_points(
+            images[c.frame], c.hand.bbox, c.obj.bbox if c.obj is not None else None,
+            cfg.skin_lo, cfg.skin_hi, cfg.min_skin_pixels, cfg.object_tolerance, cfg.grasp_points,
+        )
         if pts is None:
             continue
         g = pts.mean(axis=0)

@@ -24,7 +24,7 @@ class HomographyError(ValueError):
 class HomographySettings:
     features: int = 500
     scale: float = 1.0  # < 1: features on a downscaled grey image (faster, but each link is less exact)
-    ransac_threshold: float = 2.0  # pixels at full resolution
+    ransac_threshold: float = 3.0  # pixels at full resolution
     min_inliers: int = 15
     max_scale_change: float = 1.6  # between two consecutive chain frames
     keep_inliers: int = 80  # keep matching to the reference frame while it yields this many inliers

@@ -28,17 +28,20 @@ def box_pixels(box: BBox, width: int, height: int, pad: float = 0.0) -> tuple[in
 def contact_points(
     rgb: np.ndarray,
     hand: BBox,
-    obj: BBox,
+    obj: BBox | None,
     lo: tuple[int, int, int],
     hi: tuple[int, int, int],
     min_pixels: int,
     tolerance: float = 0.05,
+    mode: str = "outline",
 ) -> np.ndarray | None:
-    """Grasp points of a hand on an object in one frame, as hoi-forecast finds them.
+    """Grasp points of a hand on an object in one frame: (P, 2) float64 pixel (x, y), or None if too few.
 
-    The skin mask inside the hand box is outlined; the outline pixels that lie inside the object box
-    (grown by ``tolerance`` of its size) are where the hand meets the object. Returns (P, 2) float64
-    pixel coordinates (x, y) of those outline pixels, or None when fewer than ``min_pixels`` are found.
+    ``mode="outline"`` (hoi-forecast): the outline of the skin mask inside the hand box, where it lies inside
+    the object box grown by ``tolerance`` of its size: where the visible hand meets the object.
+    ``mode="region"``: every skin pixel of the hand box inside the grown object box (the part of the hand
+    over the object; its centre lies deeper in the grip than the outline's).
+    Without an object box (the object hidden by the hand), the whole hand box is the region.
     """
     H, W = rgb.shape[:2]
     x0, y0, x1, y1 = box_pixels(hand, W, H)
@@ -47,15 +50,20 @@ def contact_points(
     mask = skin_mask(rgb[y0:y1, x0:x1], lo, hi)
     if int(np.count_nonzero(mask)) < min_pixels:
         return None
-    # outline: skin pixels with a non-skin 4-neighbour; the crop border counts as outside only where the
-    # object is (an arm leaving the hand box is not a contact)
-    inner = cv2.erode(mask, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
-    outline = (mask > 0) & (inner == 0)
-    ox0, oy0, ox1, oy1 = box_pixels(obj, W, H, pad=tolerance)
-    ys, xs = np.nonzero(outline)
+    if mode == "outline":
+        inner = cv2.erode(mask, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+        sel = (mask > 0) & (inner == 0)
+    elif mode == "region":
+        sel = mask > 0
+    else:
+        raise ValueError(f"contact_points: mode {mode!r}; choose 'outline' or 'region'")
+    ys, xs = np.nonzero(sel)
     xs = xs + x0
     ys = ys + y0
-    keep = (xs >= ox0) & (xs < ox1) & (ys >= oy0) & (ys < oy1)
-    if int(np.count_nonzero(keep)) < min_pixels:
+    if obj is not None:
+        ox0, oy0, ox1, oy1 = box_pixels(obj, W, H, pad=tolerance)
+        keep = (xs >= ox0) & (xs < ox1) & (ys >= oy0) & (ys < oy1)
+        xs, ys = xs[keep], ys[keep]
+    if len(xs) < min_pixels:
         return None
-    return np.stack([xs[keep], ys[keep]], axis=1).astype(np.float64)
+    return np.stack([xs, ys], axis=1).astype(np.float64)
