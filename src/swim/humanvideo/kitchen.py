@@ -55,16 +55,17 @@ class _Builder:
         """A material of colour ``rgb``; ``speckle`` adds random colour variation, ``checker`` tiles two colours;
         ``repeat`` is texture periods per metre (a checker period holds two tiles)."""
         name = f"m{self.n_mat}"
+        ttype = "2d"
         self.n_mat += 1
         c1 = " ".join(f"{v:.3f}" for v in np.clip(rgb, 0, 1))
         if checker is not None:
             c2 = " ".join(f"{v:.3f}" for v in np.clip(checker, 0, 1))
-            self.assets.append(f'<texture name="t{name}" type="2d" builtin="checker" width="64" height="64" rgb1="{c1}" rgb2="{c2}" '
+            self.assets.append(f'<texture name="t{name}" type="{ttype}" builtin="checker" width="64" height="64" rgb1="{c1}" rgb2="{c2}" '
                                f'mark="edge" markrgb="{c2}"/>')
             self.assets.append(f'<material name="{name}" texture="t{name}" texrepeat="{repeat} {repeat}" texuniform="true" specular="{specular}"/>')
         elif speckle > 0:
             mark = " ".join(f"{v:.3f}" for v in np.clip(rgb * (1 - 2 * speckle), 0, 1))
-            self.assets.append(f'<texture name="t{name}" type="2d" builtin="flat" width="64" height="64" rgb1="{c1}" '
+            self.assets.append(f'<texture name="t{name}" type="{ttype}" builtin="flat" width="64" height="64" rgb1="{c1}" '
                                f'mark="random" random="{0.25 * speckle + 0.02:.3f}" markrgb="{mark}"/>')
             self.assets.append(f'<material name="{name}" texture="t{name}" texrepeat="{repeat} {repeat}" texuniform="true" '
                                f'specular="{specular}"/>')
@@ -80,6 +81,12 @@ def _box(name: str, pos, size, mat: str, extra: str = "") -> str:
     p = " ".join(f"{v:.4f}" for v in pos)
     s = " ".join(f"{v:.4f}" for v in size)
     return f'<geom name="{name}" type="box" pos="{p}" size="{s}" material="{mat}" {extra}/>'
+
+
+def _plane(name: str, pos, half, euler, mat: str) -> str:
+    """A finite textured rectangle (normal along its local +z), for walls and worktop surfaces; not collidable."""
+    return (f'<geom name="{name}" type="plane" pos="{_v(pos)}" size="{half[0]:.4f} {half[1]:.4f} 0.5" '
+            f'euler="{_v(euler)}" material="{mat}" contype="0" conaffinity="0"/>')
 
 
 def _bar(name: str, centre, axis, length: float, radius: float, standoff_dir, standoff: float, mat: str) -> str:
@@ -106,9 +113,11 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
     floor = b.material(b.color(0.2, 0.8), checker=b.color(0.2, 0.8), repeat=float(rng.uniform(1.2, 2.5)))
     splash = b.material(b.color(0.5, 1.0), checker=b.color(0.4, 1.0), repeat=float(rng.uniform(3.0, 7.0)), specular=0.4)
     carcass_rgb = b.color(0.15, 0.95) if rng.random() < 0.5 else np.array([0.62, 0.45, 0.28]) * rng.uniform(0.6, 1.3)
-    front = b.material(carcass_rgb, speckle=0.08, repeat=2)
+    front = b.material(carcass_rgb)  # plain: MuJoCo smears 2-D textures over box faces
     carcass = b.material(carcass_rgb * 0.85, speckle=0.05)
-    top = b.material(b.color(0.1, 0.95), speckle=0.15, repeat=3, specular=0.4)
+    top_rgb = b.color(0.1, 0.95)
+    top = b.material(top_rgb, speckle=0.15, repeat=3, specular=0.4)
+    top_edge = b.material(top_rgb * 0.9, specular=0.4)
     metal = b.material(np.full(3, rng.uniform(0.25, 0.85)) * np.array([1.0, rng.uniform(0.9, 1.0), rng.uniform(0.7, 1.0)]),
                        specular=0.8)
     n_units = int(rng.integers(4, 7))
@@ -118,14 +127,17 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
     depth = 0.60
     b.bodies += [
         '<geom name="floor" type="plane" size="6 6 1.0" material="%s"/>' % floor,
-        _box("wall_back", (0, depth + 0.06, 1.4), (4, 0.01, 1.4), wall),
-        _box("wall_left", (x0 - 0.35, -0.5, 1.4), (0.01, 1.2, 1.4), wall),
-        _box("wall_right", (x1 + 0.35, -0.5, 1.4), (0.01, 1.2, 1.4), wall),
-        _box("splash", (0.5 * (x0 + x1), depth + 0.045, 1.17), (0.5 * (x1 - x0) + 0.02, 0.005, 0.27), splash),
+        # large flat surfaces are planes: MuJoCo stretches 2-D textures across big box faces
+        _plane("wall_back", (0, depth + 0.05, 1.4), (4, 1.4), (1.5708, 0, 0), wall),
+        _plane("wall_left", (x0 - 0.35, -0.5, 1.4), (1.2, 1.4), (0, 1.5708, 0), wall),
+        _plane("wall_right", (x1 + 0.35, -0.5, 1.4), (1.2, 1.4), (0, -1.5708, 0), wall),
+        _plane("splash", (0.5 * (x0 + x1), depth + 0.045, 1.17), (0.5 * (x1 - x0) + 0.02, 0.27), (1.5708, 0, 0), splash),
         _box("carcass", (0.5 * (x0 + x1), FRONT_Y + depth / 2, 0.48), (0.5 * (x1 - x0), depth / 2, 0.38), carcass),
         _box("plinth", (0.5 * (x0 + x1), FRONT_Y + 0.06 + depth / 2, 0.05), (0.5 * (x1 - x0), depth / 2 - 0.05, 0.05), carcass),
         _box("worktop", (0.5 * (x0 + x1), FRONT_Y - 0.03 + (depth + 0.04) / 2, COUNTER_TOP - 0.02),
-             (0.5 * (x1 - x0) + 0.02, (depth + 0.04) / 2, 0.02), top),
+             (0.5 * (x1 - x0) + 0.02, (depth + 0.04) / 2, 0.02), top_edge),
+        _plane("worktop_surface", (0.5 * (x0 + x1), FRONT_Y - 0.03 + (depth + 0.04) / 2, COUNTER_TOP + 0.0005),
+               (0.5 * (x1 - x0) + 0.02, (depth + 0.04) / 2), (0, 0, 0), top),
     ]
     if rng.random() < 0.5:  # a window: a bright pane in the wall above the worktop
         glass = b.material(np.array([0.85, 0.92, 1.0]) * rng.uniform(0.8, 1.0))
@@ -144,8 +156,8 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
     for k in range(n_lights):
         d = rng.uniform(0.25, 0.6)
         colour = np.clip(d * np.array([1.0, rng.uniform(0.85, 1.0), rng.uniform(0.7, 1.0)]), 0, 1)
-        lights.append(f'<light name="light{k}" pos="{rng.uniform(x0, x1):.3f} {rng.uniform(-1.2, 0.3):.3f} {rng.uniform(2.0, 2.6):.3f}" '
-                      f'dir="0 {rng.uniform(0.1, 0.6):.3f} -1" diffuse="{_v(colour)}" specular="0.1 0.1 0.1" castshadow="false"/>')
+        lights.append(f'<light name="light{k}" directional="true" pos="{rng.uniform(x0, x1):.3f} {rng.uniform(-1.2, 0.3):.3f} {rng.uniform(2.0, 2.6):.3f}" '
+                      f'dir="{rng.uniform(-0.5, 0.5):.3f} {rng.uniform(0.2, 0.9):.3f} -1" diffuse="{_v(colour)}" specular="0.1 0.1 0.1" castshadow="false"/>')
     ambient = rng.uniform(0.15, 0.35)
     head = rng.uniform(0.2, 0.45)
     xml = (
