@@ -35,9 +35,19 @@ class FeatureCache:
 
     def __init__(self, settings: HomographySettings) -> None:
         self.settings = settings
-        self.orb = cv2.ORB_create(nfeatures=settings.features, fastThreshold=10)
+        self._orb: dict[int, cv2.ORB] = {}
         self.matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
         self._cache: dict[int, tuple[np.ndarray, np.ndarray | None]] = {}
+
+    def _detector(self, side: int) -> cv2.ORB:
+        # ORB ignores a border as wide as its patch (31 px): on small frames that is most of the view
+        patch = int(max(9, min(31, side // 8)))
+        if patch not in self._orb:
+            self._orb[patch] = cv2.ORB_create(
+                nfeatures=self.settings.features, fastThreshold=10, edgeThreshold=patch, patchSize=patch,
+                nlevels=8 if patch == 31 else 4,
+            )
+        return self._orb[patch]
 
     def features(self, key: int, rgb: np.ndarray, moving: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
         """(K, 2) float32 keypoints in full-resolution pixels and (K, 32) descriptors of frame ``key``.
@@ -54,7 +64,7 @@ class FeatureCache:
         if moving is not None:
             small = cv2.resize(moving, (grey.shape[1], grey.shape[0]), interpolation=cv2.INTER_NEAREST) if s != 1.0 else moving
             mask = np.where(small > 0, 0, 255).astype(np.uint8)
-        kps, desc = self.orb.detectAndCompute(grey, mask)
+        kps, desc = self._detector(min(grey.shape)).detectAndCompute(grey, mask)
         pts = np.array([k.pt for k in kps], np.float32).reshape(-1, 2) / s
         self._cache[key] = (pts, desc)
         return pts, desc
