@@ -165,7 +165,7 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
         '<compiler angle="radian"/>'
         '<option gravity="0 0 0"/>'
         f'<visual><headlight ambient="{ambient:.3f} {ambient:.3f} {ambient:.3f}" diffuse="{head:.3f} {head:.3f} {head:.3f}" specular="0 0 0"/>'
-        '<quality shadowsize="0" offsamples="0"/><map znear="0.01"/></visual>'
+        '<quality shadowsize="0" offsamples="0" numslices="14" numstacks="8" numquads="1"/><map znear="0.01"/></visual>'
         '<default><geom contype="2" conaffinity="1" condim="1"/></default>'
         '<asset>' + "".join(b.assets) + "{HAND_ASSET}</asset>"
         '<worldbody>' + "".join(lights) + "".join(b.bodies) +
