@@ -79,7 +79,7 @@ def test_homography_chain_matches_truth(toy: Path) -> None:
     truth = json.loads((toy / "truth" / f"{a.narration_id}.json").read_text())
     chain = list(range(a.start_frame, a.stop_frame + 1, 4))
     imgs = FrameFolder(toy, "P01_01").read_many(chain)
-    Hs = _chain_homographies(a, chain, imgs, dets, ExtractionConfig())
+    Hs = _chain_homographies(a, FrameFolder(toy, "P01_01"), chain, imgs, dets, ExtractionConfig())
     pts = np.array([[60.0, 40.0], [228.0, 128.0], [400.0, 220.0]])
     worst = max(np.abs(apply(Hs[f], pts) - apply(np.array(truth["true_to_first"][str(f)]), pts)).max() for f in chain)
     assert worst < 4.0  # pixels, after up to 40 frames of pan, roll and zoom

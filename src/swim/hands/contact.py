@@ -5,7 +5,7 @@ object and its box overlaps the box of the object its offset vector points at, o
 detected at all (a held object is often hidden by the hand; a detected object that does not touch the hand
 box vetoes the contact). A grasp starts at the first frame of a run of at least ``min_frames`` such frames
 (gaps of up to ``max_gap`` frames tolerated, for missed detections) in which at least one frame has the
-object box, so a false contact flagged on a frame or two, or one with nothing to hold, does not count. The
+object box, or of a longer run without it, so a false contact flagged on a few frames does not count. The
 hand is then followed by box overlap from frame to frame, whatever side the detector says it is.
 """
 
@@ -105,13 +105,17 @@ def find_grasp(
     min_overlap: float,
     min_frames: int,
     max_gap: int,
+    min_frames_without_object: int | None = None,
 ) -> list[Contact] | None:
     """The first sustained contact run in ``frames`` (sorted), as the list of its contacts; None if there is none.
 
-    Sustained: at least ``min_frames`` contacts, at least one of them with the object box.
+    Sustained: at least ``min_frames`` contacts with the object box in one of them, or at least
+    ``min_frames_without_object`` contacts (default: never) when the object was never seen (hidden in the hand).
     """
     for run in _runs(detections, frames, hand_score, object_score, min_overlap, max_gap):
         if len(run) >= min_frames and any(c.obj is not None for c in run):
+            return run
+        if min_frames_without_object is not None and len(run) >= min_frames_without_object:
             return run
     return None
 

@@ -67,6 +67,7 @@ class ExtractionConfig(Config):
     min_overlap: float = 0.02  # hand-object box intersection, as a fraction of the hand box
     contact_min_frames: int = 4  # a contact must last this many frames (filters false contacts)
     contact_max_gap: int = 1  # missed detections tolerated inside a contact run
+    contact_min_frames_without_object: int = 8  # ... if the object is never detected in it (0: such runs never count)
     grasp_frames: int = 3  # first frames of the contact run whose grasp points are pooled
     track_max_gap: int = 5
     max_waypoints: int = 8
@@ -79,6 +80,7 @@ class ExtractionConfig(Config):
     compensate_camera: bool = True
     homography_stride: int = 4  # chain frames every this many frames (plus t1 and t2); only they are decoded
     orb_features: int = 500
+    orb_fast_threshold: int = 10
     homography_scale: float = 1.0
     ransac_threshold: float = 3.0
     min_inliers: int = 15
@@ -95,6 +97,7 @@ class ExtractionConfig(Config):
         self.check(0 <= self.object_score <= 1, "object_score", "must be in 0..1")
         self.check(0 <= self.min_overlap <= 1, "min_overlap", "must be in 0..1")
         self.check(self.contact_min_frames >= 1, "contact_min_frames", "must be >= 1")
+        self.check(self.contact_min_frames_without_object >= 0, "contact_min_frames_without_object", "must be >= 0 (0: off)")
         self.check(self.contact_max_gap >= 0, "contact_max_gap", "must be >= 0")
         self.check(self.grasp_frames >= 1, "grasp_frames", "must be >= 1")
         self.check(self.track_max_gap >= 0, "track_max_gap", "must be >= 0")
@@ -106,6 +109,7 @@ class ExtractionConfig(Config):
         self.check(self.min_skin_pixels >= 1, "min_skin_pixels", "must be >= 1")
         self.check(self.homography_stride >= 1, "homography_stride", "must be >= 1")
         self.check(self.orb_features >= 50, "orb_features", "must be >= 50")
+        self.check(1 <= self.orb_fast_threshold <= 100, "orb_fast_threshold", "must be in 1..100")
         self.check(0.1 <= self.homography_scale <= 1.0, "homography_scale", "must be in 0.1..1")
         self.check(self.ransac_threshold > 0, "ransac_threshold", "must be > 0")
         self.check(self.min_inliers >= 4, "min_inliers", "must be >= 4 (a homography needs 4 points)")
@@ -116,7 +120,8 @@ class ExtractionConfig(Config):
     @property
     def homography(self) -> HomographySettings:
         return HomographySettings(
-            self.orb_features, self.homography_scale, self.ransac_threshold, self.min_inliers, keep_inliers=self.keep_inliers
+            self.orb_features, self.orb_fast_threshold, self.homography_scale, self.ransac_threshold, self.min_inliers,
+            keep_inliers=self.keep_inliers,
         )
 
 
@@ -199,7 +204,8 @@ def extract_clip(
     frames = list(window.frames)
     start = window.start
     run = find_grasp(
-        detections, frames, cfg.hand_score, cfg.object_score, cfg.min_overlap, cfg.contact_min_frames, cfg.contact_max_gap
+        detections, frames, cfg.hand_score, cfg.object_score, cfg.min_overlap, cfg.contact_min_frames, cfg.contact_max_gap,
+        cfg.contact_min_frames_without_object or None,
     )
     if run is None:
         raise Rejected("no_contact", f"{action.narration_id}: no hand in contact for {cfg.contact_min_frames} frames in {start}..{window.stop}")
@@ -218,7 +224,7 @@ def extract_clip(
     chain = sorted({start, *(c.frame for c in grasp), *way_frames} | (grid if cfg.compensate_camera else set()))
     images = source.read_many(chain)
     Himg, Wimg = images[start].shape[:2]
-    to_first = _chain_homographies(action, chain, images, detections, cfg)
+    to_first = _chain_homographies(action, source, chain, images, detections, cfg)
 
     def to_uv(points_px: np.ndarray, frame: int) -> np.ndarray:
         p = apply(to_first[frame], points_px)
@@ -288,6 +294,7 @@ def extract_clip(
 
 def _chain_homographies(
     action: EpicAction,
+    source: FrameSource,
     chain: list[int],
     images: dict[int, np.ndarray],
     detections: Mapping[int, FrameDetections],
@@ -300,7 +307,12 @@ def _chain_homographies(
     cache = FeatureCache(cfg.homography)
     for f in chain:
         cache.features(f, images[f], _moving_mask(images[f], detections.get(f), cfg))
+
+    def ensure(f: int) -> None:  # a frame between two that do not match: decoded only now
+        img = source.read_many([f])[f]
+        cache.features(f, img, _moving_mask(img, detections.get(f), cfg))
+
     try:
-        return chain_to_first(chain, cache)
+        return chain_to_first(chain, cache, ensure)
     except HomographyError as e:
         raise Rejected("homography_failed", f"{action.narration_id}: {e}") from None

@@ -11,6 +11,7 @@ camera motion the chain has one link; with fast motion it degrades to frame-to-f
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import cv2
 import numpy as np
@@ -23,9 +24,11 @@ class HomographyError(ValueError):
 @dataclass(frozen=True)
 class HomographySettings:
     features: int = 500
+    fast_threshold: int = 10  # FAST corner contrast; lower finds corners in dim, bare scenes
     scale: float = 1.0  # < 1: features on a downscaled grey image (faster, but each link is less exact)
     ransac_threshold: float = 3.0  # pixels at full resolution
     min_inliers: int = 15
+    min_similarity_inliers: int = 8  # fallback to a similarity transform when a homography is not supported
     max_scale_change: float = 1.6  # between two consecutive chain frames
     keep_inliers: int = 80  # keep matching to the reference frame while it yields this many inliers
 
@@ -44,7 +47,7 @@ class FeatureCache:
         patch = int(max(9, min(31, side // 8)))
         if patch not in self._orb:
             self._orb[patch] = cv2.ORB_create(
-                nfeatures=self.settings.features, fastThreshold=10, edgeThreshold=patch, patchSize=patch,
+                nfeatures=self.settings.features, fastThreshold=self.settings.fast_threshold, edgeThreshold=patch, patchSize=patch,
                 nlevels=8 if patch == 31 else 4,
             )
         return self._orb[patch]
@@ -74,17 +77,34 @@ class FeatureCache:
         pa, da = self._cache[a]
         pb, db = self._cache[b]
         st = self.settings
-        if da is None or db is None or len(pa) < st.min_inliers or len(pb) < st.min_inliers:
+        if da is None or db is None or min(len(pa), len(pb)) < st.min_similarity_inliers:
             raise HomographyError(f"frames {a} and {b}: too few features ({len(pa)}, {len(pb)}); textureless or blurred view")
         matches = self.matcher.match(da, db)
-        if len(matches) < st.min_inliers:
+        if len(matches) < st.min_similarity_inliers:
             raise HomographyError(f"frames {a} and {b}: {len(matches)} feature matches, need {st.min_inliers}")
         src = pa[[m.queryIdx for m in matches]]
         dst = pb[[m.trainIdx for m in matches]]
-        H, inl = cv2.findHomography(src, dst, cv2.RANSAC, st.ransac_threshold, maxIters=500, confidence=0.995)
+        problem = ""
+        if len(matches) >= st.min_inliers:
+            H, inl = cv2.findHomography(src, dst, cv2.RANSAC, st.ransac_threshold, maxIters=500, confidence=0.995)
+            n_in = int(inl.sum()) if inl is not None else 0
+            if H is not None and n_in >= st.min_inliers:
+                try:
+                    check_homography(H, st.max_scale_change, f"frames {a} and {b}")
+                    return H, n_in
+                except HomographyError as e:
+                    problem = str(e)
+            else:
+                problem = f"frames {a} and {b}: {n_in} RANSAC inliers, need {st.min_inliers}"
+        else:
+            problem = f"frames {a} and {b}: {len(matches)} feature matches, need {st.min_inliers}"
+        # few features (a bare wall, a blurred frame): a similarity (4 parameters) needs fewer, steadier matches;
+        # between nearby frames head motion is close to one
+        M, inl = cv2.estimateAffinePartial2D(src, dst, method=cv2.RANSAC, ransacReprojThreshold=st.ransac_threshold)
         n_in = int(inl.sum()) if inl is not None else 0
-        if H is None or n_in < st.min_inliers:
-            raise HomographyError(f"frames {a} and {b}: {n_in} RANSAC inliers, need {st.min_inliers}")
+        if M is None or n_in < st.min_similarity_inliers:
+            raise HomographyError(f"{problem}; a similarity fit has {n_in} inliers, need {st.min_similarity_inliers}")
+        H = np.vstack([M, [0.0, 0.0, 1.0]])
         check_homography(H, st.max_scale_change, f"frames {a} and {b}")
         return H, n_in
 
@@ -105,14 +125,21 @@ def apply(H: np.ndarray, points: np.ndarray) -> np.ndarray:
     return q[:, :2] / q[:, 2:3]
 
 
-def chain_to_first(frames: list[int], cache: FeatureCache) -> dict[int, np.ndarray]:
-    """H[t -> frames[0]] (3, 3) for every frame t of ``frames`` (sorted; features already in ``cache``).
+def chain_to_first(
+    frames: list[int], cache: FeatureCache, ensure: Callable[[int], None] | None = None
+) -> dict[int, np.ndarray]:
+    """H[t -> frames[0]] (3, 3) for every frame t of ``frames`` (sorted; their features in ``cache``).
 
-    Raises HomographyError when a frame matches neither the reference nor its predecessor.
+    When a link fails and ``ensure`` is given, the frame halfway between is added to the chain
+    (``ensure(frame)`` puts its features in the cache) and the link is retried in two shorter steps.
+    Raises HomographyError when a link between consecutive frames still fails.
     """
+    frames = list(frames)
     out = {frames[0]: np.eye(3)}
     ref = prev = frames[0]
-    for f in frames[1:]:
+    i = 1
+    while i < len(frames):
+        f = frames[i]
         H = None
         if ref != prev:
             try:
@@ -121,13 +148,22 @@ def chain_to_first(frames: list[int], cache: FeatureCache) -> dict[int, np.ndarr
                     H = None
             except HomographyError:
                 H = None
-        if H is None:
-            H, n = cache.homography(f, prev)
+        if H is not None:
+            out[f] = out[ref] @ H
+        else:
+            try:
+                H, n = cache.homography(f, prev)
+            except HomographyError:
+                if ensure is None or f - prev < 2:
+                    raise
+                mid = (prev + f) // 2
+                ensure(mid)
+                frames.insert(i, mid)
+                continue
             if n >= cache.settings.keep_inliers:
                 ref = prev
             # else: a weak link; keep it, but the reference stays (f is not a good reference)
             out[f] = out[prev] @ H
-        else:
-            out[f] = out[ref] @ H
         prev = f
+        i += 1
     return out
