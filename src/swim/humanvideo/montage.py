@@ -15,8 +15,8 @@ _STATE = {HandState.NO_CONTACT: "N", HandState.SELF_CONTACT: "S", HandState.ANOT
           HandState.PORTABLE_OBJECT: "P", HandState.STATIONARY_OBJECT: "F"}
 
 
-def draw_frame(img: np.ndarray, det, truth_uv: list | None = None) -> np.ndarray:
-    """(H, W, 3) RGB with hand boxes (blue, labelled side/state), object boxes (yellow) and truth points (green)."""
+def draw_frame(img: np.ndarray, det, points: list | None = None, path: list | None = None) -> np.ndarray:
+    """(H, W, 3) RGB with hand boxes (blue, labelled side/state), object boxes (yellow), points and a path (green)."""
     out = img.copy()
     h, w = out.shape[:2]
 
@@ -30,24 +30,38 @@ def draw_frame(img: np.ndarray, det, truth_uv: list | None = None) -> np.ndarray
         cv2.rectangle(out, p0, p1, (0, 120, 255), 1)
         label = ("R" if hd.side == HandSide.RIGHT else "L") + _STATE[hd.state]
         cv2.putText(out, label, (p0[0], max(8, p0[1] - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.3, (0, 120, 255), 1, cv2.LINE_AA)
-    for u, v in truth_uv or []:
+    if path:
+        pts = np.array([[u * w, v * h] for u, v in path], np.int32).reshape(-1, 1, 2)
+        cv2.polylines(out, [pts], False, (0, 255, 0), 1, cv2.LINE_AA)
+    for u, v in points or []:
         cv2.circle(out, (int(u * w), int(v * h)), 2, (0, 255, 0), -1)
     return out
 
 
 def montage(root: str | Path, narration_id: str, out_png: str | Path, n: int = 6, scale: float = 0.5) -> Path:
-    """Write a PNG of ``n`` frames spread over one annotated segment of a generated set."""
+    """Write a PNG of ``n`` frames of one annotated segment of a generated set.
+
+    The first tile shows the true contact points and hand path in first-frame coordinates; the contact frame's
+    tile shows the contact points as seen in that frame.
+    """
     root = Path(root)
     truth = json.loads((root / "truth" / f"{narration_id}.json").read_text())
     vid = truth["video_id"]
     dets = read_video_detections(detections_path(root / "hand-objects", vid), vid)
-    frames = np.linspace(truth["start_frame"], truth["stop_frame"], n).round().astype(int)
+    frames = set(np.linspace(truth["start_frame"], truth["stop_frame"], n).round().astype(int).tolist())
+    contact = truth["contact_frame"]
+    if contact is not None and contact not in frames:
+        frames.discard(min(frames, key=lambda f: abs(f - contact) if f != truth["start_frame"] else 1 << 30))
+        frames.add(contact)
     tiles = []
-    for f in frames:
+    for f in sorted(frames):
         img = cv2.imread(str(epic.frames_dir(root, vid) / epic.frame_name(int(f))))[..., ::-1]
-        pts = truth["contact_points"] if truth["contact_frame"] is not None and f >= truth["contact_frame"] else None
-        # truth points are in first-frame coordinates: exact on the first frame, approximate later
-        tile = draw_frame(img, dets[int(f)], pts if f == frames[0] or pts else None)
+        if f == truth["start_frame"]:
+            tile = draw_frame(img, dets[f], truth["contact_points"], [p[1:] for p in truth["hand_path"]])
+        elif f == contact:
+            tile = draw_frame(img, dets[f], truth.get("contact_points_at_contact_frame"))
+        else:
+            tile = draw_frame(img, dets[f])
         cv2.putText(tile, f"{f}", (3, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
         tiles.append(cv2.resize(tile, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))
     cols = 3
