@@ -15,7 +15,6 @@ import time
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 from swim.data.atomic import atomic_write_text
 from swim.data.clips import ClipWriter
@@ -179,17 +178,29 @@ def run_extraction(
     errors: list[str] = []
     frames = 0
     t0 = time.perf_counter()
-    with progress_bar() as bar:
-        job = bar.add_task(f"extract shard {shard[0]}/{shard[1]}", total=len(tasks), status="")
-        for nid, status, message, n in _results(tasks, workers):
-            counts[status] += 1
-            if status not in ("kept", "existing"):
-                frames += n
-                if len(errors) < MAX_ERRORS_KEPT:
+    # the pool is forked before the progress bar starts its refresh thread (fork with threads can hang)
+    pool = mp.get_context("fork").Pool(workers) if workers > 1 and len(tasks) > 1 else None
+    try:
+        results = (
+            pool.imap(_run_one, tasks, chunksize=max(1, min(8, len(tasks) // (4 * workers))))
+            if pool is not None
+            else map(_run_one, tasks)
+        )
+        with progress_bar() as bar:
+            job = bar.add_task(f"extract shard {shard[0]}/{shard[1]}", total=len(tasks), status="")
+            for nid, status, message, n in results:
+                counts[status] += 1
+                if status != "existing":
+                    frames += n
+                if status not in ("kept", "existing") and len(errors) < MAX_ERRORS_KEPT:
                     errors.append(message)
-            elif status == "kept":
-                frames += n
-            bar.update(job, advance=1, status=f"kept {counts['kept'] + counts['existing']}")
+                bar.update(job, advance=1, status=f"kept {counts['kept'] + counts['existing']}")
+        if pool is not None:
+            pool.close()
+    finally:
+        if pool is not None:
+            pool.terminate()  # after close(): a no-op for finished workers; on an interrupt it stops them
+            pool.join()
     seconds = time.perf_counter() - t0
     summary = {
         "clips": len(tasks),
@@ -208,13 +219,3 @@ def run_extraction(
     }
     atomic_write_text(out / f"extract_summary.shard-{shard[0]:05d}.json", json.dumps(summary, indent=2) + "\n")
     return summary
-
-
-def _results(tasks: list[_Task], workers: int) -> Iterator[tuple[str, str, str, int]]:
-    if workers <= 1 or len(tasks) <= 1:
-        for t in tasks:
-            yield _run_one(t)
-        return
-    # fork keeps start-up cheap; tasks are ordered by video, so a chunk mostly shares one detections file
-    with mp.get_context("fork").Pool(workers) as pool:
-        yield from pool.imap(_run_one, tasks, chunksize=max(1, min(8, len(tasks) // (4 * workers))))
