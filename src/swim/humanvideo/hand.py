@@ -83,7 +83,7 @@ def hand_mjcf(style: HandStyle) -> tuple[str, str]:
     parts = [
         '<body name="hand" pos="0 0 -3">',
         '<freejoint name="hand_root"/>',
-        f'<geom name="hand_palm" type="box" size="{px:.4f} {py:.4f} {pz:.4f}" {col} mass="0.3"/>',
+        f'<geom name="hand_palm" type="ellipsoid" size="{px * 1.08:.4f} {py * 1.1:.4f} {pz * 1.25:.4f}" {col} mass="0.3"/>',
         # knuckle ridge and heel round the box off so that it reads as a palm
         f'<geom name="hand_knuckles" type="capsule" fromto="{px*0.95:.4f} {-py*0.95:.4f} 0 {px*0.95:.4f} {py*0.95:.4f} 0" size="{pz*1.05:.4f}" {col}/>',
         f'<geom name="hand_heel" type="capsule" fromto="{-px*0.9:.4f} {-py*0.8:.4f} 0 {-px*0.9:.4f} {py*0.8:.4f} 0" size="{pz*1.1:.4f}" {col}/>',

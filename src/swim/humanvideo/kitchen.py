@@ -202,7 +202,7 @@ def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, 
     zc = 0.5 * (z_lo + z_hi)
     half_w = 0.5 * w - 0.006
     r = rng.uniform(0.006, 0.011)
-    standoff = rng.uniform(0.03, 0.04)
+    standoff = rng.uniform(0.035, 0.05)
     length = min(rng.uniform(0.10, 0.16), 0.8 * (z_hi - z_lo))
     hz = (z_hi - z_lo) / 2 - length / 2 - 0.04
     hz = hz if handle_high else -hz
@@ -227,7 +227,7 @@ def _drawer(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float
     zc = 0.5 * (z_lo + z_hi)
     hh = 0.5 * (z_hi - z_lo) - 0.004
     r = rng.uniform(0.006, 0.011)
-    standoff = rng.uniform(0.03, 0.04)
+    standoff = rng.uniform(0.035, 0.05)
     length = min(rng.uniform(0.10, 0.2), 0.7 * w)
     hpos = (0.0, -t - standoff, min(0.3 * hh, hh - 0.03))
     body = f"{name}_drawer"

@@ -171,7 +171,9 @@ class _Performer:
         z = approach
         rot = np.stack([x, np.cross(z, x), z], axis=1)
         s = self.scene.style.scale
-        offset = np.array([0.047 * s - 0.3 * g.radius, 0.0, PALM_HALF[2] * s + g.radius + 0.004])
+        # thin handles sit over the proximal phalanges, so that the fingers hook round them; round objects in the palm
+        along = 0.046 * s + max(0.0, 0.022 - 0.5 * g.radius) * s
+        offset = np.array([along, 0.0, PALM_HALF[2] * 1.25 * s + g.radius + 0.003])
         return Pose(point - rot @ offset, rot), approach
 
     def apply_hand(self, pose: Pose) -> None:

@@ -155,41 +155,56 @@ class Scene:
         return float(best)
 
     def close_fingers(self, object_geoms: np.ndarray, c_open: float = 0.08) -> list[np.ndarray]:
-        """Curl each finger joint by joint (proximal first) until it touches the scene, like an underactuated hand.
+        """Close each finger until it touches the scene, like an underactuated hand: all joints curl together
+        until any phalanx touches, then the joints distal to the touching phalanx go on curling until they touch.
 
         Leaves the fingers closed and returns the contacts with ``object_geoms`` (world (3,) points).
         """
         for f in finger_names():
-            full = curl_angles(f, 1.0)
-            angles = curl_angles(f, c_open)
+            bodies = self._finger_bodies[f]
+            # phase 1: the whole finger curls; the first closing scalar at which it touches
+            c = self._sweep(lambda x: self.set_finger(f, curl_angles(f, x)), c_open, 1.0, bodies)
+            angles = curl_angles(f, c)
             self.set_finger(f, angles)
-            for j in range(3):
-                bodies = self._finger_bodies[f][j:]
-                # sweep in small steps so that thin handles are not jumped over, then bisect the touching step
-                steps = np.linspace(float(angles[j]), float(full[j]), 13)
-                lo = steps[0]
-                for hi in steps[1:]:
-                    angles[j] = hi
+            # phase 2: the joints beyond the last touching phalanx keep curling, one after the other
+            full = curl_angles(f, 1.0)
+            touching = [k for k in range(3) if self._touching(bodies[k:k + 1])]
+            for j in range(max(touching, default=2) + 1, 3):
+
+                def set_j(x: float, j: int = j) -> None:
+                    angles[j] = x
                     self.set_finger(f, angles)
-                    self.forward()
-                    if self.contacts(bodies=bodies):
-                        break
-                    lo = hi
-                else:
-                    continue  # this joint closes fully without touching anything
-                for _ in range(6):
-                    mid = 0.5 * (lo + hi)
-                    angles[j] = mid
-                    self.set_finger(f, angles)
-                    self.forward()
-                    if self.contacts(bodies=bodies):
-                        hi = mid
-                    else:
-                        lo = mid
-                angles[j] = hi  # the first angle found touching: contacts exist there
+
+                angles[j] = self._sweep(set_j, float(angles[j]), float(full[j]), bodies[j:])
                 self.set_finger(f, angles)
         self.forward()
         return self.contacts(geoms=object_geoms)
+
+    def _touching(self, bodies: list[int]) -> bool:
+        self.forward()
+        return bool(self.contacts(bodies=bodies))
+
+    def _sweep(self, setter, lo: float, hi: float, bodies: list[int], steps: int = 12, bisect: int = 6) -> float:
+        """The smallest value in [lo, hi] at which ``bodies`` touch the scene after ``setter(value)`` (hi if never).
+
+        Small steps first so that thin handles are not jumped over, then bisection inside the touching step.
+        """
+        prev = lo
+        for x in np.linspace(lo, hi, steps + 1)[1:]:
+            setter(float(x))
+            if self._touching(bodies):
+                a, b = prev, float(x)
+                for _ in range(bisect):
+                    mid = 0.5 * (a + b)
+                    setter(mid)
+                    if self._touching(bodies):
+                        b = mid
+                    else:
+                        a = mid
+                setter(b)
+                return b
+            prev = float(x)
+        return hi
 
     def graspable(self, body: str) -> Graspable:
         for g in self.kitchen.graspables:
