@@ -14,7 +14,7 @@ COLUMNS = (
 CSV_NAME = "EPIC_100_train.csv"
 # EPIC-KITCHENS-100 class ids of the verbs and nouns the generator uses
 VERB_CLASSES = {"take": 0, "open": 3}
-NOUN_CLASSES = {"knife": 4, "lid": 6, "cupboard": 3, "drawer": 8, "cup": 13, "bottle": 15, "onion": 16, "potato": 30,
+NOUN_CLASSES = {"knife": 4, "lid": 6, "cupboard": 3, "drawer": 8, "fridge": 12, "cup": 13, "bottle": 15, "onion": 16, "potato": 30,
                 "carrot": 41, "tomato": 43}
 
 

@@ -130,7 +130,6 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
         # large flat surfaces are planes: MuJoCo stretches 2-D textures across big box faces
         _plane("wall_back", (0, depth + 0.05, 1.4), (4, 1.4), (1.5708, 0, 0), wall),
         _plane("wall_left", (x0 - 0.35, -0.5, 1.4), (1.2, 1.4), (0, 1.5708, 0), wall),
-        _plane("wall_right", (x1 + 0.35, -0.5, 1.4), (1.2, 1.4), (0, -1.5708, 0), wall),
         _plane("splash", (0.5 * (x0 + x1), depth + 0.045, 1.17), (0.5 * (x1 - x0) + 0.02, 0.27), (1.5708, 0, 0), splash),
         _box("carcass", (0.5 * (x0 + x1), FRONT_Y + depth / 2, 0.48), (0.5 * (x1 - x0), depth / 2, 0.38), carcass),
         _box("plinth", (0.5 * (x0 + x1), FRONT_Y + 0.06 + depth / 2, 0.05), (0.5 * (x1 - x0), depth / 2 - 0.05, 0.05), carcass),
@@ -150,7 +149,11 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
         x += w
     if rng.random() < 0.6:
         _wall_cabinets(b, x0, x1, front, carcass, metal)
+    right = x1
+    if rng.random() < 0.4:  # a tall fridge at the end of the run
+        right = _fridge(b, x1, metal)
     _worktop_items(b, x0, x1, metal)
+    b.bodies.append(_plane("wall_right", (right + 0.35, -0.5, 1.4), (1.2, 1.4), (0, -1.5708, 0), wall))
     n_lights = int(rng.integers(1, 4))
     lights = []
     for k in range(n_lights):
@@ -192,7 +195,8 @@ def _lower_unit(b: _Builder, name: str, kind: str, x: float, w: float, front: st
 
 
 def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, front: str, metal: str,
-          handle_high: bool, y_face: float = FRONT_Y, noun: str = "cupboard") -> None:
+          handle_high: bool, y_face: float = FRONT_Y, noun: str = "cupboard", handle_z: float | None = None,
+          length: float | None = None, travel: tuple[float, float] = (0.7, 1.4)) -> None:
     """A hinged door in the plane y = y_face spanning [x, x + w] x [z_lo, z_hi], opening towards -y."""
     rng = b.rng
     hinge_left = bool(rng.random() < 0.5)
@@ -203,9 +207,11 @@ def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, 
     half_w = 0.5 * w - 0.006
     r = rng.uniform(0.006, 0.011)
     standoff = rng.uniform(0.035, 0.05)
-    length = min(rng.uniform(0.10, 0.16), 0.8 * (z_hi - z_lo))
+    length = length or min(rng.uniform(0.10, 0.16), 0.8 * (z_hi - z_lo))
     hz = (z_hi - z_lo) / 2 - length / 2 - 0.04
     hz = hz if handle_high else -hz
+    if handle_z is not None:
+        hz = handle_z - zc
     # handle: vertical bar near the free edge, in the door body's frame (origin on the hinge axis)
     hpos = (sign * (2 * half_w - 0.045), -t - standoff, hz)
     body = f"{name}_door"
@@ -218,7 +224,19 @@ def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, 
         + "</body>"
     )
     b.graspables.append(Graspable(body, noun, "door", f"{body}_hinge", hpos, (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), r,
-                                  float(rng.uniform(0.7, 1.4))))
+                                  float(rng.uniform(*travel))))
+
+
+def _fridge(b: _Builder, x: float, metal: str) -> float:
+    """A tall fridge from ``x`` (its door opens like a cupboard's); returns its right edge."""
+    rng = b.rng
+    w, depth, top = rng.uniform(0.55, 0.7), 0.66, rng.uniform(1.7, 1.9)
+    body = b.material(np.full(3, rng.uniform(0.75, 0.97)) if rng.random() < 0.7 else b.color(0.1, 0.9), specular=0.5)
+    y_face = FRONT_Y - 0.04
+    b.bodies.append(_box("fridge_box", (x + w / 2 + 0.01, y_face + depth / 2, top / 2), (w / 2, depth / 2, top / 2), body))
+    _door(b, "fridge", x + 0.01, w, 0.04, top - 0.01, body, metal, handle_high=True, y_face=y_face, noun="fridge",
+          handle_z=float(rng.uniform(1.0, 1.2)), length=float(rng.uniform(0.25, 0.4)), travel=(0.6, 1.0))
+    return x + w + 0.02
 
 
 def _drawer(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, front: str, metal: str) -> None:

@@ -81,9 +81,12 @@ class _Head:
         self._from: tuple[np.ndarray, np.ndarray] | None = None
         self._to: tuple[np.ndarray, np.ndarray] | None = None
 
-    def stand_for(self, rng: np.random.Generator, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Where the person stands to act on ``point``: crouching for low cupboards, close for the worktop."""
-        if point[2] < 0.8:
+    def stand_for(self, rng: np.random.Generator, point: np.ndarray, tall: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Where the person stands to act on ``point``: crouching for low cupboards, close for the worktop, back from
+        ``tall`` doors (a fridge) so that the door swings clear of the head."""
+        if tall:
+            back, height = rng.uniform(0.62, 0.78), rng.uniform(1.55, 1.7)
+        elif point[2] < 0.8:
             back, height = rng.uniform(0.42, 0.56), point[2] + rng.uniform(0.55, 0.75)
         elif point[2] < 1.3:
             back, height = rng.uniform(0.22, 0.36), point[2] + rng.uniform(0.55, 0.75)
@@ -334,7 +337,7 @@ def perform(scene: Scene, rng: np.random.Generator, cfg: HumanVideoConfig, segme
     for seg in segments:
         scene.forward()
         point = scene.body_pose(seg.graspable.body).apply(seg.graspable.point)
-        stands.append(p.head.stand_for(rng, point))
+        stands.append(p.head.stand_for(rng, point, tall=seg.graspable.noun == "fridge"))
     p.head.place(stands[0])
     p.apply_hand(p.rest_pose())
     yield from p.rest(max(2, int(0.4 * cfg.fps)))
