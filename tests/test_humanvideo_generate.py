@@ -146,8 +146,11 @@ def test_truth_agrees_with_clean_detections(clean_set: Path) -> None:
         objects = dets[c].objects
         assert len(objects) == 1
         hand = dets[c].hands[0].bbox
+        # the hand box is of the first touching frame, the points of the closed grasp a few frames on (the fingers
+        # curl further): allow two segmentation pixels (boxes come from the half-resolution segmentation)
         for uv in t["contact_points_at_contact_frame"]:
-            assert _px_inside(uv, objects[0].bbox, w, h) and _px_inside(uv, hand, w, h), (uv, objects[0].bbox, hand)
+            assert _px_inside(uv, objects[0].bbox, w, h), (uv, objects[0].bbox)
+            assert _px_inside(uv, hand, w, h, tol_px=5.0), (uv, hand)
         # the hand path starts at the grasp point, and the object is really moved: the hand travels
         path = np.asarray(t["hand_path"])[:, 1:]
         assert np.linalg.norm(path[-1] - path[0]) > 0.02
