@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
+from swim.camera import Extrinsics, Intrinsics, project
 from swim.hands.detections import HandState, detections_path, read_video_detections
 from swim.humanvideo import epic
 from swim.humanvideo.config import HumanVideoConfig, NoiseConfig
@@ -142,6 +143,10 @@ def test_truth_agrees_with_clean_detections(clean_set: Path) -> None:
         assert [p[0] for p in t["hand_path"]] == list(range(c, t["stop_frame"] + 1))
         assert len(t["contact_points"]) >= 1
         assert np.allclose(t["grasp_point"], np.mean(t["contact_points"], axis=0))
+        # the 3-D points, camera and intrinsics of the truth reproduce its first-frame pixels
+        intr = Intrinsics.from_array(np.asarray(t["intrinsics"]))
+        uv, depth = project(np.asarray(t["contact_points_world"]), intr, Extrinsics(np.asarray(t["camera_start"])))
+        assert np.allclose(uv, t["contact_points"]) and np.all(depth > 0.2)
         # the true contact points lie on the object and the hand in the contact frame
         objects = dets[c].objects
         assert len(objects) == 1

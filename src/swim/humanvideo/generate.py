@@ -76,9 +76,7 @@ def intrinsics(cfg: HumanVideoConfig) -> Intrinsics:
 
 def project_points(points: np.ndarray, camera: Pose, intr: Intrinsics) -> np.ndarray:
     """World points (N, 3) -> normalised pixels (N, 2) seen from ``camera`` (OpenCV axes)."""
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = camera.rot, camera.pos
-    uv, _ = project(np.asarray(points, np.float64).reshape(-1, 3), intr, Extrinsics(T))
+    uv, _ = project(np.asarray(points, np.float64).reshape(-1, 3), intr, Extrinsics(_pose_matrix(camera)))
     return uv
 
 
@@ -105,7 +103,17 @@ def truth_record(seg: SegmentTruth, vid: str, cfg: HumanVideoConfig) -> dict:
         "contact_points_at_contact_frame": [[float(u), float(v)] for u, v in at_contact],
         "hand_path": path, "object": seg.noun, "verb": seg.verb, "kind": seg.graspable.kind,
         "image_size": [cfg.width, cfg.height],
+        "contact_points_world": [[float(x) for x in p] for p in seg.contact_world] if grasped else [],
+        "camera_start": _pose_matrix(cam).tolist(),
+        "intrinsics": intr.to_array().tolist(),
     }
+
+
+def _pose_matrix(pose: Pose) -> np.ndarray:
+    """(4, 4) T_world_cam with OpenCV camera axes."""
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = pose.rot, pose.pos
+    return T
 
 
 def build_scene(spec: VideoSpec, cfg: HumanVideoConfig, seed: int) -> tuple[Scene, np.random.Generator]:
