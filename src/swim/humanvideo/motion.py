@@ -138,6 +138,8 @@ class _Performer:
         self.active: str | None = None
         self.segment: SegmentTruth | None = None
         self.hand = Pose(np.zeros(3), np.eye(3))  # placed by perform() once the head stands
+        self._travel = 0.0  # joint travel of the door or drawer being moved (rad or m)
+        self._lift = np.zeros(3)  # displacement of the lid or free object being moved (m)
 
     # ---- body model ----------------------------------------------------------------------------------
     def shoulder(self) -> np.ndarray:
