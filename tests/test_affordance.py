@@ -108,11 +108,11 @@ def test_augmentation_moves_labels_with_pixels() -> None:
 
 def test_a_few_steps_lower_the_loss(clips) -> None:
     data = ClipSamples(clips, DEBUG)
-    batch = torch.utils.data.default_collate([data[(i, -1)] for i in range(8)])
+    batch = torch.utils.data.default_collate([data[(i, -1)] for i in range(6)])
     m = _model()
     opt = torch.optim.Adam(m.parameters(), lr=3e-3)
     history = []
-    for _ in range(30):
+    for _ in range(20):
         enc, traj = m(batch["image"], batch["grasp"])
         terms = losses(enc, traj, batch, DEBUG.train)
         opt.zero_grad()
@@ -130,17 +130,17 @@ def _weights(path) -> dict[str, torch.Tensor]:
 
 
 def test_train_resume_is_bitwise_and_load_roundtrips(clips, tmp_path) -> None:
-    cfg = DEBUG.with_overrides({"train.steps": "12", "train.checkpoint_every": "4", "train.log_every": "2"})
+    cfg = DEBUG.with_overrides({"train.steps": "8", "train.checkpoint_every": "4", "train.log_every": "2", "train.batch_size": "4"})
     train(clips, tmp_path / "a", cfg, log=lambda s: None)
-    train(clips, tmp_path / "b", cfg, stop_after=6, log=lambda s: None)  # "interrupted" after the step-4 checkpoint
-    assert checkpoint.load(tmp_path / "b" / "checkpoint", _model()).step == 6
+    train(clips, tmp_path / "b", cfg, stop_after=6, log=lambda s: None)  # killed after step 6, between checkpoints
+    assert checkpoint.load(tmp_path / "b" / "checkpoint", _model()).step == 4
     train(clips, tmp_path / "b", cfg, log=lambda s: None)
     wa, wb = _weights(tmp_path / "a"), _weights(tmp_path / "b")
     assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
     la = (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()
     lb = (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()
     strip = lambda ls: [{k: v for k, v in json.loads(x).items() if k != "train/clips_per_s"} for x in ls]  # noqa: E731
-    assert strip(la) == strip(lb) and len(la) == 6
+    assert strip(la) == strip(lb) and len(la) == 4
     # load(dir) gives a model whose weights and outputs equal the saved ones, bit for bit
     model, config = load(tmp_path / "a")
     assert config == cfg

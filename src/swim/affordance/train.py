@@ -64,7 +64,7 @@ def train(
 ) -> dict[str, float]:
     """Train G on the clips in ``clips`` into ``out`` (resuming if ``out/checkpoint`` exists).
 
-    ``stop_after``: stop once this many steps are done in total (as an interruption would; for tests).
+    ``stop_after``: quit after this many steps in total without saving, as a killed job would (for tests).
     Returns the last logged metrics.
     """
     out = Path(out)
@@ -119,7 +119,7 @@ def train(
                     sums[f"train/loss/{k}"] = sums.get(f"train/loss/{k}", 0.0) + float(v.detach())
                 sums["train/grad_norm"] = sums.get("train/grad_norm", 0.0) + float(grad_norm)
                 count += 1
-                if step % t.log_every == 0 or step == end:
+                if step % t.log_every == 0 or step == t.steps:
                     now = time.perf_counter()
                     last = {k: v / count for k, v in sums.items()}
                     last["train/lr"] = lr
@@ -129,11 +129,9 @@ def train(
                     sums, count, tick = {}, 0, now
                 else:
                     bar.update(task, completed=step)
-                if info.is_main and (step % t.checkpoint_every == 0 or step == end):
+                if info.is_main and (step % t.checkpoint_every == 0 or step == t.steps):
                     checkpoint.save(ckpt, config=config, model=model, optimizer=optimizer, step=step)
                 distributed.barrier(info)
     finally:
         metrics.close()
-    if step == start and info.is_main and not checkpoint.exists(ckpt):
-        checkpoint.save(ckpt, config=config, model=model, optimizer=optimizer, step=step)
     return last
