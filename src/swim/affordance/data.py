@@ -24,7 +24,8 @@ def prepare_image(rgb: np.ndarray, size: int) -> Tensor:
     """(H, W, 3) uint8 (or float 0..1) -> (3, size, size) float32 in 0..1 (bilinear, antialiased)."""
     if rgb.ndim != 3 or rgb.shape[-1] != 3:
         raise ValueError(f"image of shape {rgb.shape}: expected (H, W, 3) RGB")
-    x = torch.from_numpy(np.ascontiguousarray(rgb))
+    arr = np.ascontiguousarray(rgb)
+    x = torch.from_numpy(arr if arr.flags.writeable else arr.copy())
     if x.dtype == torch.uint8:
         x = x.float() / 255.0
     else:
