@@ -183,6 +183,10 @@ def test_proposals_are_valid_hybrid_actions(spec) -> None:
     assert np.allclose(acts[0, 0, 3:5], pred.keypoints[np.argmax(pred.weights)], atol=1e-6)
     again = propose(m, rgb, depth, spec, 200, np.random.default_rng(0), config=cfg, greedy_first=True)
     assert np.array_equal(acts, again)
+    # the fast path (trajectories per keypoint, shifted by the grasp noise) equals the per-proposal head on the
+    # top proposal, which has no noise
+    exact = propose(m, rgb, depth, spec, 200, np.random.default_rng(0), config=cfg.with_overrides({"trajectory_per_proposal": "true"}), greedy_first=True)
+    assert np.allclose(exact[0], acts[0], atol=1e-5) and np.array_equal(exact[:, 0], acts[:, 0])
 
 
 def test_proposals_in_a_crop_box_and_bf16() -> None:

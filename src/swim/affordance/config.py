@@ -112,6 +112,10 @@ class SampleConfig(Config):
     depth_bias: float = 0.05  # mean of the post-grasp depth offset towards the camera (m): away from the surface
     depth_std: float = 0.05  # std of the post-grasp depth offset (m)
     depth_window: int = 2  # half-size (pixels) of the window searched for a valid depth at the grasp pixel
+    # False: the trajectory head runs once per keypoint and each proposal's trajectory is shifted by its grasp
+    # noise (K sequences instead of N; the head predicts offsets from the grasp, so this is its first-order
+    # behaviour). True: the head runs on every noisy grasp.
+    trajectory_per_proposal: bool = False
 
     PRESETS = {"paper": {}, "quick": {}, "debug": {}}
 

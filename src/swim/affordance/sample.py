@@ -4,7 +4,8 @@ A proposal is a grasp (mode 0: pixel from a mixture over G's keypoints plus nois
 read from the depth image there; rotation from the robot's set) followed by ``waypoints`` post-grasp
 mode-0 actions (pixels along G's trajectory for that grasp plus noise; depth around the grasp depth with a
 bias towards the camera, i.e. away from the surface, as the paper's appendix "Data Collection" says).
-All N proposals share one encoder pass; the trajectory head runs once on the N grasps as a batch.
+All N proposals share one encoder pass; the trajectory head runs on the K keypoints (or, with
+``SampleConfig.trajectory_per_proposal``, on all N noisy grasps as one batch).
 """
 
 from __future__ import annotations
@@ -146,14 +147,21 @@ def propose(
     weights = enc.log_weights[0].double().exp().cpu().numpy()
     keypoints = enc.keypoints[0].cpu().numpy()
     k = rng.choice(len(weights), size=n, p=weights / weights.sum())
+    if greedy_first:
+        k[0] = int(np.argmax(weights))
     grasp = keypoints[k] + rng.normal(0.0, config.pixel_noise, (n, 2))
     if greedy_first:
-        grasp[0] = keypoints[int(np.argmax(weights))]
+        grasp[0] = keypoints[k[0]]
     grasp = np.clip(grasp, 0.0, 1.0).astype(np.float32)
     device = enc.memory.device
     with torch.no_grad(), autocast(precision, device):
-        traj = model.trajectory(enc.memory, torch.from_numpy(grasp).to(device), torch.zeros(n, dtype=torch.long, device=device))
-    traj = traj.float().cpu().numpy()  # (n, W, 2) in crop coordinates
+        if config.trajectory_per_proposal:
+            queries, index = torch.from_numpy(grasp), torch.zeros(n, dtype=torch.long)
+        else:
+            queries, index = torch.from_numpy(keypoints), torch.zeros(len(keypoints), dtype=torch.long)
+        traj = model.trajectory(enc.memory, queries.to(device), index.to(device)).float().cpu().numpy()
+    if not config.trajectory_per_proposal:
+        traj = traj[k] + (grasp - keypoints[k])[:, None]  # (n, W, 2) in crop coordinates
     W = traj.shape[1]
     m = config.waypoints
     picks = np.round(np.linspace(0, W - 1, m + 1)[1:]).astype(int) if m > 0 else np.zeros(0, int)
