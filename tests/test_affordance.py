@@ -234,3 +234,18 @@ def test_bad_inputs_give_clear_errors(tmp_path) -> None:
     data = ClipSamples(tmp_path / "bad", DEBUG)
     with pytest.raises(DataFormatError, match="contact_points.*NaN"):
         data[(0, -1)]
+
+
+def test_encoder_loads_torchvision_layout_weights(tmp_path) -> None:
+    from swim.nn.resnet import resnet18
+
+    torch.manual_seed(11)
+    src = resnet18(widths=DEBUG.model.widths)
+    path = tmp_path / "r3m_like.pt"
+    torch.save({"module.convnet." + k: v for k, v in src.state_dict().items()}, path)
+    cfg = DEBUG.model.with_overrides({"pretrained": str(path)})
+    m = AffordanceModel(cfg)
+    enc_state = m.encoder.state_dict()
+    assert all(torch.equal(enc_state[k], v) for k, v in src.state_dict().items() if not k.startswith("fc."))
+    with pytest.raises(ValueError, match="do not fit"):
+        AffordanceModel(DEBUG.model.with_overrides({"widths": "16,16,32,32", "pretrained": str(path)}))
