@@ -249,3 +249,25 @@ def test_encoder_loads_torchvision_layout_weights(tmp_path) -> None:
     assert all(torch.equal(enc_state[k], v) for k, v in src.state_dict().items() if not k.startswith("fc."))
     with pytest.raises(ValueError, match="do not fit"):
         AffordanceModel(DEBUG.model.with_overrides({"widths": "16,16,32,32", "pretrained": str(path)}))
+
+
+def test_probe_pieces_crop_and_random_baseline() -> None:
+    from swim.affordance.probe import crop_box, random_proposal
+    from swim.camera import Extrinsics, Intrinsics, project
+    from swim.sim.env import SwimEnv
+
+    env = SwimEnv("drawer")
+    try:
+        obs, info = env.reset(seed=3)
+    finally:
+        env.close()
+    target = info["privileged"]["target_pos"]
+    box = crop_box(obs, target, 0.3)
+    uv, _ = project(target, Intrinsics.from_array(obs["intrinsics"]), Extrinsics(obs["extrinsics"]))
+    assert box[2] - box[0] == pytest.approx(0.3) and box[0] <= uv[0] <= box[2] and box[1] <= uv[1] <= box[3]
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        plan = random_proposal(obs, env.robot_spec, box, DEBUG, rng)
+        actions.validate(plan, env.robot_spec)
+        assert plan.shape == (1 + DEBUG.sample.waypoints, 9)
+        assert (plan[:, 3] >= box[0]).all() and (plan[:, 3] <= box[2]).all()

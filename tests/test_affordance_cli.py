@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
 from PIL import Image
 
 from swim.affordance.toy import toy_clip, write_toy_clips
@@ -40,6 +42,15 @@ def test_train_evaluate_overlay(tmp_path, capsys) -> None:
     (tmp_path / "empty").mkdir()
     assert main(["affordance", "train", "--clips", str(tmp_path / "empty"), "--out", str(tmp_path / "x"), "--preset", "debug"]) == 2
     assert "empty" in capsys.readouterr().err
+    # in a simulated task: the overlay of the robot's view and the probe against random pixels in the crop
+    assert main(["affordance", "overlay", "--model", str(out), "--task", "cabinet", "--out", str(tmp_path / "t.png")]) == 0
+    assert Image.open(tmp_path / "t.png").size == (64 * 4, 64 * 4)
+    capsys.readouterr()
+    assert main(["affordance", "probe", "--model", str(out), "--task", "cabinet", "--episodes", "1", "--json"]) == 0
+    probe = json.loads(capsys.readouterr().out)
+    assert set(probe["tasks"]) == {"cabinet"}
+    for key in ("contact_rate_affordance", "contact_rate_random"):
+        assert probe[key] in (0.0, 1.0) and probe["tasks"]["cabinet"][key] == probe[key]
 
 
 @pytest.mark.slow

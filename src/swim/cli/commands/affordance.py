@@ -1,4 +1,4 @@
-"""``swim affordance train | evaluate | overlay``: the affordance model G."""
+"""``swim affordance train | evaluate | overlay | probe``: the affordance model G."""
 
 from __future__ import annotations
 
@@ -29,9 +29,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.set_defaults(func=_evaluate)
 
-    p = sub.add_parser("overlay", help="draw G's proposals on an image")
+    p = sub.add_parser("overlay", help="draw G's proposals on an image or on a simulated task's view")
     p.add_argument("--model", required=True)
-    p.add_argument("--image", required=True, help="RGB image (PNG/JPEG)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--image", help="RGB image (PNG/JPEG)")
+    src.add_argument("--task", help="a simulated task (the robot's view after reset; the box is the probe's crop)")
+    p.add_argument("--episode-seed", type=int, default=0, help="reset seed of --task")
+    p.add_argument("--crop", type=float, default=0.3, help="with --task: side of the crop around the target (0 = whole image)")
     p.add_argument("--depth", help="optional depth .npy (H, W) metres; default a flat 1 m")
     p.add_argument("--out", required=True, help="output PNG")
     p.add_argument("-n", "--proposals", type=int, default=20)
@@ -40,6 +44,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.set_defaults(func=_overlay)
+
+    p = sub.add_parser("probe", help="contact rate of G's top proposal vs random pixels in a crop, in a simulated task")
+    p.add_argument("--model", required=True)
+    p.add_argument("--task", required=True, action="append", help="task name (repeatable; 'all' for the six)")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--crop", type=float, default=0.3, help="side of the crop box around the target (normalised)")
+    p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.set_defaults(func=_probe)
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -90,18 +105,58 @@ def _overlay(args: argparse.Namespace) -> int:
     from swim.data.atomic import write_with
 
     model, config = load(args.model)
-    path = Path(args.image)
-    if not path.is_file():
-        raise FileNotFoundError(f"--image {path}: no such file")
-    rgb = np.asarray(Image.open(path).convert("RGB"))
-    if args.depth:
-        depth = np.load(args.depth, allow_pickle=False).astype(np.float32)
-    else:
-        depth = np.ones(rgb.shape[:2], np.float32)
     box = _parse_box(args.box)
+    if args.task:
+        from swim.affordance.probe import crop_box
+        from swim.sim.env import SwimEnv
+
+        env = SwimEnv(args.task)
+        try:
+            obs, info = env.reset(seed=args.episode_seed)
+        finally:
+            env.close()
+        rgb, depth = obs["rgb"], obs["depth"]
+        if box is None and args.crop > 0:
+            box = crop_box(obs, info["privileged"]["target_pos"], args.crop)
+        robot = env.robot_spec.name
+    else:
+        path = Path(args.image)
+        if not path.is_file():
+            raise FileNotFoundError(f"--image {path}: no such file")
+        rgb = np.asarray(Image.open(path).convert("RGB"))
+        depth = np.load(args.depth, allow_pickle=False).astype(np.float32) if args.depth else np.ones(rgb.shape[:2], np.float32)
+        robot = args.robot
     rng = np.random.default_rng(args.seed)
-    acts = propose(model, rgb, depth, spec_for(args.robot), args.proposals, rng, config=config.sample, box=box, greedy_first=True)
+    acts = propose(model, rgb, depth, spec_for(robot), args.proposals, rng, config=config.sample, box=box, greedy_first=True)
     picture = draw_proposals(rgb, acts, predict(model, rgb, box=box), box=box)
     write_with(args.out, lambda tmp: picture.save(tmp, format="PNG"))
     print(f"wrote {args.out} ({len(acts)} proposals)")
+    return 0
+
+
+def _probe(args: argparse.Namespace) -> int:
+    from swim.affordance.model import load
+    from swim.affordance.probe import probe
+    from swim.sim.tasks.base import task_names
+
+    tasks = task_names() if "all" in args.task else args.task
+    unknown = sorted(set(tasks) - set(task_names()))
+    if unknown:
+        raise ValueError(f"--task {unknown}: unknown; known tasks: {task_names()}")
+    model, config = load(args.model)
+    per_task = [
+        probe(model, config, t, args.episodes, seed=args.seed, crop=args.crop, image_size=args.image_size) for t in tasks
+    ]
+    result = {
+        "episodes": args.episodes,
+        "contact_rate_affordance": float(np.mean([r["contact_rate_affordance"] for r in per_task])),
+        "contact_rate_random": float(np.mean([r["contact_rate_random"] for r in per_task])),
+        "tasks": {r["task"]: {k: v for k, v in r.items() if k != "task"} for r in per_task},
+    }
+    if args.json:
+        print_json(result)
+    else:
+        for r in per_task:
+            print(f"{r['task']}: affordance {r['contact_rate_affordance']:.2f}, random {r['contact_rate_random']:.2f}")
+        print(f"mean: affordance {result['contact_rate_affordance']:.2f}, random {result['contact_rate_random']:.2f}")
     return 0
