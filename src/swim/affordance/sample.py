@@ -42,19 +42,18 @@ def _check_box(box: Box | None) -> Box:
     return (u0, v0, u1, v1)
 
 
-def _crop(rgb: np.ndarray, box: Box) -> np.ndarray:
+def _pixel_box(rgb: np.ndarray, box: Box) -> tuple[int, int, int, int]:
+    """The box snapped outwards to whole pixels: (x0, y0, x1, y1), at least one pixel wide."""
     H, W = rgb.shape[:2]
-    x0, x1 = int(np.floor(box[0] * W)), max(int(np.floor(box[0] * W)) + 1, int(np.ceil(box[2] * W)))
-    y0, y1 = int(np.floor(box[1] * H)), max(int(np.floor(box[1] * H)) + 1, int(np.ceil(box[3] * H)))
-    return rgb[y0:y1, x0:x1]
+    x0, y0 = int(np.floor(box[0] * W)), int(np.floor(box[1] * H))
+    return x0, y0, max(x0 + 1, int(np.ceil(box[2] * W))), max(y0 + 1, int(np.ceil(box[3] * H)))
 
 
-def _pixel_box(rgb: np.ndarray, box: Box) -> Box:
-    """The box snapped to whole pixels (what :func:`_crop` cuts), normalised."""
+def _snap(rgb: np.ndarray, box: Box | None) -> tuple[np.ndarray, Box]:
+    """(the crop of ``rgb``, its normalised box) for a checked, pixel-snapped ``box``."""
+    x0, y0, x1, y1 = _pixel_box(rgb, _check_box(box))
     H, W = rgb.shape[:2]
-    x0, x1 = int(np.floor(box[0] * W)), max(int(np.floor(box[0] * W)) + 1, int(np.ceil(box[2] * W)))
-    y0, y1 = int(np.floor(box[1] * H)), max(int(np.floor(box[1] * H)) + 1, int(np.ceil(box[3] * H)))
-    return (x0 / W, y0 / H, x1 / W, y1 / H)
+    return rgb[y0:y1, x0:x1], (x0 / W, y0 / H, x1 / W, y1 / H)
 
 
 def _to_full(points: np.ndarray, box: Box) -> np.ndarray:
@@ -67,9 +66,9 @@ def _check_rgb(rgb: np.ndarray) -> None:
 
 
 @torch.no_grad()
-def _encode(model: AffordanceModel, rgb: np.ndarray, box: Box, precision: str):
+def _encode(model: AffordanceModel, crop: np.ndarray, precision: str):
     device = next(model.parameters()).device
-    x = prepare_image(_crop(rgb, box), model.config.image_size)[None].to(device)
+    x = prepare_image(crop, model.config.image_size)[None].to(device)
     with autocast(precision, device):
         return model.encode(x)
 
@@ -78,9 +77,9 @@ def _encode(model: AffordanceModel, rgb: np.ndarray, box: Box, precision: str):
 def predict(model: AffordanceModel, rgb: np.ndarray, *, box: Box | None = None, precision: str = "fp32") -> Prediction:
     """G on one (H, W, 3) image (optionally only the crop ``box``), mapped back to full-image coordinates."""
     _check_rgb(rgb)
-    box = _pixel_box(rgb, _check_box(box))
+    crop, box = _snap(rgb, box)
     model.eval()
-    enc = _encode(model, rgb, box, precision)
+    enc = _encode(model, crop, precision)
     best = model.best_keypoint(enc)
     with autocast(precision, best.device):
         traj = model.trajectory(enc.memory, best)
@@ -141,9 +140,9 @@ def propose(
         raise ValueError(f"depth of shape {depth.shape} does not match rgb {rgb.shape[:2]}; register depth to the colour image")
     if n < 1:
         raise ValueError(f"n = {n}: ask for at least one proposal")
-    box = _pixel_box(rgb, _check_box(box))
+    crop, box = _snap(rgb, box)
     model.eval()
-    enc = _encode(model, rgb, box, precision)
+    enc = _encode(model, crop, precision)
     weights = enc.log_weights[0].double().exp().cpu().numpy()
     keypoints = enc.keypoints[0].cpu().numpy()
     k = rng.choice(len(weights), size=n, p=weights / weights.sum())
