@@ -49,6 +49,7 @@ class _Builder:
     bodies: list[str] = field(default_factory=list)
     graspables: list[Graspable] = field(default_factory=list)
     n_mat: int = 0
+    front_face: str | None = None  # material of the textured quads on cupboard fronts
 
     def material(self, rgb: np.ndarray, speckle: float = 0.0, checker: tuple | None = None, repeat: float = 1.0,
                  specular: float = 0.2) -> str:
@@ -72,6 +73,28 @@ class _Builder:
         else:
             self.assets.append(f'<material name="{name}" rgba="{c1} 1" specular="{specular}"/>')
         return name
+
+    def skin_material(self, rgb: np.ndarray, speckle: float) -> str:
+        """A speckled material for :meth:`face` quads (texture coordinates carry the scale, so not uniform)."""
+        name = f"m{self.n_mat}"
+        self.n_mat += 1
+        c1 = " ".join(f"{v:.3f}" for v in np.clip(rgb, 0, 1))
+        mark = " ".join(f"{v:.3f}" for v in np.clip(rgb * (1 - 2 * speckle), 0, 1))
+        self.assets.append(f'<texture name="t{name}" type="2d" builtin="flat" width="64" height="64" rgb1="{c1}" '
+                           f'mark="random" random="{0.25 * speckle + 0.02:.3f}" markrgb="{mark}"/>')
+        self.assets.append(f'<material name="{name}" texture="t{name}" specular="0.2"/>')
+        return name
+
+    def face(self, name: str, centre, hx: float, hz: float, mat: str, per_metre: float = 2.0) -> str:
+        """A textured quad in the x-z plane facing -y (a door or drawer front), as a mesh: MuJoCo allows planes
+        only in static bodies and smears 2-D textures over box faces."""
+        cx, cy, cz = centre
+        vert = [(cx - hx, cy, cz - hz), (cx + hx, cy, cz - hz), (cx + hx, cy, cz + hz), (cx - hx, cy, cz + hz)]
+        u, v = 2 * hx * per_metre, 2 * hz * per_metre
+        self.assets.append(f'<mesh name="{name}_quad" vertex="{" ".join(_v(p) for p in vert)}" face="0 1 2 0 2 3" '
+                           f'texcoord="0 0 {u:.3f} 0 {u:.3f} {v:.3f} 0 {v:.3f}" inertia="shell"/>')
+        return (f'<geom name="{name}" type="mesh" mesh="{name}_quad" material="{mat}" contype="0" conaffinity="0" '
+                f'mass="0.001"/>')
 
     def color(self, lo: float = 0.0, hi: float = 1.0) -> np.ndarray:
         return self.rng.uniform(lo, hi, 3)
@@ -113,7 +136,8 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
     floor = b.material(b.color(0.2, 0.8), checker=b.color(0.2, 0.8), repeat=float(rng.uniform(1.2, 2.5)))
     splash = b.material(b.color(0.5, 1.0), checker=b.color(0.4, 1.0), repeat=float(rng.uniform(3.0, 7.0)), specular=0.4)
     carcass_rgb = b.color(0.15, 0.95) if rng.random() < 0.5 else np.array([0.62, 0.45, 0.28]) * rng.uniform(0.6, 1.3)
-    front = b.material(carcass_rgb)  # plain: MuJoCo smears 2-D textures over box faces
+    front = b.material(carcass_rgb)
+    b.front_face = b.skin_material(carcass_rgb, float(rng.uniform(0.04, 0.12)))  # speckle on door and drawer fronts
     carcass = b.material(carcass_rgb * 0.85, speckle=0.05)
     top_rgb = b.color(0.1, 0.95)
     top = b.material(top_rgb, speckle=0.15, repeat=3, specular=0.4)
@@ -220,6 +244,8 @@ def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, 
         f'<body name="{body}" pos="{hx:.4f} {y_face:.4f} {zc:.4f}">'
         f'<joint name="{body}_hinge" type="hinge" axis="{axis}" range="0 2.0"/>'
         + _box(f"{body}_panel", (sign * half_w, -t / 2, 0), (half_w, t / 2, (z_hi - z_lo) / 2 - 0.004), front)
+        + (b.face(f"{body}_face", (sign * half_w, -t - 0.0008, 0), half_w - 0.002, (z_hi - z_lo) / 2 - 0.006, b.front_face)
+           if b.front_face and noun == "cupboard" else "")
         + _bar(f"{body}_handle", hpos, (0, 0, 1), length, r, (0, 1, 0), standoff, metal)
         + "</body>"
     )
@@ -255,6 +281,7 @@ def _drawer(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float
         f'<body name="{body}" pos="{x + w / 2:.4f} {FRONT_Y:.4f} {zc:.4f}">'
         f'<joint name="{body}_slide" type="slide" axis="0 -1 0" range="0 0.45"/>'
         + _box(f"{body}_front", (0, -t / 2, 0), (w / 2 - 0.004, t / 2, hh), front)
+        + (b.face(f"{body}_face", (0, -t - 0.0008, 0), w / 2 - 0.006, hh - 0.002, b.front_face) if b.front_face else "")
         + _bar(f"{body}_handle", hpos, (1, 0, 0), length, r, (0, 1, 0), standoff, metal)
         + _box(f"{body}_sidel", (-w / 2 + 0.03, depth / 2, -hh + side_h), (0.006, depth / 2, side_h), inner)
         + _box(f"{body}_sider", (w / 2 - 0.03, depth / 2, -hh + side_h), (0.006, depth / 2, side_h), inner)
