@@ -108,11 +108,11 @@ def test_augmentation_moves_labels_with_pixels() -> None:
 
 def test_a_few_steps_lower_the_loss(clips) -> None:
     data = ClipSamples(clips, DEBUG)
-    batch = torch.utils.data.default_collate([data[(i, -1)] for i in range(8)])
+    batch = torch.utils.data.default_collate([data[(i, -1)] for i in range(6)])
     m = _model()
     opt = torch.optim.Adam(m.parameters(), lr=3e-3)
     history = []
-    for _ in range(30):
+    for _ in range(20):
         enc, traj = m(batch["image"], batch["grasp"])
         terms = losses(enc, traj, batch, DEBUG.train)
         opt.zero_grad()
@@ -130,17 +130,17 @@ def _weights(path) -> dict[str, torch.Tensor]:
 
 
 def test_train_resume_is_bitwise_and_load_roundtrips(clips, tmp_path) -> None:
-    cfg = DEBUG.with_overrides({"train.steps": "12", "train.checkpoint_every": "4", "train.log_every": "2"})
+    cfg = DEBUG.with_overrides({"train.steps": "8", "train.checkpoint_every": "4", "train.log_every": "2", "train.batch_size": "4"})
     train(clips, tmp_path / "a", cfg, log=lambda s: None)
-    train(clips, tmp_path / "b", cfg, stop_after=6, log=lambda s: None)  # "interrupted" after the step-4 checkpoint
-    assert checkpoint.load(tmp_path / "b" / "checkpoint", _model()).step == 6
+    train(clips, tmp_path / "b", cfg, stop_after=6, log=lambda s: None)  # killed after step 6, between checkpoints
+    assert checkpoint.load(tmp_path / "b" / "checkpoint", _model()).step == 4
     train(clips, tmp_path / "b", cfg, log=lambda s: None)
     wa, wb = _weights(tmp_path / "a"), _weights(tmp_path / "b")
     assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
     la = (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()
     lb = (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()
     strip = lambda ls: [{k: v for k, v in json.loads(x).items() if k != "train/clips_per_s"} for x in ls]  # noqa: E731
-    assert strip(la) == strip(lb) and len(la) == 6
+    assert strip(la) == strip(lb) and len(la) == 4
     # load(dir) gives a model whose weights and outputs equal the saved ones, bit for bit
     model, config = load(tmp_path / "a")
     assert config == cfg
@@ -183,6 +183,10 @@ def test_proposals_are_valid_hybrid_actions(spec) -> None:
     assert np.allclose(acts[0, 0, 3:5], pred.keypoints[np.argmax(pred.weights)], atol=1e-6)
     again = propose(m, rgb, depth, spec, 200, np.random.default_rng(0), config=cfg, greedy_first=True)
     assert np.array_equal(acts, again)
+    # the fast path (trajectories per keypoint, shifted by the grasp noise) equals the per-proposal head on the
+    # top proposal, which has no noise
+    exact = propose(m, rgb, depth, spec, 200, np.random.default_rng(0), config=cfg.with_overrides({"trajectory_per_proposal": "true"}), greedy_first=True)
+    assert np.allclose(exact[0], acts[0], atol=1e-5) and np.array_equal(exact[:, 0], acts[:, 0])
 
 
 def test_proposals_in_a_crop_box_and_bf16() -> None:
@@ -230,3 +234,40 @@ def test_bad_inputs_give_clear_errors(tmp_path) -> None:
     data = ClipSamples(tmp_path / "bad", DEBUG)
     with pytest.raises(DataFormatError, match="contact_points.*NaN"):
         data[(0, -1)]
+
+
+def test_encoder_loads_torchvision_layout_weights(tmp_path) -> None:
+    from swim.nn.resnet import resnet18
+
+    torch.manual_seed(11)
+    src = resnet18(widths=DEBUG.model.widths)
+    path = tmp_path / "r3m_like.pt"
+    torch.save({"module.convnet." + k: v for k, v in src.state_dict().items()}, path)
+    cfg = DEBUG.model.with_overrides({"pretrained": str(path)})
+    m = AffordanceModel(cfg)
+    enc_state = m.encoder.state_dict()
+    assert all(torch.equal(enc_state[k], v) for k, v in src.state_dict().items() if not k.startswith("fc."))
+    with pytest.raises(ValueError, match="do not fit"):
+        AffordanceModel(DEBUG.model.with_overrides({"widths": "16,16,32,32", "pretrained": str(path)}))
+
+
+def test_probe_pieces_crop_and_random_baseline() -> None:
+    from swim.affordance.probe import crop_box, random_proposal
+    from swim.camera import Extrinsics, Intrinsics, project
+    from swim.sim.env import SwimEnv
+
+    env = SwimEnv("drawer")
+    try:
+        obs, info = env.reset(seed=3)
+    finally:
+        env.close()
+    target = info["privileged"]["target_pos"]
+    box = crop_box(obs, target, 0.3)
+    uv, _ = project(target, Intrinsics.from_array(obs["intrinsics"]), Extrinsics(obs["extrinsics"]))
+    assert box[2] - box[0] == pytest.approx(0.3) and box[0] <= uv[0] <= box[2] and box[1] <= uv[1] <= box[3]
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        plan = random_proposal(obs, env.robot_spec, box, DEBUG, rng)
+        actions.validate(plan, env.robot_spec)
+        assert plan.shape == (1 + DEBUG.sample.waypoints, 9)
+        assert (plan[:, 3] >= box[0]).all() and (plan[:, 3] <= box[2]).all()

@@ -111,6 +111,18 @@ def test_plan_is_deterministic_for_a_seed_and_uses_the_config():
     assert a.diagnostics()["cem/evaluations"] == a.evaluations
 
 
+def test_plan_sets_and_restores_torch_threads():
+    before = torch.get_num_threads()
+    seen = []
+
+    def objective(seqs):
+        seen.append(torch.get_num_threads())
+        return bowl(target_seq())(seqs)
+
+    plan(objective, random_seqs(40, 8), BOUNDS, PlanningConfig.preset("debug").with_overrides({"threads": "1"}))
+    assert set(seen) == {1} and torch.get_num_threads() == before
+
+
 def test_chunked_evaluation_gives_the_same_plan():
     props = random_seqs(120, 7)
     a = cem(bowl(target_seq()), props, BOUNDS, iterations=2, num_elites=12, chunk=0)
@@ -134,3 +146,18 @@ def test_config_presets_and_validation():
     with pytest.raises(ValueError, match="elite_fraction"):
         PlanningConfig(elite_fraction=0.0)
     assert PlanningConfig.from_dict(paper.to_dict()) == paper
+
+
+def test_proposal_picture_marks_grasps_and_the_plan():
+    from swim.planning.pictures import AFFORDANCE_COLOUR, GMM_COLOUR, PLAN_COLOUR, draw_proposals
+
+    props = random_seqs(4, 9)
+    props[:2, 0, 3:5] = torch.tensor([0.25, 0.25])  # GMM proposals grasp top-left
+    props[2:, 0, 3:5] = torch.tensor([0.75, 0.25])  # G's top-right
+    plan_ = props[0].clone()
+    plan_[:2, 3:5] = torch.tensor([[0.5, 0.75], [0.25, 0.75]])
+    pic = draw_proposals(np.zeros((16, 16, 3), np.uint8), props, num_gmm=2, plan=plan_, scale=4)
+    assert pic.shape == (64, 64, 3)
+    assert tuple(pic[16, 16]) == GMM_COLOUR and tuple(pic[16, 48]) == AFFORDANCE_COLOUR
+    assert tuple(pic[48, 32]) == PLAN_COLOUR and tuple(pic[48, 16]) == PLAN_COLOUR
+    assert tuple(pic[2, 2]) == (0, 0, 0)
