@@ -7,12 +7,13 @@ distance 1 - cos(a, b), which lies in [0, 2] (0 = same direction).
 
 from __future__ import annotations
 
-import contextlib
 from typing import Callable
 
 import numpy as np
 import torch
 from torch import Tensor, nn
+
+from swim.nn.precision import autocast
 
 
 class FeatureError(ValueError):
@@ -66,8 +67,7 @@ class FeatureBackend:
         """Features (N, F) float32 of uint8 images (N, H, W, 3)."""
         batch = as_image_batch(images)
         out = []
-        ctx = torch.autocast("cpu", dtype=torch.bfloat16) if self.precision == "bf16" else contextlib.nullcontext()
-        with torch.inference_mode(), ctx:
+        with torch.inference_mode(), autocast(self.precision, batch.device):
             for i in range(0, batch.shape[0], self.batch_size):
                 out.append(self._features(batch[i : i + self.batch_size]).float())
         return torch.cat(out)

@@ -15,7 +15,6 @@ The world model is duck-typed (:class:`WorldModelAPI`): this module never import
 
 from __future__ import annotations
 
-import contextlib
 from typing import Any, Protocol, runtime_checkable
 
 import torch
@@ -24,6 +23,7 @@ from torch import Tensor
 from swim import actions as A
 from swim.planning.cem import PlanningError
 from swim.planning.config import PlanningConfig
+from swim.nn.precision import autocast, check_precision
 
 
 @runtime_checkable
@@ -47,15 +47,6 @@ class WorldModelAPI(Protocol):
     def features(self, images: Tensor) -> Tensor: ...
 
     def reward(self, features: Tensor) -> Tensor: ...
-
-
-def autocast(precision: str, device: torch.device | str = "cpu") -> contextlib.AbstractContextManager:
-    """bf16 autocast for ``precision == "bf16"``, a no-op for ``float32``."""
-    if precision == "float32":
-        return contextlib.nullcontext()
-    if precision == "bf16":
-        return torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16)
-    raise PlanningError(f"precision = {precision!r}; choose 'float32' or 'bf16'")
 
 
 def cosine_similarity(goal: Tensor, features: Tensor) -> Tensor:
@@ -87,7 +78,7 @@ class GoalObjective:
         self.weight = float(reward_head_weight)
         self.sign = -1.0 if reward_head_is_distance else 1.0
         self.precision = precision
-        autocast(precision)  # validates the name early
+        check_precision(precision, "GoalObjective precision")
 
     @classmethod
     def from_images(cls, model: WorldModelAPI, image: Tensor, goal_image: Tensor, config: PlanningConfig,

@@ -12,14 +12,14 @@ No method changes its inputs.
 
 from __future__ import annotations
 
-import contextlib
-from typing import Any, Iterator
+from typing import Iterator
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from swim import actions as A
+from swim.nn.precision import autocast, is_reduced
 from swim.worldmodel import losses as L
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
 from swim.worldmodel.conv import ConvDecoder, ConvEncoder
@@ -31,16 +31,6 @@ class WorldModelInputError(ValueError):
     """Input tensors of the wrong shape, dtype or content; the message names the argument and the fix."""
 
 
-_DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
-
-
-def autocast(precision: str, device: torch.device) -> contextlib.AbstractContextManager[Any]:
-    """bf16 autocast on ``device`` for ``precision == 'bfloat16'``, nothing for float32."""
-    if precision == "float32":
-        return contextlib.nullcontext()
-    if precision not in _DTYPES:
-        raise WorldModelInputError(f"precision {precision!r}: choose float32 or bfloat16")
-    return torch.autocast(device.type, dtype=_DTYPES[precision])
 
 
 class WorldModel(nn.Module):
@@ -202,9 +192,10 @@ class WorldModel(nn.Module):
         if precision is None:
             ambient = torch.is_autocast_enabled(self.device.type) and torch.get_autocast_dtype(self.device.type) == torch.bfloat16
             precision = "bfloat16" if ambient else "float32"
-        if precision not in _DTYPES:
-            raise WorldModelInputError(f"precision {precision!r}: choose float32 or bfloat16")
-        dtype = _DTYPES[precision]
+        try:
+            dtype = torch.bfloat16 if is_reduced(precision) else torch.float32
+        except ValueError as exc:
+            raise WorldModelInputError(str(exc)) from exc
         N, H, _ = action_seqs.shape
         a = self.normalise_actions(action_seqs, "action_seqs")
         noise = self.rssm.draw_noise((H, N), generator).to(self.device) if sample else None
