@@ -171,32 +171,46 @@ def validate(actions: Any, spec: RobotActionSpec | None = None, *, name: str = "
     def where(i: int) -> str:
         return f"{name}[{i}]" if flat.shape[0] > 1 else name
 
-    for i, a in enumerate(flat):
-        mode = a[0]
-        if not np.isfinite(mode) or mode not in MODES:
-            raise ActionError(f"{where(i)}: mode = {mode!r}; the mode must be 0 (affordance) or 1 (Cartesian)")
-        used = mode_mask(int(mode), spec)
-        bad = [NAMES[j] for j in np.flatnonzero(used & ~np.isfinite(a))]
-        if bad:
-            raise ActionError(f"{where(i)}: {', '.join(bad)} not finite ({a[used].tolist()}); NaN or inf in an action")
-        if mode == MODE_AFFORDANCE:
-            u, v = a[PIXEL]
-            if not (0.0 <= u <= 1.0 and 0.0 <= v <= 1.0):
-                raise ActionError(
-                    f"{where(i)}: pixel (u, v) = ({u:.4f}, {v:.4f}) is off the image; normalised pixels lie in 0..1"
-                )
-            lo, hi = spec.depth_range if spec is not None else (0.0, math.inf)
-            if not (a[5] > 0.0 and lo <= a[5] <= hi):
-                raise ActionError(f"{where(i)}: depth = {a[5]:.4f} m outside ({lo}, {hi}) m")
-            rot_used = spec.rotation_mask if spec is not None else np.ones(2, dtype=bool)
-            for axis, value, on in zip(("roll", "pitch"), a[ROTATION], rot_used):
-                if on and not any(abs(value - r) < 1e-4 for r in ROTATION_VALUES):
-                    raise ActionError(
-                        f"{where(i)}: {axis} = {value:.4f} rad; rotations come from {{0, -pi/4, -pi/2}}"
-                    )
-        elif spec is not None and np.any(np.abs(a[DELTA]) > spec.max_delta + 1e-6):
+    def first(bad: np.ndarray) -> int | None:
+        idx = np.flatnonzero(bad)
+        return int(idx[0]) if idx.size else None
+
+    # vectorised checks (proposal batches of thousands pass through here); the first offender is reported
+    mode = flat[:, 0]
+    i = first(~np.isin(mode, MODES))
+    if i is not None:
+        raise ActionError(f"{where(i)}: mode = {mode[i]!r}; the mode must be 0 (affordance) or 1 (Cartesian)")
+    used = mode_mask(mode, spec)
+    i = first(np.any(used & ~np.isfinite(flat), axis=1))
+    if i is not None:
+        bad = [NAMES[j] for j in np.flatnonzero(used[i] & ~np.isfinite(flat[i]))]
+        raise ActionError(f"{where(i)}: {', '.join(bad)} not finite ({flat[i][used[i]].tolist()}); NaN or inf in an action")
+    aff = mode == MODE_AFFORDANCE
+    uv = flat[:, PIXEL]
+    i = first(aff & ~np.all((uv >= 0.0) & (uv <= 1.0), axis=1))
+    if i is not None:
+        u, v = uv[i]
+        raise ActionError(f"{where(i)}: pixel (u, v) = ({u:.4f}, {v:.4f}) is off the image; normalised pixels lie in 0..1")
+    lo, hi = spec.depth_range if spec is not None else (0.0, math.inf)
+    depth = flat[:, 5]
+    i = first(aff & ~((depth > 0.0) & (depth >= lo) & (depth <= hi)))
+    if i is not None:
+        raise ActionError(f"{where(i)}: depth = {depth[i]:.4f} m outside ({lo}, {hi}) m")
+    rot_used = spec.rotation_mask if spec is not None else np.ones(2, dtype=bool)
+    allowed = np.asarray(ROTATION_VALUES, dtype=np.float32)
+    off_set = np.min(np.abs(flat[:, ROTATION, None] - allowed), axis=-1) >= 1e-4  # (n, 2)
+    bad_rot = aff[:, None] & off_set & rot_used
+    i = first(np.any(bad_rot, axis=1))
+    if i is not None:
+        axis = int(np.flatnonzero(bad_rot[i])[0])
+        raise ActionError(
+            f"{where(i)}: {('roll', 'pitch')[axis]} = {flat[i, 1 + axis]:.4f} rad; rotations come from {{0, -pi/4, -pi/2}}"
+        )
+    if spec is not None:
+        i = first(~aff & np.any(np.abs(flat[:, DELTA]) > spec.max_delta + 1e-6, axis=1))
+        if i is not None:
             raise ActionError(
-                f"{where(i)}: delta = {a[DELTA].round(4).tolist()} m exceeds the {spec.name} limit of "
+                f"{where(i)}: delta = {flat[i, DELTA].round(4).tolist()} m exceeds the {spec.name} limit of "
                 f"{spec.max_delta} m per axis"
             )
     return arr

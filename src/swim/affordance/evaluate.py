@@ -15,7 +15,8 @@ import torch
 
 from swim.affordance.config import AffordanceConfig
 from swim.affordance.data import ClipSamples
-from swim.affordance.model import AffordanceModel, autocast
+from swim.affordance.model import AffordanceModel
+from swim.nn.precision import autocast
 
 
 def _dist(a: torch.Tensor, b: torch.Tensor, aspect: torch.Tensor) -> torch.Tensor:

@@ -13,7 +13,6 @@ Images enter as float (B, 3, H, W) in 0..1 at ``config.image_size`` (ImageNet no
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 from typing import NamedTuple
 
@@ -155,14 +154,6 @@ class AffordanceModel(nn.Module):
         if grasp is None:
             grasp = self.best_keypoint(enc).detach()
         return enc, self.trajectory(enc.memory, grasp)
-
-
-def autocast(precision: str, device: torch.device | str) -> contextlib.AbstractContextManager:
-    """bf16 autocast for ``precision == 'bf16'`` (CPU AMX / GPU), else a no-op."""
-    device = torch.device(device)
-    if precision == "bf16":
-        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-    return contextlib.nullcontext()
 
 
 def load(directory: str | Path, device: str | torch.device = "cpu") -> tuple[AffordanceModel, AffordanceConfig]:

@@ -19,7 +19,8 @@ from swim import actions
 from swim.actions import RobotActionSpec
 from swim.affordance.config import SampleConfig
 from swim.affordance.data import prepare_image
-from swim.affordance.model import AffordanceModel, autocast
+from swim.affordance.model import AffordanceModel
+from swim.nn.precision import autocast
 
 Box = tuple[float, float, float, float]
 

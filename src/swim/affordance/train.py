@@ -19,7 +19,8 @@ import torch
 from swim.affordance.config import AffordanceConfig
 from swim.affordance.data import ClipSamples, StepBatches
 from swim.affordance.losses import losses
-from swim.affordance.model import AffordanceModel, autocast
+from swim.affordance.model import AffordanceModel
+from swim.nn.precision import autocast
 from swim.config import ConfigError
 from swim.progress import progress_bar
 from swim.training import checkpoint, distributed
