@@ -216,3 +216,17 @@ def test_state_indexing_and_stack() -> None:
     assert s[1].shape == (3,) and s[:, 0].shape == (2,)
     st = RSSMState.stack([s[:, 0], s[:, 1]], 1)
     assert torch.equal(st.deter, s.deter[:, :2])
+
+
+@pytest.mark.slow
+def test_compiled_imagine_equals_eager() -> None:
+    m = make()
+    b = batch()
+    start = m.observe(b["images"], b["actions"], b["mask"])[0, -1]
+    acts = torch.rand(5, 6, 9)
+    eager = {p: m.imagine(start, acts, precision=p) for p in ("float32", "bfloat16")}
+    m.compile_imagine()
+    torch.testing.assert_close(m.imagine(start, acts, precision="float32"), eager["float32"], atol=1e-5, rtol=1e-5)
+    assert (m.imagine(start, acts, precision="bfloat16") - eager["bfloat16"]).abs().max() < 0.05
+    m.compile_imagine(False)
+    assert torch.equal(m.imagine(start, acts, precision="float32"), eager["float32"])

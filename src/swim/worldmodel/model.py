@@ -33,6 +33,26 @@ class WorldModelInputError(ValueError):
 
 
 
+def _gru_step(w: dict[str, Tensor | None], proj: Tensor, stoch: Tensor, deter: Tensor, eps: float) -> tuple[Tensor, Tensor]:
+    """One prior step on :meth:`WorldModel._weights`' layout ``w``: proj (N, hidden) = in_action(a) + bias,
+    stoch (N or 1, S), deter (N or 1, D) -> (deter (N, D), hidden of the prior head (N, hidden))."""
+    D = deter.shape[-1]
+    if stoch.shape[0] != proj.shape[0]:  # one shared start state: its GEMMs run on one row and broadcast
+        x = F.elu(proj + stoch @ w["w_in_s"].t())
+        pre = x @ w["w_x"].t() + deter @ w["w_h"].t()
+        pre = pre if w["b_gru"] is None else pre + w["b_gru"]
+    else:  # one GEMM over [x, h] (K = hidden + deter) rather than two accumulated ones
+        x = F.elu(torch.addmm(proj, stoch, w["w_in_s"].t()))
+        xh = torch.cat([x, deter], -1)
+        pre = xh @ w["w_gru"].t() if w["b_gru"] is None else torch.addmm(w["b_gru"], xh, w["w_gru"].t())
+    if w["ln_w"] is not None:
+        pre = F.layer_norm(pre, (3 * D,), w["ln_w"], w["ln_b"], eps)
+    gates = torch.sigmoid(pre[:, : 2 * D])  # [reset, update]; the update's -1 is in the bias
+    cand = torch.tanh(gates[:, :D] * pre[:, 2 * D :])
+    new = torch.lerp(deter.expand_as(cand), cand, gates[:, D:])
+    return new, F.elu(torch.addmm(w["b_ph"], new, w["w_ph"].t()))
+
+
 class WorldModel(nn.Module):
     def __init__(self, cfg: WorldModelConfig) -> None:
         super().__init__()
@@ -52,6 +72,7 @@ class WorldModel(nn.Module):
         self.reward_head = nn.Sequential(*layers, nn.Linear(width, 1))
         self.register_buffer("action_offset", torch.tensor(cfg.action_offset, dtype=torch.float32), persistent=False)
         self.register_buffer("action_scale", torch.tensor(cfg.action_scale, dtype=torch.float32), persistent=False)
+        self._compiled_step = None  # see compile_imagine()
         self._weight_cache: dict[torch.dtype, tuple[tuple[tuple[int, int], ...], dict[str, Tensor | None]]] = {}
 
     @property
@@ -208,19 +229,11 @@ class WorldModel(nn.Module):
             out = torch.empty(N, H, self.cfg.feature_size, dtype=torch.float32, device=self.device)
             deter = state.deter.reshape(1, D).to(dtype)
             stoch = state.stoch.reshape(1, -1).to(dtype)
+            eps = self.rssm.gru.norm.eps if w["ln_w"] is not None else 0.0
             for t in range(H):
-                # at t = 0 the state is shared: its GEMMs run on one row and broadcast
-                x = F.elu(torch.addmm(proj[t], stoch, w["w_in_s"].t()) if t else proj[t] + stoch @ w["w_in_s"].t())
-                hpart = deter @ w["w_h"].t()
-                pre = torch.addmm(hpart, x, w["w_x"].t()) if t else x @ w["w_x"].t() + hpart
-                if w["ln_w"] is not None:
-                    pre = F.layer_norm(pre, (3 * D,), w["ln_w"], w["ln_b"], self.rssm.gru.norm.eps)
-                else:
-                    pre = pre + w["b_gru"]
-                gates = torch.sigmoid(pre[:, : 2 * D])  # [reset, update]; the update's -1 is in the bias
-                cand = torch.tanh(gates[:, :D] * pre[:, 2 * D :])
-                deter = torch.lerp(deter.expand(N, D), cand, gates[:, D:])
-                hid = F.elu(torch.addmm(w["b_ph"], deter, w["w_ph"].t()))
+                # t = 0 (one shared start state, other shapes) runs eagerly
+                step = self._compiled_step if (self._compiled_step is not None and t) else _gru_step
+                deter, hid = step(w, proj[t], stoch, deter, eps)
                 if mean_only:
                     stoch = torch.addmm(w["b_pm"], hid, w["w_pm"].t())
                 else:
@@ -229,6 +242,16 @@ class WorldModel(nn.Module):
                 out[:, t, :D].copy_(deter)
                 out[:, t, D:].copy_(stoch)
             return out
+
+    def compile_imagine(self, enable: bool = True) -> "WorldModel":
+        """Run :meth:`imagine`'s per-step elementwise work (input ELU, LayerNorm, GRU gates, head ELU)
+        as kernels that torch.compile (inductor, a C++ compiler on CPU) fuses around the GEMMs.
+
+        The first call per (dtype, N) compiles (tens of seconds on 2 cores; inductor
+        caches the code on disk, so later processes start in seconds). Results equal the eager path
+        to float rounding. Returns ``self``."""
+        self._compiled_step = torch.compile(_gru_step, dynamic=False) if enable else None
+        return self
 
     def _weights(self, dtype: torch.dtype) -> dict[str, Tensor | None]:
         """The prior's weights rearranged for :meth:`imagine`, in ``dtype``: the GRU GEMM split into its x
@@ -251,7 +274,7 @@ class WorldModel(nn.Module):
             bias = (norm.bias if norm is not None else r.gru.linear.bias)[order] + shift
             out = {
                 "w_in_s": r.in_stoch.weight, "b_in": r.in_stoch.bias, "w_in_a": r.in_action.weight,
-                "w_x": w_gru[:, :hidden], "w_h": w_gru[:, hidden:],
+                "w_gru": w_gru, "w_x": w_gru[:, :hidden], "w_h": w_gru[:, hidden:],
                 "ln_w": norm.weight[order] if norm is not None else None, "ln_b": bias if norm is not None else None,
                 "b_gru": bias if norm is None else None,
                 "w_ph": r.prior_hidden.weight, "b_ph": r.prior_hidden.bias,
