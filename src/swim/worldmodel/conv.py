@@ -3,10 +3,14 @@
 Encoder: stride-2 4x4 convolutions, channels depth * (1, 2, 4, 8, ...), ELU, down to a 4x4 map,
 flattened. Decoder: a linear layer to the 4x4 map, then the mirror image with transposed convolutions.
 Images enter as float (N, 3, H, W) in [-0.5, 0.5]; the decoder returns the mean image in that range.
+Activations run channels-last (NHWC): oneDNN's convolutions, bf16 above all, are much faster in that
+layout (the conv pair's forward + backward at 160 x 64x64 under bf16 autocast: ~2x, measured); the
+values are those of the NCHW computation up to float rounding.
 """
 
 from __future__ import annotations
 
+import torch
 from torch import Tensor, nn
 
 from swim.worldmodel.config import WorldModelConfig
@@ -27,7 +31,7 @@ class ConvEncoder(nn.Module):
 
     def forward(self, images: Tensor) -> Tensor:
         """(N, 3, H, W) -> (N, out_size)."""
-        return self.net(images)
+        return self.net(images.contiguous(memory_format=torch.channels_last))
 
 
 class ConvDecoder(nn.Module):
@@ -50,4 +54,4 @@ class ConvDecoder(nn.Module):
     def forward(self, features: Tensor) -> Tensor:
         """(N, feature_size) -> mean image (N, 3, H, W)."""
         x = self.linear(features).unflatten(-1, (self.top, self.side, self.side))
-        return self.net(x)
+        return self.net(x.contiguous(memory_format=torch.channels_last))

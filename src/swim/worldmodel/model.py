@@ -297,11 +297,15 @@ class WorldModel(nn.Module):
         x = self.preprocess(batch["images"])
         a = self.normalise_actions(batch["actions"])
         den = denominators or {}
+        # bf16 only where it pays: the convolutions. The RSSM's GEMMs have 16-80 rows per step, too few for
+        # AMX to beat the bf16 casts and packing (the whole step measured slower under bf16 there)
         with autocast(train.precision, self.device):
-            post, prior = self.filter(self.embed(x, mask), a, noise)
-            feat = post.feature
+            embed = self.embed(x, mask).float()
+        post, prior = self.filter(embed, a, noise)
+        feat = post.feature
+        with autocast(train.precision, self.device):
             recon = self.decoder(feat[mask])
-            reward_pred = self.reward_head(feat).squeeze(-1)
+        reward_pred = self.reward_head(feat).squeeze(-1)
         image = L.image_nll(recon, x[mask])
         image_per = torch.zeros(mask.shape, dtype=image.dtype, device=image.device).index_put((mask,), image)
         kl = self.rssm.kl(post.stats.float(), prior.stats.float(), train.kl_balance)
