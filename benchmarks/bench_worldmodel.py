@@ -2,7 +2,7 @@
 inner loop (imagine 2000 sequences x 12 steps from one state) against GEMM ceilings measured in the
 same run, in float32 and bfloat16, with the accuracy cost of bf16 (features, rewards, top-200 elites).
 
-    PYTHONPATH=src python benchmarks/bench_worldmodel.py [--reps 5] [--json out.json]
+    PYTHONPATH=src python benchmarks/bench_worldmodel.py [--threads 2] [--reps 5] [--curve-steps 50] [--json out.json]
 
 The machine is shared: compare the ratios within one run, not absolute figures across runs.
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from typing import Callable
@@ -24,23 +25,28 @@ from swim.worldmodel.model import WorldModel
 from swim.worldmodel.rssm import RSSMState
 
 
-WALL: dict[int, float] = {}
+def compare(fns: dict[str, Callable[[], object]], reps: int, warmup: int = 1) -> dict[str, dict[str, float]]:
+    """Time every function of ``fns`` with their repetitions interleaved (so the others' load drifts over
+    all alike): per name, this process's CPU seconds divided by the thread count (best and median; on a
+    shared machine they count only the cycles this process got) and the median wall seconds."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(reps):
+        for k, fn in fns.items():
+            t, c = time.perf_counter(), time.process_time()
+            fn()
+            wall[k].append(time.perf_counter() - t)
+            cpu[k].append((time.process_time() - c) / torch.get_num_threads())
+    return {k: {"cpu_s": min(cpu[k]), "cpu_s_median": statistics.median(cpu[k]), "wall_s_median": statistics.median(wall[k])}
+            for k in fns}
 
 
 def timeit(fn: Callable[[], object], reps: int, warmup: int = 1) -> float:
-    """Seconds per call of ``fn``: the best over ``reps`` of this process's CPU time divided by the
-    thread count (on a machine shared with other jobs, wall time measures their load more than this
-    code; CPU time counts only the cycles this process got). The median wall time goes to WALL."""
-    for _ in range(warmup):
-        fn()
-    cpu, wall = [], []
-    for _ in range(reps):
-        t, c = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - t)
-        cpu.append((time.process_time() - c) / torch.get_num_threads())
-    WALL[id(fn)] = statistics.median(wall)
-    return min(cpu)
+    """Best CPU seconds per thread of one function (see :func:`compare`)."""
+    return compare({"f": fn}, reps, warmup)["f"]["cpu_s"]
 
 
 def flops(fn: Callable[[], object]) -> int:
@@ -82,11 +88,13 @@ def main() -> None:
     ap.add_argument("--proposals", type=int, default=2000)
     ap.add_argument("--horizon", type=int, default=12)
     ap.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's choice)")
+    ap.add_argument("--curve-steps", type=int, default=50, help="training steps per precision for the loss curves (0: none)")
     ap.add_argument("--json", help="write the results here too")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    load0 = os.getloadavg()
     out: dict[str, object] = {"threads": torch.get_num_threads(),
                               "note": "shared machine: seconds are CPU seconds per thread; compare ratios within this run"}
 
@@ -102,60 +110,104 @@ def main() -> None:
 
     # --- the planner's inner loop ---
     roll_flops = flops(lambda: model.imagine(start, acts, precision="float32"))
-    t_naive = timeit(lambda: naive_imagine(model, start, acts), args.reps)
-    t32 = timeit(lambda: model.imagine(start, acts, precision="float32"), args.reps)
-    t16 = timeit(lambda: model.imagine(start, acts, precision="bfloat16"), args.reps)
+    compiled = WorldModel(cfg).eval()
+    compiled.load_state_dict(model.state_dict())
+    compiled.compile_imagine()
+    compile_s = {}
+    for p in ("float32", "bfloat16"):  # first calls compile (or load inductor's on-disk cache)
+        t0 = time.perf_counter()
+        compiled.imagine(start, acts, precision=p)
+        compile_s[p] = time.perf_counter() - t0
+    times = compare({
+        "naive_float32": lambda: naive_imagine(model, start, acts),
+        "float32": lambda: model.imagine(start, acts, precision="float32"),
+        "bfloat16": lambda: model.imagine(start, acts, precision="bfloat16"),
+        "compiled_float32": lambda: compiled.imagine(start, acts, precision="float32"),
+        "compiled_bfloat16": lambda: compiled.imagine(start, acts, precision="bfloat16"),
+    }, args.reps)
     f32 = model.imagine(start, acts, precision="float32")
-    f16 = model.imagine(start, acts, precision="bfloat16")
-    r32, r16 = model.reward(f32), model.reward(f16)
-    s32, s16 = objective(model, f32, goal), objective(model, f16, goal)
+    r32, s32 = model.reward(f32), objective(model, f32, goal)
     k = min(200, args.proposals)
-    elite32, elite16 = set(s32.topk(k).indices.tolist()), set(s16.topk(k).indices.tolist())
+    elite32 = set(s32.topk(k).indices.tolist())
+
+    def accuracy(f: torch.Tensor) -> dict[str, object]:
+        r, s_ = model.reward(f), objective(model, f, goal)
+        rank = torch.corrcoef(torch.stack([s32.argsort().argsort().float(), s_.argsort().argsort().float()]))[0, 1]
+        return {"feature_rel_err": float((f - f32).norm() / f32.norm()), "feature_max_abs_err": float((f - f32).abs().max()),
+                "reward_max_abs_err": float((r - r32).abs().max()), "reward_std": float(r32.std()),
+                "objective_rank_corr": float(rank), f"top{k}_elite_overlap": len(elite32 & set(s_.topk(k).indices.tolist())) / k,
+                "best_plan_same": int(s32.argmax()) == int(s_.argmax())}
+
+    ceil = {"float32": ceil32, "bfloat16": ceil16}
     out["rollout"] = {
-        "shape": [args.proposals, args.horizon], "gflop": roll_flops / 1e9,
-        "seconds": {"naive_float32": t_naive, "float32": t32, "bfloat16": t16},
-        "gflops_per_s": {"float32": roll_flops / t32 / 1e9, "bfloat16": roll_flops / t16 / 1e9},
-        "fraction_of_ceiling": {"float32": roll_flops / t32 / 1e9 / ceil32, "bfloat16": roll_flops / t16 / 1e9 / ceil16},
-        "speedup_vs_naive": {"float32": t_naive / t32, "bfloat16": t_naive / t16},
-        "speedup_vs_dreamerv3_torch_0.59s": {"float32": 0.59 / t32, "bfloat16": 0.59 / t16},
-        "bf16_accuracy": {
-            "feature_rel_err": float((f16 - f32).norm() / f32.norm()),
-            "feature_max_abs_err": float((f16 - f32).abs().max()),
-            "reward_max_abs_err": float((r16 - r32).abs().max()),
-            "reward_std": float(r32.std()),
-            "objective_spearman_proxy": float(torch.corrcoef(torch.stack([s32.argsort().argsort().float(),
-                                                                           s16.argsort().argsort().float()]))[0, 1]),
-            f"top{k}_elite_overlap": len(elite32 & elite16) / k,
-            "best_plan_same": int(s32.argmax()) == int(s16.argmax()),
-        },
+        "shape": [args.proposals, args.horizon], "gflop": roll_flops / 1e9, "times": times,
+        "compile_or_cache_load_s": compile_s,
+        "gflops_per_s": {k_: roll_flops / v["cpu_s"] / 1e9 for k_, v in times.items()},
+        "fraction_of_ceiling": {k_: roll_flops / v["cpu_s"] / 1e9 / ceil["bfloat16" if "bfloat16" in k_ else "float32"]
+                                for k_, v in times.items()},
+        "gemm_floor_s": {p: roll_flops / 1e9 / c for p, c in ceil.items()},
+        "speedup_vs_naive": {k_: times["naive_float32"]["cpu_s"] / v["cpu_s"] for k_, v in times.items()},
+        "accuracy_vs_float32": {"bfloat16": accuracy(model.imagine(start, acts, precision="bfloat16")),
+                                "compiled_float32": accuracy(compiled.imagine(start, acts, precision="float32")),
+                                "compiled_bfloat16": accuracy(compiled.imagine(start, acts, precision="bfloat16"))},
     }
 
-    # --- training step, batch 16 x 10 at 64x64 ---
-    train_model = WorldModel(cfg)
-    opt = torch.optim.Adam(train_model.parameters(), lr=3e-4, eps=1e-5)
+    # --- training step, batch 16 x 10 at 64x64: both precisions on copies of one model, interleaved ---
     B, T = 16, 10
     batch = {"images": torch.randint(0, 256, (B, T, 3, 64, 64), dtype=torch.uint8),
              "actions": torch.rand(B, T - 1, 9), "mask": torch.ones(B, T, dtype=torch.bool),
              "reward": torch.rand(B, T), "reward_mask": torch.ones(B, T, dtype=torch.bool)}
-    noise = train_model.rssm.draw_noise((B, T))
-    results = {}
-    for precision in ("float32", "bfloat16"):
-        tc = TrainConfig(precision=precision)
+    init = WorldModel(cfg).state_dict()
 
-        def step() -> None:
-            loss, _ = train_model(batch, noise, tc)
+    def trainer(precision: str, data: dict[str, torch.Tensor]) -> Callable[[], float]:
+        net = WorldModel(cfg)
+        net.load_state_dict(init)
+        opt = torch.optim.Adam(net.parameters(), lr=3e-4, eps=1e-5)
+        tc = TrainConfig(precision=precision)
+        gen = torch.Generator().manual_seed(1)
+
+        def step() -> float:
+            loss, metrics = net(data, net.rssm.draw_noise((B, T), gen), tc)
             opt.zero_grad(set_to_none=True)
             loss.backward()
-            torch.nn.utils.clip_grad_norm_(train_model.parameters(), 100.0)
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 100.0)
             opt.step()
+            return float(metrics["loss/total"])
+        return step
 
-        step_flops = flops(step)
-        t = timeit(step, args.reps)
-        ceil = ceil32 if precision == "float32" else ceil16
-        results[precision] = {"seconds": t, "sequences_per_s": B / t, "gflop": step_flops / 1e9,
-                              "gflops_per_s": step_flops / t / 1e9, "mfu": step_flops / t / 1e9 / ceil,
-                              "speedup_vs_dreamerv3_torch_0.57s": 0.57 / t}
+    steps = {p: trainer(p, batch) for p in ("float32", "bfloat16")}
+    step_flops = flops(steps["float32"])
+    ttimes = compare(steps, args.reps)
+    results = {}
+    for p, v in ttimes.items():
+        t = v["cpu_s"]
+        ceil_p = ceil32 if p == "float32" else ceil16
+        results[p] = {**v, "sequences_per_s": B / t, "gflop": step_flops / 1e9, "gflops_per_s": step_flops / t / 1e9,
+                      "mfu": step_flops / t / 1e9 / ceil_p, "mfu_vs_float32_ceiling": step_flops / t / 1e9 / ceil32}
     out["train_step"] = {"batch": [B, T], "image": 64, **results}
+    if args.curve_steps:
+        # the accuracy cost of bf16 training: loss curves from the same weights on the same data stream
+        # (a fixed pool of 4 batches of structured images: random frames cannot be learnt)
+        g = torch.Generator().manual_seed(2)
+        pool = []
+        for _ in range(4):
+            base = torch.rand(B, 1, 3, 8, 8, generator=g)
+            imgs = F.interpolate(base.flatten(0, 1), size=64, mode="bilinear").unflatten(0, (B, 1)).expand(B, T, 3, 64, 64)
+            imgs = (imgs + 0.1 * torch.rand(B, T, 3, 64, 64, generator=g)).clamp(0, 1)
+            pool.append({**batch, "images": (imgs * 255).to(torch.uint8)})
+        curves = {}
+        for p in ("float32", "bfloat16"):
+            data = dict(pool[0])
+            step = trainer(p, data)
+            curve = []
+            for i in range(args.curve_steps):
+                data.update(pool[i % len(pool)])
+                curve.append(step())
+            curves[p] = curve
+        d = [abs(a_ - b_) / abs(a_) for a_, b_ in zip(curves["float32"], curves["bfloat16"])]
+        out["train_curves"] = {"steps": args.curve_steps, "loss_total": curves, "max_rel_diff": max(d),
+                               "last10_mean": {p: statistics.mean(c[-10:]) for p, c in curves.items()}}
+    out["load_average"] = {"start": load0, "end": os.getloadavg()}
     print(json.dumps(out, indent=2))
     if args.json:
         with open(args.json, "w") as fh:

@@ -42,7 +42,9 @@ def _gru_step(w: dict[str, Tensor | None], proj: Tensor, stoch: Tensor, deter: T
         pre = x @ w["w_x"].t() + deter @ w["w_h"].t()
         pre = pre if w["b_gru"] is None else pre + w["b_gru"]
     else:  # one GEMM over [x, h] (K = hidden + deter) rather than two accumulated ones
-        x = F.elu(torch.addmm(proj, stoch, w["w_in_s"].t()))
+        # compiled: bias adds stay outside the GEMMs, so inductor fuses them into the elementwise kernels
+        fuse = torch.compiler.is_compiling()
+        x = F.elu(proj + stoch @ w["w_in_s"].t() if fuse else torch.addmm(proj, stoch, w["w_in_s"].t()))
         xh = torch.cat([x, deter], -1)
         pre = xh @ w["w_gru"].t() if w["b_gru"] is None else torch.addmm(w["b_gru"], xh, w["w_gru"].t())
     if w["ln_w"] is not None:
@@ -50,7 +52,8 @@ def _gru_step(w: dict[str, Tensor | None], proj: Tensor, stoch: Tensor, deter: T
     gates = torch.sigmoid(pre[:, : 2 * D])  # [reset, update]; the update's -1 is in the bias
     cand = torch.tanh(gates[:, :D] * pre[:, 2 * D :])
     new = torch.lerp(deter.expand_as(cand), cand, gates[:, D:])
-    return new, F.elu(torch.addmm(w["b_ph"], new, w["w_ph"].t()))
+    fuse = torch.compiler.is_compiling()
+    return new, F.elu(new @ w["w_ph"].t() + w["b_ph"] if fuse else torch.addmm(w["b_ph"], new, w["w_ph"].t()))
 
 
 class WorldModel(nn.Module):
