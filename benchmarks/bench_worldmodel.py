@@ -162,7 +162,7 @@ def main() -> None:
     def trainer(precision: str, data: dict[str, torch.Tensor]) -> Callable[[], float]:
         net = WorldModel(cfg)
         net.load_state_dict(init)
-        opt = torch.optim.Adam(net.parameters(), lr=3e-4, eps=1e-5)
+        opt = torch.optim.Adam(net.parameters(), lr=3e-4, eps=1e-5, fused=True)  # as the trainer
         tc = TrainConfig(precision=precision)
         gen = torch.Generator().manual_seed(1)
 
