@@ -15,11 +15,13 @@ from swim.cli.common import print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    import swim.agents.policy  # noqa: F401  (registers the affordance-model policy)
     from swim.sim.rollout import POLICIES
 
     p = sub.add_parser("collect", help="record episodes of a policy in a simulated task")
     p.add_argument("--task", required=True, help="task name (see `swim tasks`)")
     p.add_argument("--policy", required=True, help=f"one of: {', '.join(sorted(POLICIES))}")
+    p.add_argument("--affordance", help="trained affordance model G (checkpoint dir) for --policy affordance")
     p.add_argument("--episodes", type=int, required=True, help="total episodes wanted in --out (resumes if some exist)")
     p.add_argument("--out", required=True, help="episode directory (created; appended to)")
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed SEED + i")
@@ -62,7 +64,9 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise ValueError(f"--episodes = {args.episodes}: collect at least one episode")
     get_task(args.task)
-    policy = make_policy(args.policy)
+    if (args.policy == "affordance") != bool(args.affordance):
+        raise ValueError("--affordance DIR goes with --policy affordance (and only with it): the trained G to execute")
+    policy = make_policy(args.policy, **({"affordance": args.affordance} if args.affordance else {}))
     out = Path(args.out)
     done = check_resumable(out, args.task, args.policy, args.seed, args.image_size)
     writer = EpisodeWriter(out)
