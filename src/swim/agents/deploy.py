@@ -1,0 +1,107 @@
+"""Trials of an agent in a simulated task: goal image of the trial's world, plan, execute, success by the predicate.
+
+Trial i uses world seed ``seed + i``; its goal image is that world with the task achieved
+(:meth:`swim.sim.env.SwimEnv.goal_image`). Open-loop trials go through :func:`swim.sim.rollout.run_episode`
+(the agent is a policy that plans once from the first observation); closed-loop trials replan after every
+executed step from the frames and actions so far. Every trial is returned as an :class:`Episode`, so the
+evaluation's episodes can join R_D (continual improvement).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from swim.camera import Extrinsics
+from swim.data.episodes import Episode
+from swim.eval.stats import success_summary
+
+#: deployment worlds are seeded away from the collection seeds (0, 1, ...) so no trial replays a training world
+DEPLOY_SEED = 100_000
+
+
+class AgentPolicy:
+    """An agent as a :class:`swim.sim.rollout.Policy`: plans once from the first observation towards the goal."""
+
+    def __init__(self, agent: Any) -> None:
+        self.agent = agent
+        self.name = agent.name
+        self.plans: list[Any] = []
+
+    def plan(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
+        p = self.agent.plan(obs, env.goal_image(), env.robot_spec, seed=int(env.world.seed))
+        self.plans.append(p)
+        return p.actions
+
+
+def closed_loop_episode(env: Any, agent: Any, seed: int) -> tuple[Episode, list[Any]]:
+    """One trial replanning after each step; the recorded episode and the plans made."""
+    obs, info = env.reset(seed=seed)
+    goal = env.goal_image()
+    frames, depth, done, outcomes, plans = [obs["rgb"]], [obs["depth"]], [], [], []
+    for _ in range(agent.config.plan_length):
+        p = agent.plan(obs, goal, env.robot_spec, seed=seed, history=(frames, done))
+        plans.append(p)
+        a = p.actions[0]
+        obs, _, _, _, info = env.step(a)
+        done.append(a)
+        frames.append(obs["rgb"])
+        depth.append(obs["depth"])
+        outcomes.append(info["outcome"])
+    w = env.world
+    ep = Episode(rgb=np.stack(frames), depth=np.stack(depth).astype(np.float32), actions=np.stack(done).astype(np.float32),
+                 intrinsics=w.intrinsics(), extrinsics=Extrinsics(np.asarray(obs["extrinsics"])), robot=w.robot.name,
+                 task=env.task.name, seed=int(seed), success=bool(info["success"]), step_outcomes=outcomes,
+                 policy=f"{agent.name}-closed-loop", info={"image_size": w.image_size})
+    return ep, plans
+
+
+@dataclass
+class TrialResults:
+    """Outcomes of K trials: ``episodes`` (one per trial), ``plan_seconds`` (one per plan)."""
+
+    task: str
+    agent: str
+    episodes: list[Episode] = field(default_factory=list)
+    plan_seconds: list[float] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)
+    first_plan: Any = None  # the first trial's Plan (pictures)
+
+    def summary(self) -> dict[str, Any]:
+        s = success_summary([e.success for e in self.episodes])
+        sec = np.asarray(self.plan_seconds) if self.plan_seconds else np.zeros(1)
+        return {"task": self.task, "agent": self.agent, **s, "plan_seconds_median": float(np.median(sec)),
+                "plan_seconds_max": float(sec.max()), "seeds": [e.seed for e in self.episodes],
+                "plan_sources": {k: self.sources.count(k) for k in sorted(set(self.sources))}}
+
+
+def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, image_size: int = 64,
+               closed_loop: bool = False, on_trial: Callable[[int, Episode], None] | None = None) -> TrialResults:
+    """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``)."""
+    from swim.sim.env import SwimEnv
+    from swim.sim.rollout import run_episode
+
+    if trials < 1:
+        raise ValueError(f"trials = {trials}: run at least one trial")
+    res = TrialResults(task=task, agent=agent.name)
+    env = SwimEnv(task, image_size=image_size)
+    try:
+        for i in range(trials):
+            if closed_loop:
+                ep, plans = closed_loop_episode(env, agent, seed + i)
+            else:
+                policy = AgentPolicy(agent)
+                ep = run_episode(env, policy, seed + i)
+                plans = policy.plans
+            res.episodes.append(ep)
+            res.plan_seconds += [p.seconds for p in plans]
+            res.sources.append(plans[0].source)
+            if res.first_plan is None:
+                res.first_plan = plans[0]
+            if on_trial is not None:
+                on_trial(i, ep)
+    finally:
+        env.close()
+    return res

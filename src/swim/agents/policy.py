@@ -1,0 +1,80 @@
+"""Reward-free robot data collection with the affordance model G (paper, appendix "Data Collection").
+
+An episode is 3-4 mode-0 actions from one G proposal on the first observation (the grasp and its
+post-grasp waypoints, :func:`swim.affordance.sample.propose`), then 6-10 mode-1 actions with
+dy ~ N(0, 0.05). No reward and no goal is used. Registered as the ``affordance`` policy of
+:mod:`swim.sim.rollout`, so ``swim collect --policy affordance --affordance DIR`` runs it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swim import actions as A
+from swim.sim.rollout import N_AFFORDANCE, N_CARTESIAN, register_policy
+
+
+class AffordancePolicy:
+    """Executes G: ``plan(env, obs, rng) -> (T, 9)``, T = (3..4) + (6..10)."""
+
+    name = "affordance"
+
+    def __init__(self, affordance: str | Path | Any, delta_std: float = A.DELTA_STD, precision: str = "fp32") -> None:
+        from swim.affordance import load
+
+        if isinstance(affordance, (str, Path)):
+            path = Path(affordance)
+            if not path.exists():
+                raise ValueError(f"--affordance {path}: no such directory; train G first with `swim affordance train --out DIR`")
+            self.model, self.config = load(path)
+        else:  # an already loaded (model, config) pair
+            self.model, self.config = affordance
+        self.delta_std = float(delta_std)
+        self.precision = precision
+
+    def plan(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
+        from swim.affordance import propose
+
+        spec = env.robot_spec
+        n0 = int(rng.integers(N_AFFORDANCE[0], N_AFFORDANCE[1] + 1))
+        n1 = int(rng.integers(N_CARTESIAN[0], N_CARTESIAN[1] + 1))
+        sample = dataclasses.replace(self.config.sample, waypoints=n0 - 1)
+        first = propose(self.model, obs["rgb"], obs["depth"], spec, 1, rng, config=sample, precision=self.precision)[0]
+        rest = A.sample_cartesian(rng, n1, self.delta_std, spec)
+        return np.concatenate([first, rest]).astype(np.float32)
+
+
+register_policy("affordance", AffordancePolicy)
+
+
+def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, seed: int = 0, image_size: int = 64) -> dict:
+    """Record ``episodes`` episodes of ``policy`` in ``task`` into ``out`` (episode i: seed ``seed + i``).
+
+    Each episode is written atomically as it finishes; a rerun after a kill keeps them and continues at the
+    next index, giving the episodes an uninterrupted run gives. Returns {episodes, new, successes}."""
+    from swim.data.episodes import EpisodeDataset, EpisodeWriter
+    from swim.sim.env import SwimEnv
+    from swim.sim.rollout import run_episode
+
+    writer = EpisodeWriter(out)
+    done = len(writer)
+    if done:
+        meta = EpisodeDataset(out).meta(done - 1)
+        if (meta.get("task"), meta.get("policy"), meta.get("seed")) != (task, policy.name, seed + done - 1):
+            raise ValueError(f"{out}: holds episodes of another run (task {meta.get('task')!r}, policy {meta.get('policy')!r}, "
+                             f"last seed {meta.get('seed')}); use another folder")
+    successes = 0
+    if done < episodes:
+        env = SwimEnv(task, image_size=image_size)
+        try:
+            for i in range(done, episodes):
+                ep = run_episode(env, policy, seed + i)
+                writer.append(ep)
+                successes += ep.success
+        finally:
+            env.close()
+    return {"episodes": len(writer), "new": max(0, episodes - done), "new_successes": successes}

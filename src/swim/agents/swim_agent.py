@@ -1,0 +1,192 @@
+"""SWIM at deployment (paper Alg. 2, "Task Deployment") and the filtered-BC baseline, as small compositions.
+
+:class:`SwimAgent` plans for a goal image from the current observation:
+
+1. rank the episodes of R_D by the W-feature cosine distance of their frames to the goal (best frame);
+2. fit a 2-component GMM to the top trajectories' actions and draw M = 1400 sequences from it;
+3. draw N = 600 proposals from G on the current RGB-D view (grasp + 2-3 post-grasp waypoints), completed
+   to the plan length with mode-1 deltas dy ~ N(0, 0.05) as the robot data was collected;
+4. CEM (3 iterations, elites refitted) through W, r_t = cos(f_W(I_g), f_t) - w * head(f_t);
+5. return the best sequence, executed open-loop by the caller (or replanned after each step).
+
+MBRL-Affordance is the same agent over a W fine-tuned without human pre-training. :class:`BCAffordanceAgent`
+(filtered BC) ranks R_D in a pretrained feature space (:mod:`swim.features`), fits the same GMM and
+executes one sample from it, without a model.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from swim import actions as A
+from swim.config import Config
+from swim.data.episodes import Episode
+from swim.planning import ActionBounds, GoalObjective, PlanningConfig, gmm_proposals, plan
+from swim.planning.proposals import GMMProposer, complete_with_cartesian, fit_length, rank_trajectories
+
+
+class DeployError(ValueError):
+    """Deployment inputs that cannot work (empty R_D, a goal image of the wrong size); the message says the fix."""
+
+
+@dataclass(frozen=True)
+class AgentConfig(Config):
+    """How the agents plan: the planner's sizes plus the plan length and closed-loop option."""
+
+    planning: PlanningConfig = PlanningConfig()
+    plan_length: int = 10  # actions per plan (the oracles use 9-10; collection 9-14)
+    closed_loop: bool = False  # replan after every executed step (the paper plans once)
+
+    PRESETS = {"debug": {"plan_length": 8}, "quick": {}, "paper": {}}
+
+    def validate(self) -> None:
+        self.check(self.plan_length >= 2, "plan_length", "must be >= 2 (a grasp and a move)")
+
+
+@dataclass
+class Plan:
+    """An agent's plan: ``actions`` (L, 9), wall seconds of planning, and what the planner saw."""
+
+    actions: np.ndarray
+    seconds: float
+    source: str  # "gmm", "affordance" or "bc": where the chosen sequence came from
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+    proposals: np.ndarray | None = None  # (P, L, 9) the initial proposals (for pictures)
+    scores: np.ndarray | None = None  # (P,) their scores
+
+
+def check_goal(goal: np.ndarray, rgb: np.ndarray) -> None:
+    """A goal image must be an (H, W, 3) uint8 image of the camera's size."""
+    goal = np.asarray(goal)
+    if goal.dtype != np.uint8 or goal.ndim != 3 or goal.shape[-1] != 3:
+        raise DeployError(f"goal image: shape {goal.shape} dtype {goal.dtype}; expected an (H, W, 3) uint8 RGB image")
+    if goal.shape != rgb.shape:
+        raise DeployError(
+            f"goal image of size {goal.shape[1]}x{goal.shape[0]} but the camera gives {rgb.shape[1]}x{rgb.shape[0]}; "
+            f"give a goal image of the camera's size (resize it to {rgb.shape[1]}x{rgb.shape[0]}, or run the env with "
+            f"--image-size {goal.shape[0]})"
+        )
+
+
+def episode_arrays(episodes: Sequence[Episode]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """(frames (T_i+1, H, W, 3), actions (T_i, 9)) of each episode of R_D; raises for an empty R_D."""
+    eps = list(episodes)
+    if not eps:
+        raise DeployError("R_D is empty: no robot episodes to rank; collect some with `swim collect --policy affordance`")
+    return [e.rgb for e in eps], [np.asarray(e.actions, np.float32) for e in eps]
+
+
+class SwimAgent:
+    """SWIM: GMM (R_D) + G proposals, CEM through W. ``affordance`` is (G, its config) or None (GMM only)."""
+
+    name = "swim"
+
+    def __init__(self, view: Any, episodes: Sequence[Episode], config: AgentConfig, affordance: tuple[Any, Any] | None = None,
+                 name: str = "swim") -> None:
+        frames, self.actions = episode_arrays(episodes)
+        self.view, self.config, self.affordance, self.name = view, config, affordance, name
+        start = time.perf_counter()
+        with torch.inference_mode():
+            self.frame_features = [view.features(f).float() for f in frames]
+        self.prepare_seconds = time.perf_counter() - start
+
+    def proposals(self, obs: dict[str, np.ndarray], goal_features: Tensor, spec: A.RobotActionSpec, length: int,
+                  seed: int) -> tuple[Tensor, int]:
+        """(P, length, 9) initial proposals: M from the GMM first, then N from G; returns them and M."""
+        cfg = self.config.planning
+        bounds = ActionBounds.for_robot(spec)
+        n_gmm = cfg.gmm_proposals if self.affordance is not None else cfg.population
+        gmm = gmm_proposals(goal_features, self.frame_features, self.actions, n_gmm, length, bounds,
+                            top=cfg.top_trajectories, components=cfg.gmm_components, rank_by=cfg.rank_by, seed=seed)
+        parts = [gmm.seqs]
+        if self.affordance is not None and cfg.affordance_proposals > 0:
+            parts.append(affordance_proposals(self.affordance, obs, spec, cfg.affordance_proposals, length, seed))
+        return torch.cat(parts).float(), int(gmm.seqs.shape[0])
+
+    def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,
+             history: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Plan:
+        """Plan from ``obs`` (rgb, depth) towards ``goal`` (H, W, 3) uint8.
+
+        ``history`` (frames, actions) so far for closed-loop replanning: the state is filtered through
+        them and the plan covers the remaining ``plan_length - len(actions)`` steps."""
+        check_goal(goal, obs["rgb"])
+        start = time.perf_counter()
+        cfg = self.config.planning
+        frames, done = (history[0], history[1]) if history else ([obs["rgb"]], [])
+        length = self.config.plan_length - len(done)
+        if length < 1:
+            raise DeployError(f"closed-loop plan after {len(done)} steps: nothing left of plan_length {self.config.plan_length}")
+        with torch.inference_mode():
+            goal_f = self.view.features(goal[None])[0]
+            state = self.view.observe(np.stack(frames)[None], torch.from_numpy(np.asarray(done, np.float32).reshape(1, len(done), A.DIM)))
+        full, m = self.proposals(obs, goal_f, spec, self.config.plan_length, seed)
+        props = full[:, len(done):]
+        objective = GoalObjective(self.view, state, goal_f, aggregate=cfg.aggregate, reward_head_weight=cfg.reward_head_weight,
+                                  reward_head_is_distance=cfg.reward_head_is_distance, precision=cfg.precision)
+        result = plan(objective, props, ActionBounds.for_robot(spec), replace(cfg, seed=cfg.seed + seed))
+        seconds = time.perf_counter() - start
+        with torch.inference_mode():
+            scores = objective(props[: cfg.population]) if self._keep_pictures else None
+        return Plan(actions=result.plan.cpu().numpy().astype(np.float32), seconds=seconds,
+                    source="gmm" if result.origin < m else "affordance", diagnostics=result.diagnostics(),
+                    proposals=props.numpy() if self._keep_pictures else None,
+                    scores=None if scores is None else scores.numpy())
+
+    _keep_pictures = False
+
+    def keep_pictures(self, on: bool = True) -> "SwimAgent":
+        """Also return the proposals and their scores with each plan (for the report's pictures)."""
+        self._keep_pictures = on
+        return self
+
+
+def affordance_proposals(affordance: tuple[Any, Any], obs: dict[str, np.ndarray], spec: A.RobotActionSpec, n: int,
+                         length: int, seed: int) -> Tensor:
+    """``n`` sequences (n, length, 9) from G on the view: half with 3, half with 4 mode-0 actions (grasp +
+    2 or 3 waypoints), each completed with Cartesian deltas dy ~ N(0, 0.05) to ``length``."""
+    from swim.affordance import propose
+
+    model, gcfg = affordance
+    rng = np.random.default_rng([seed, 7])
+    gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+    bounds = ActionBounds.for_robot(spec)
+    out = []
+    for k, count in ((2, n - n // 2), (3, n // 2)):
+        if count == 0:
+            continue
+        sample = replace(gcfg.sample, waypoints=k)
+        seqs = torch.from_numpy(propose(model, obs["rgb"], obs["depth"], spec, count, rng, config=sample))
+        out.append(complete_with_cartesian(seqs, length, gen, bounds=bounds))
+    return torch.cat(out)
+
+
+class BCAffordanceAgent:
+    """Filtered BC (BC-Affordance): rank R_D by a pretrained feature distance to the goal, fit a 2-component GMM
+    to the top trajectories' actions, execute one sample. ``backend``: a :mod:`swim.features` backend."""
+
+    def __init__(self, backend: Any, episodes: Sequence[Episode], config: AgentConfig, name: str = "bc_affordance") -> None:
+        frames, self.actions = episode_arrays(episodes)
+        self.backend, self.config, self.name = backend, config, name
+        start = time.perf_counter()
+        self.frame_features = [backend.encode(f) for f in frames]
+        self.prepare_seconds = time.perf_counter() - start
+
+    def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,
+             history: Any = None) -> Plan:
+        check_goal(goal, obs["rgb"])
+        start = time.perf_counter()
+        cfg = self.config.planning
+        goal_f = self.backend.encode(goal)[0]
+        order, dist = rank_trajectories(goal_f, self.frame_features, cfg.rank_by)
+        top = order[: cfg.top_trajectories]
+        seqs = np.stack([fit_length(self.actions[int(i)], self.config.plan_length) for i in top])
+        gmm = GMMProposer(components=cfg.gmm_components, seed=seed).fit(seqs)
+        actions = gmm.sample(1, np.random.default_rng([seed, 11]), ActionBounds.for_robot(spec))[0]
+        return Plan(actions=actions.numpy().astype(np.float32), seconds=time.perf_counter() - start, source="bc",
+                    diagnostics={"bc/top_distance": float(dist[0])})

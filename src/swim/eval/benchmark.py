@@ -1,0 +1,378 @@
+"""``swim run``: the whole paper on the built-in simulated benchmark, every stage cached on disk.
+
+Stages (each a folder of ``OUT/stages/`` with a ``stage.json`` when finished, :class:`~swim.eval.stages.StageCache`):
+
+1. ``humanvideo``: synthetic egocentric human videos (EPIC-KITCHENS layout, :mod:`swim.humanvideo`);
+2. ``clips``: affordance clips extracted from them (:mod:`swim.hands`);
+3. ``affordance``: G trained on the clips; 4. ``pretrain``: W pre-trained on the clips (mode 0);
+5. ``collect-<task>``: reward-free robot episodes in each of the six tasks, executing G;
+6. ``rewards-<robot>``: goal-distance labels of every frame (:mod:`swim.agents.rewards`);
+7. ``finetune-<robot>``: one joint W per robot (Franka tasks, Stretch tasks) from the pre-trained W;
+   ``mbrl-<robot>``: the same without human pre-training (MBRL-Affordance);
+8. ``deploy-<agent>-<task>``: ``trials`` trials per task and agent (SWIM, MBRL-Affordance, BC-Affordance);
+9. ``round<k>-*``: continual improvement: the evaluation's episodes join R_D, +50 iterations, evaluate again;
+10. the report (``OUT/report``): results.json, plots, imagined-vs-real rollouts, CEM proposals, index.html.
+
+A rerun of the same command skips finished stages and resumes the unfinished one inside its folder
+(checkpoints, episode-by-episode collection and trials).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, ClassVar, Mapping
+
+import numpy as np
+
+from swim.affordance.config import AffordanceConfig
+from swim.agents.swim_agent import AgentConfig
+from swim.config import Config
+from swim.hands.extract import ExtractionConfig
+from swim.humanvideo.config import HumanVideoConfig
+from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
+
+AGENTS = ("swim", "mbrl_affordance", "bc_affordance")
+
+
+@dataclass(frozen=True)
+class RunConfig(Config):
+    """Everything ``swim run`` does, composed of the parts' configs. Presets: debug (tests), quick, paper."""
+
+    seed: int = 0
+    tasks: tuple[str, ...] = ("cabinet", "veggies", "knife", "drawer", "dishwasher", "can")
+    human_clips: int = 2000  # annotated segments of synthetic human video
+    humanvideo: HumanVideoConfig = HumanVideoConfig()
+    extraction: ExtractionConfig = ExtractionConfig()
+    affordance: AffordanceConfig = AffordanceConfig()
+    pretrain: WorldModelJobConfig = WorldModelJobConfig()
+    finetune: TrainConfig = TrainConfig(batch_size=24, iterations=300)  # joint model: 300 iterations, batch 24
+    episodes_per_task: int = 50
+    image_size: int = 64  # camera size of the simulated robots
+    features: str = "efficientnet_lite0"  # goal-distance space of the reward labels (and BC): or "r3m"
+    r3m_weights: str = ""
+    feature_input_size: int = 224
+    agent: AgentConfig = AgentConfig()
+    agents: tuple[str, ...] = AGENTS
+    trials: int = 25
+    continual_rounds: int = 1
+    continual_iterations: int = 50
+
+    PRESETS: ClassVar = {
+        "debug": {"tasks": ("cabinet", "drawer"), "human_clips": 10, "episodes_per_task": 4, "trials": 2,
+                  "feature_input_size": 64, "agents": ("swim", "bc_affordance"), "continual_iterations": 1},
+        "quick": {"human_clips": 60, "episodes_per_task": 25, "feature_input_size": 128},
+        "paper": {},
+    }
+    #: preset values of nested fields (Config.PRESETS holds only this class's own fields)
+    NESTED: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "debug": {"humanvideo.width": "160", "humanvideo.height": "120", "extraction.compensate_camera": "false",
+                  "finetune.iterations": "2", "finetune.batches_per_iteration": "3", "finetune.batch_size": "4",
+                  "finetune.seq_len": "6", "finetune.free_nats": "0", "finetune.pictures": "false",
+                  "pretrain.train.pictures": "false"},
+        "quick": {"humanvideo.width": "160", "humanvideo.height": "128", "extraction.compensate_camera": "false",
+                  "extraction.image_size": "64", "affordance.train.steps": "300", "affordance.train.checkpoint_every": "100",
+                  "pretrain.train.iterations": "4", "pretrain.train.batches_per_iteration": "25",
+                  "finetune.iterations": "8", "finetune.batches_per_iteration": "25", "finetune.batch_size": "16",
+                  "finetune.seq_len": "10", "finetune.pictures": "false", "pretrain.train.pictures": "false"},
+        "paper": {"finetune.seq_len": "10"},
+    }
+
+    @classmethod
+    def preset(cls, name: str) -> "RunConfig":
+        return super().preset(name).with_overrides(dict(cls.NESTED.get(name, {})))
+
+    def validate(self) -> None:
+        from swim.sim.tasks.base import task_names
+
+        known = task_names()
+        self.check(len(self.tasks) >= 1 and all(t in known for t in self.tasks), "tasks", f"choose among {', '.join(known)}")
+        self.check(self.human_clips >= 1, "human_clips", "must be >= 1")
+        self.check(self.episodes_per_task >= 1, "episodes_per_task", "must be >= 1")
+        self.check(self.trials >= 1, "trials", "must be >= 1")
+        self.check(self.continual_rounds >= 0, "continual_rounds", "must be >= 0")
+        self.check(self.continual_iterations >= 1, "continual_iterations", "must be >= 1")
+        self.check(all(a in AGENTS for a in self.agents) and "swim" in self.agents, "agents",
+                   f"choose among {', '.join(AGENTS)}, swim included")
+        self.check(self.features in ("efficientnet_lite0", "r3m"), "features", "efficientnet_lite0 or r3m")
+        self.check(self.features != "r3m" or bool(self.r3m_weights), "r3m_weights",
+                   "features = r3m needs the R3M ResNet18 file: --set r3m_weights=PATH")
+
+    def finetune_job(self, iterations: int | None = None) -> WorldModelJobConfig:
+        """The fine-tuning job: the pre-trained model's architecture with the fine-tuning schedule."""
+        train = self.finetune if iterations is None else self.finetune.with_overrides({"iterations": str(iterations)})
+        return WorldModelJobConfig(model=self.pretrain.model, train=train)
+
+
+def robots_of(tasks: tuple[str, ...]) -> dict[str, list[str]]:
+    """Tasks grouped by robot (one joint model per robot), in the given order."""
+    from swim.sim.tasks.base import TASKS, task_names
+
+    task_names()
+    out: dict[str, list[str]] = {}
+    for t in tasks:
+        out.setdefault(TASKS[t].robot_name, []).append(t)
+    return out
+
+
+class Pipeline:
+    """The stages of ``swim run`` over one :class:`RunConfig` in ``out`` (see the module docstring)."""
+
+    def __init__(self, config: RunConfig, out: str | Path, log: Callable[[str], None] = print,
+                 fail_at: str | None = None) -> None:
+        from swim.eval.stages import StageCache
+
+        self.cfg, self.out, self.log = config, Path(out), log
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.cache = StageCache(self.out / "stages", log)
+        self.fail_at = fail_at  # tests: raise inside this stage, after its work, before it is marked done
+        self._backend = None
+        self._goals = None
+        config.save(self.out / "config.json")
+
+    # --- helpers ---------------------------------------------------------------------------------
+    def stage(self, name: str, key: Mapping[str, Any], fn: Callable[[Path], Mapping[str, Any] | None]) -> dict[str, Any]:
+        def run(folder: Path) -> Mapping[str, Any] | None:
+            summary = fn(folder)
+            if self.fail_at == name:
+                raise RuntimeError(f"injected failure in stage {name}")
+            return summary
+        return self.cache.run(name, {"seed": self.cfg.seed, **key}, run)
+
+    def backend(self):
+        if self._backend is None:
+            from swim.features import make_backend
+
+            self._backend = make_backend(self.cfg.features, self.cfg.r3m_weights or None, input_size=self.cfg.feature_input_size)
+        return self._backend
+
+    def goals(self):
+        if self._goals is None:
+            from swim.agents.rewards import GoalCache
+
+            self._goals = GoalCache()
+        return self._goals
+
+    def p(self, name: str) -> Path:
+        return self.cache.path(name)
+
+    # --- stages ----------------------------------------------------------------------------------
+    def human_data(self) -> None:
+        c = self.cfg
+
+        def gen(folder: Path) -> dict:
+            from swim.humanvideo.generate import generate
+
+            s = generate(folder, c.human_clips, c.seed, c.humanvideo)
+            return {k: s[k] for k in s if isinstance(s[k], (int, float, str))}
+
+        self.stage("humanvideo", {"clips": c.human_clips, "cfg": c.humanvideo.to_dict()}, gen)
+
+        def extract(folder: Path) -> dict:
+            from swim.hands.pipeline import run_extraction
+
+            s = run_extraction(self.p("humanvideo"), folder, c.extraction)
+            if s["kept"] == 0:
+                raise RuntimeError(f"extraction kept no clip of {s['clips']} ({s['rejected']}); generate more human video")
+            return {"kept": s["kept"], "clips": s["clips"], "rejected": s["rejected"]}
+
+        self.stage("clips", {"cfg": c.extraction.to_dict()}, extract)
+
+    def train_affordance(self) -> None:
+        def fn(folder: Path) -> dict:
+            from swim.affordance.train import train
+
+            return train(self.p("clips"), folder, self.cfg.affordance, log=self.log)
+
+        self.stage("affordance", {"cfg": self.cfg.affordance.to_dict()}, fn)
+
+    def pretrain(self) -> None:
+        def fn(folder: Path) -> dict:
+            from swim.worldmodel.data import ClipSequences
+            from swim.worldmodel.trainer import train
+
+            job = self.cfg.pretrain
+            r = train(job, ClipSequences(str(self.p("clips")), job.model.image_size, job.train.clip_depth_range), folder)
+            return {"step": r.step, **r.metrics}
+
+        self.stage("pretrain", {"cfg": self.cfg.pretrain.to_dict()}, fn)
+
+    def collect(self) -> dict[str, dict]:
+        from swim.affordance import load
+
+        c, out = self.cfg, {}
+        g = None
+        for task in c.tasks:
+            def fn(folder: Path, task: str = task) -> dict:
+                nonlocal g
+                from swim.agents.policy import AffordancePolicy, collect_episodes
+
+                g = g or load(self.p("affordance"))
+                return collect_episodes(task, AffordancePolicy(g), c.episodes_per_task, folder, seed=c.seed, image_size=c.image_size)
+
+            out[task] = self.stage(f"collect-{task}", {"episodes": c.episodes_per_task, "image_size": c.image_size}, fn)
+        return out
+
+    def labels(self, name: str, roots: list[Path]) -> Path:
+        def fn(folder: Path) -> dict:
+            from swim.agents.rewards import compute_labels
+
+            compute_labels(roots, self.backend(), folder, self.goals(), self.log)
+            return {"episodes": sum(len(list(Path(r).glob("episode_*.npz"))) for r in roots)}
+
+        self.stage(name, {"roots": [str(r) for r in roots], "features": self.cfg.features, "input": self.cfg.feature_input_size}, fn)
+        return self.p(name)
+
+    def finetune(self, name: str, roots: list[Path], labels: Path, init: Path | None, iterations: int | None = None) -> Path:
+        def fn(folder: Path) -> dict:
+            from swim.agents.rewards import load_labels, reward_fn
+            from swim.worldmodel.data import EpisodeSequences
+            from swim.worldmodel.trainer import train
+
+            job = self.cfg.finetune_job(iterations)
+            src = EpisodeSequences([str(r) for r in roots], job.model.image_size, job.train.seq_len,
+                                   reward_fn(load_labels(labels, roots)))
+            r = train(job, src, folder, init=init)
+            return {"step": r.step, **r.metrics}
+
+        job = self.cfg.finetune_job(iterations)
+        self.stage(name, {"cfg": job.to_dict(), "roots": [str(r) for r in roots], "init": str(init)}, fn)
+        return self.p(name)
+
+    def make_agent(self, kind: str, model_dir: Path | None, episodes: list, g):
+        from swim.agents.swim_agent import BCAffordanceAgent, SwimAgent
+        from swim.agents.view import WorldModelView
+        from swim.worldmodel.trainer import load_model
+
+        if kind == "bc_affordance":
+            return BCAffordanceAgent(self.backend(), episodes, self.cfg.agent)
+        view = WorldModelView(load_model(model_dir), self.cfg.agent.planning.precision)
+        return SwimAgent(view, episodes, self.cfg.agent, affordance=g, name=kind).keep_pictures()
+
+    def deploy(self, name: str, kind: str, task: str, model_dir: Path | None, rd: list[Path], g) -> dict:
+        def fn(folder: Path) -> dict:
+            from swim.agents.deploy import DEPLOY_SEED, run_trials
+            from swim.data.episodes import EpisodeDataset, EpisodeWriter
+
+            import shutil
+
+            episodes = list(EpisodeDataset(*rd))
+            shutil.rmtree(folder / "episodes", ignore_errors=True)  # trials of an interrupted attempt are redone
+            agent = self.make_agent(kind, model_dir, episodes, g)
+            writer = EpisodeWriter(folder / "episodes")
+            res = run_trials(agent, task, self.cfg.trials, seed=DEPLOY_SEED + self.cfg.seed * 1000, image_size=self.cfg.image_size,
+                             closed_loop=self.cfg.agent.closed_loop, on_trial=lambda i, ep: writer.append(ep))
+            s = res.summary()
+            s["prepare_seconds"] = agent.prepare_seconds
+            p = res.first_plan
+            if p is not None and p.proposals is not None:
+                np.savez(folder / "first_plan.npz", proposals=p.proposals, scores=p.scores, plan=p.actions,
+                         frame=res.episodes[0].rgb[0], goal=self.goals()(task, res.episodes[0].seed, self.cfg.image_size))
+            return s
+
+        key = {"kind": kind, "task": task, "model": str(model_dir), "rd": [str(r) for r in rd], "trials": self.cfg.trials,
+               "agent": self.cfg.agent.to_dict()}
+        return self.stage(name, key, fn)
+
+    # --- the whole run -----------------------------------------------------------------------------
+    def run(self) -> Path:
+        from swim.affordance import load
+
+        c = self.cfg
+        start = time.perf_counter()
+        self.human_data()
+        self.train_affordance()
+        self.pretrain()
+        collected = self.collect()
+        g = load(self.p("affordance"))
+        robots = robots_of(c.tasks)
+        models: dict[str, dict[str, Path]] = {"swim": {}, "mbrl_affordance": {}}
+        rd = {t: [self.p(f"collect-{t}")] for t in c.tasks}
+        for robot, tasks in robots.items():
+            roots = [self.p(f"collect-{t}") for t in tasks]
+            labels = self.labels(f"rewards-{robot}", roots)
+            models["swim"][robot] = self.finetune(f"finetune-{robot}", roots, labels, self.p("pretrain"))
+            if "mbrl_affordance" in c.agents:
+                models["mbrl_affordance"][robot] = self.finetune(f"mbrl-{robot}", roots, labels, None)
+        results: dict[str, dict[str, dict]] = {}
+        robot_of = {t: r for r, ts in robots.items() for t in ts}
+        for kind in c.agents:
+            for t in c.tasks:
+                model = None if kind == "bc_affordance" else models[kind][robot_of[t]]
+                results.setdefault(kind, {})[t] = {"robot": robot_of[t], **self.deploy(f"deploy-{kind}-{t}", kind, t, model, rd[t], g)}
+        continual = [self._round_summary(0, results["swim"])]
+        for k in range(1, c.continual_rounds + 1):
+            prev = "deploy" if k == 1 else f"round{k - 1}-deploy"
+            for t in c.tasks:
+                rd[t] = rd[t] + [self.p(f"{prev}-swim-{t}") / "episodes"]
+            round_results = {}
+            for robot, tasks in robots.items():
+                roots = [r for t in tasks for r in rd[t]]
+                labels = self.labels(f"round{k}-rewards-{robot}", roots)
+                models["swim"][robot] = self.finetune(f"round{k}-finetune-{robot}", roots, labels, models["swim"][robot],
+                                                      c.continual_iterations)
+                for t in tasks:
+                    round_results[t] = {"robot": robot, **self.deploy(f"round{k}-deploy-swim-{t}", "swim", t, models["swim"][robot], rd[t], g)}
+            continual.append(self._round_summary(k, {t: round_results[t] for t in c.tasks}))
+        return self.report(results, continual, collected, models, time.perf_counter() - start)
+
+    @staticmethod
+    def _round_summary(k: int, per_task: Mapping[str, Mapping[str, Any]]) -> dict:
+        return {"round": k, "success_rate": float(np.mean([r["success_rate"] for r in per_task.values()])),
+                "per_task": {t: r["success_rate"] for t, r in per_task.items()}}
+
+    def report(self, results: dict, continual: list, collected: dict, models: dict, seconds: float) -> Path:
+        from swim.data.episodes import EpisodeDataset
+        from swim.eval.pictures import imagined_vs_real, proposals_on_frame
+        from swim.eval.report import write_report
+        from swim.worldmodel.trainer import load_model
+
+        c = self.cfg
+        pics_dir = self.out / "pictures"
+        pictures = {}
+        robots = robots_of(c.tasks)
+        for robot, tasks in robots.items():
+            t = tasks[0]
+            eps = list(EpisodeDataset(self.p(f"deploy-swim-{t}") / "episodes"))[:3]
+            goals = [self.goals()(t, e.seed, c.image_size) for e in eps]
+            path = imagined_vs_real(load_model(self.p(f"finetune-{robot}")), eps, goals, pics_dir / f"rollouts_{robot}.png")
+            pictures[path.name] = (path, f"{robot} / {t}: real frames of 3 trials with the goal image last (odd rows) and W's "
+                                         "open-loop imagination of the executed plan from the first frame, then W's "
+                                         "reconstruction of the goal (even rows).")
+            fp = self.p(f"deploy-swim-{t}") / "first_plan.npz"
+            if fp.exists():
+                with np.load(fp, allow_pickle=False) as z:
+                    path = proposals_on_frame(z["frame"], z["proposals"], z["scores"], z["plan"], pics_dir / f"proposals_{t}.png",
+                                              title=f"{t}: first mode-0 pixel of each CEM proposal (colour = score), chosen plan in white")
+                    count = len(z["proposals"])
+                pictures[path.name] = (path, f"{t}: the {count} initial CEM proposals (GMM + G) on the first frame of "
+                                             "trial 0, coloured by their score through W; the executed plan's mode-0 pixels in white.")
+        swim = results["swim"]
+        results_json = {
+            "title": f"swim run ({self._preset_name()}): SWIM on the simulated benchmark",
+            "summary": (f"SWIM mean success over {len(swim)} tasks: {np.mean([r['success_rate'] for r in swim.values()]):.2f} "
+                        f"({c.trials} trials each); baselines: " + ", ".join(
+                            f"{k} {np.mean([r['success_rate'] for r in v.values()]):.2f}" for k, v in results.items() if k != "swim")),
+            "tasks": swim,
+            "baselines": {k: v for k, v in results.items() if k != "swim"},
+            "continual": continual,
+            "collection": collected,
+            "settings": c.to_dict(),
+            "seeds": {"run": c.seed, "collection": f"{c.seed} + i", "deployment": "100000 + 1000 * seed + i"},
+            "timings": {**self.cache.timings, "total_this_invocation": seconds},
+        }
+        page = write_report(self.out / "report", results_json, pictures)
+        self.log(f"report: {page}")
+        return page
+
+    def _preset_name(self) -> str:
+        for name in ("debug", "quick", "paper"):
+            if RunConfig.preset(name) == self.cfg:
+                return name
+        return "custom"
+
+
+def load_results(out: str | Path) -> dict:
+    return json.loads((Path(out) / "report" / "results.json").read_text())
