@@ -75,6 +75,10 @@ class GMMProposer:
             raise PlanningError(f"GMM: sequences of shape {seqs.shape}; expected (K >= 1, L, {A.DIM})")
         self.length = seqs.shape[1]
         k = min(self.components, seqs.shape[0])
+        if seqs.shape[0] == 1:  # sklearn needs 2 samples: one sequence is a single component at it
+            flat = seqs.reshape(1, -1)
+            self.weights, self.means, self.stds = np.ones(1), flat, np.full_like(flat, np.sqrt(self.reg_covar))
+            return self
         gmm = GaussianMixture(k, covariance_type="diag", reg_covar=self.reg_covar, random_state=self.seed)
         gmm.fit(seqs.reshape(seqs.shape[0], -1))
         self.weights = gmm.weights_
