@@ -25,21 +25,22 @@ DEPLOY_SEED = 100_000
 class AgentPolicy:
     """An agent as a :class:`swim.sim.rollout.Policy`: plans once from the first observation towards the goal."""
 
-    def __init__(self, agent: Any) -> None:
-        self.agent = agent
+    def __init__(self, agent: Any, goal: np.ndarray | None = None) -> None:
+        self.agent, self.goal = agent, goal
         self.name = agent.name
         self.plans: list[Any] = []
 
     def plan(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
-        p = self.agent.plan(obs, env.goal_image(), env.robot_spec, seed=int(env.world.seed))
+        goal = env.goal_image() if self.goal is None else self.goal
+        p = self.agent.plan(obs, goal, env.robot_spec, seed=int(env.world.seed))
         self.plans.append(p)
         return p.actions
 
 
-def closed_loop_episode(env: Any, agent: Any, seed: int) -> tuple[Episode, list[Any]]:
+def closed_loop_episode(env: Any, agent: Any, seed: int, goal: np.ndarray | None = None) -> tuple[Episode, list[Any]]:
     """One trial replanning after each step; the recorded episode and the plans made."""
     obs, info = env.reset(seed=seed)
-    goal = env.goal_image()
+    goal = env.goal_image() if goal is None else goal
     frames, depth, done, outcomes, plans = [obs["rgb"]], [obs["depth"]], [], [], []
     for _ in range(agent.config.plan_length):
         p = agent.plan(obs, goal, env.robot_spec, seed=seed, history=(frames, done))
@@ -78,8 +79,10 @@ class TrialResults:
 
 
 def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, image_size: int = 64,
-               closed_loop: bool = False, on_trial: Callable[[int, Episode], None] | None = None) -> TrialResults:
-    """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``)."""
+               closed_loop: bool = False, goal: np.ndarray | None = None,
+               on_trial: Callable[[int, Episode], None] | None = None) -> TrialResults:
+    """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``); ``goal`` (H, W, 3) uint8
+    replaces each trial world's own goal image."""
     from swim.sim.env import SwimEnv
     from swim.sim.rollout import run_episode
 
@@ -90,9 +93,9 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
     try:
         for i in range(trials):
             if closed_loop:
-                ep, plans = closed_loop_episode(env, agent, seed + i)
+                ep, plans = closed_loop_episode(env, agent, seed + i, goal)
             else:
-                policy = AgentPolicy(agent)
+                policy = AgentPolicy(agent, goal)
                 ep = run_episode(env, policy, seed + i)
                 plans = policy.plans
             res.episodes.append(ep)
@@ -105,3 +108,47 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
     finally:
         env.close()
     return res
+
+
+def task_episodes(roots: list[str], task: str) -> list[Episode]:
+    """The episodes of ``task`` in the episode directories ``roots`` (R_D); a clear error when there are none."""
+    from pathlib import Path
+
+    from swim.agents.swim_agent import DeployError
+    from swim.data.episodes import EpisodeDataset, episode_paths
+
+    for r in roots:
+        if not Path(r).is_dir():
+            raise DeployError(f"--episodes {r}: no such directory; collect robot data with `swim collect --task {task} "
+                              f"--policy affordance --affordance G --episodes 25 --out {r}`")
+    if not any(episode_paths(r) for r in roots):
+        raise DeployError(f"R_D is empty: no episodes in {', '.join(roots)}; collect some with `swim collect --task {task} "
+                          "--policy affordance --affordance G --episodes 25 --out DIR`")
+    data = EpisodeDataset(*[r for r in roots if episode_paths(r)])
+    keep = [i for i in range(len(data)) if data.meta(i).get("task") == task]
+    if not keep:
+        tasks = sorted({str(data.meta(i).get("task")) for i in range(len(data))})
+        raise DeployError(f"R_D in {', '.join(roots)} holds no episode of task {task!r} (only {', '.join(tasks)}); "
+                          f"collect some for {task} or pass that task's episode directory")
+    return [data[i] for i in keep]
+
+
+def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model: str | None = None,
+                affordance: Any = None, features: Any = None) -> Any:
+    """``swim`` / ``mbrl_affordance`` (a W directory; G as (model, config) or None) or ``bc_affordance`` (a
+    :mod:`swim.features` backend) over the episodes R_D."""
+    from swim.agents.swim_agent import BCAffordanceAgent, DeployError, SwimAgent
+
+    if kind == "bc_affordance":
+        if features is None:
+            raise DeployError("bc_affordance needs a feature backend (swim.features.make_backend)")
+        return BCAffordanceAgent(features, episodes, config)
+    if kind not in ("swim", "mbrl_affordance"):
+        raise DeployError(f"unknown agent {kind!r}; choose swim, mbrl_affordance or bc_affordance")
+    if world_model is None:
+        raise DeployError(f"agent {kind} needs --world-model DIR (a fine-tuned W: `swim worldmodel finetune`)")
+    from swim.agents.view import WorldModelView
+    from swim.worldmodel.trainer import load_model
+
+    view = WorldModelView(load_model(world_model), config.planning.precision)
+    return SwimAgent(view, episodes, config, affordance=affordance, name=kind)

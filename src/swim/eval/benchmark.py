@@ -130,6 +130,11 @@ class Pipeline:
         self.fail_at = fail_at  # tests: raise inside this stage, after its work, before it is marked done
         self._backend = None
         self._goals = None
+        if config.features == "r3m" and not Path(config.r3m_weights).is_file():
+            from swim.features import FeatureError
+            from swim.features.r3m import missing_weights_message
+
+            raise FeatureError(missing_weights_message(config.r3m_weights) + " (RunConfig.r3m_weights: --set r3m_weights=PATH)")
         config.save(self.out / "config.json")
 
     # --- helpers ---------------------------------------------------------------------------------
@@ -242,14 +247,11 @@ class Pipeline:
         return self.p(name)
 
     def make_agent(self, kind: str, model_dir: Path | None, episodes: list, g):
-        from swim.agents.swim_agent import BCAffordanceAgent, SwimAgent
-        from swim.agents.view import WorldModelView
-        from swim.worldmodel.trainer import load_model
+        from swim.agents.deploy import build_agent
 
-        if kind == "bc_affordance":
-            return BCAffordanceAgent(self.backend(), episodes, self.cfg.agent)
-        view = WorldModelView(load_model(model_dir), self.cfg.agent.planning.precision)
-        return SwimAgent(view, episodes, self.cfg.agent, affordance=g, name=kind).keep_pictures()
+        agent = build_agent(kind, episodes, self.cfg.agent, world_model=None if model_dir is None else str(model_dir),
+                            affordance=g, features=self.backend() if kind == "bc_affordance" else None)
+        return agent.keep_pictures() if kind != "bc_affordance" else agent
 
     def deploy(self, name: str, kind: str, task: str, model_dir: Path | None, rd: list[Path], g) -> dict:
         def fn(folder: Path) -> dict:

@@ -1,0 +1,146 @@
+"""swim.agents: collection with G (structure, resume after a kill, CLI), reward labels, filtered BC end to end."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from swim import actions as A  # noqa: E402
+from swim.affordance import AffordanceConfig, AffordanceModel  # noqa: E402
+from swim.agents.policy import AffordancePolicy, collect_episodes  # noqa: E402
+from swim.data.episodes import EpisodeDataset  # noqa: E402
+from swim.training import checkpoint  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tiny_g():
+    torch.manual_seed(0)
+    cfg = AffordanceConfig.preset("debug")
+    return AffordanceModel(cfg.model).eval(), cfg
+
+
+def test_affordance_policy_structure():
+    from swim.sim.env import SwimEnv
+
+    policy = AffordancePolicy(tiny_g())
+    env = SwimEnv("cabinet")
+    try:
+        for seed in range(3):
+            obs, _ = env.reset(seed=seed)
+            acts = policy.plan(env, obs, np.random.default_rng(seed))
+            modes = acts[:, 0]
+            n0 = int((modes == 0).sum())
+            assert 3 <= n0 <= 4 and 6 <= len(acts) - n0 <= 10
+            assert np.all(modes[:n0] == 0) and np.all(modes[n0:] == 1)  # affordance first, then Cartesian
+            A.validate(acts, env.robot_spec)
+            # the grasp depth is read from the depth image at the grasp pixel
+            H, W = obs["depth"].shape
+            r, c = int(acts[0, 4] * H), int(acts[0, 3] * W)
+            window = obs["depth"][max(0, r - 2):r + 3, max(0, c - 2):c + 3]
+            assert window.min() - 1e-4 <= acts[0, 5] <= window.max() + 1e-4
+    finally:
+        env.close()
+
+
+class _Killed(RuntimeError):
+    pass
+
+
+class _KillAt:
+    """The affordance policy, 'killed' (raising) when it plans episode ``at``."""
+
+    name = "affordance"
+
+    def __init__(self, inner, at):
+        self.inner, self.at, self.calls = inner, at, 0
+
+    def plan(self, env, obs, rng):
+        if self.calls == self.at:
+            raise _Killed("killed")
+        self.calls += 1
+        return self.inner.plan(env, obs, rng)
+
+
+def test_collection_resumes_after_kill(tmp_path):
+    g = tiny_g()
+    with pytest.raises(_Killed):
+        collect_episodes("drawer", _KillAt(AffordancePolicy(g), 2), 3, tmp_path / "a", seed=5)
+    assert len(EpisodeDataset(tmp_path / "a")) == 2  # finished episodes kept
+    s = collect_episodes("drawer", AffordancePolicy(g), 3, tmp_path / "a", seed=5)
+    assert s == {"episodes": 3, "new": 1, "new_successes": s["new_successes"]}
+    collect_episodes("drawer", AffordancePolicy(g), 3, tmp_path / "b", seed=5)
+    for x, y in zip(EpisodeDataset(tmp_path / "a"), EpisodeDataset(tmp_path / "b")):
+        assert x.seed == y.seed and np.array_equal(x.actions, y.actions) and np.array_equal(x.rgb, y.rgb)
+    with pytest.raises(ValueError, match="another run"):
+        collect_episodes("cabinet", AffordancePolicy(g), 4, tmp_path / "a", seed=5)
+
+
+def test_collect_cli_affordance_policy(tmp_path):
+    model, cfg = tiny_g()
+    checkpoint.save(tmp_path / "G", config=cfg, model=model)
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": "egl"}
+    cmd = [sys.executable, "-m", "swim", "collect", "--task", "can", "--policy", "affordance", "--affordance", str(tmp_path / "G"),
+           "--episodes", "2", "--out", str(tmp_path / "ep"), "--json"]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout)["episodes"] == 2
+    assert all(m["policy"] == "affordance" for m in (EpisodeDataset(tmp_path / "ep").meta(i) for i in range(2)))
+    bad = subprocess.run(cmd[:7] + ["random", "--affordance", str(tmp_path / "G"), "--episodes", "1", "--out", str(tmp_path / "x")],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode != 0 and "--affordance DIR goes with --policy affordance" in bad.stderr
+
+
+@pytest.fixture(scope="module")
+def backend():
+    from swim.features import make_backend
+
+    return make_backend("efficientnet_lite0", input_size=64)
+
+
+@pytest.fixture(scope="module")
+def mixed_rd(tmp_path_factory):
+    """R_D of cabinet: 3 random episodes (seeds 0-2) and the oracle's episode of seed 3."""
+    from swim.sim.rollout import make_policy
+
+    root = tmp_path_factory.mktemp("rd")
+    collect_episodes("cabinet", make_policy("random"), 3, root / "random", seed=0)
+    collect_episodes("cabinet", make_policy("oracle"), 1, root / "oracle", seed=3)
+    return [root / "random", root / "oracle"]
+
+
+def test_reward_labels_measure_progress(mixed_rd, backend, tmp_path):
+    from swim.agents.rewards import compute_labels, load_labels, reward_fn
+    from swim.worldmodel.data import EpisodeSequences, collate
+
+    path = compute_labels(mixed_rd, backend, tmp_path)
+    labels = load_labels(path, mixed_rd)
+    data = EpisodeDataset(*mixed_rd)
+    assert [len(r) for r in labels] == [data[i].rgb.shape[0] for i in range(len(data))]
+    oracle = labels[3]
+    assert data[3].success and oracle[-1] < 0.05 < oracle[0]  # the oracle ends at the goal image of its own world
+    assert all(r.min() >= 0 for r in labels)
+    src = EpisodeSequences([str(r) for r in mixed_rd], 16, 6, reward_fn(labels))
+    batch = collate([src.load(i, np.random.default_rng(i)) for i in range(4)])
+    assert batch["reward"].shape == batch["mask"].shape and batch["reward_mask"].any()
+    with pytest.raises(ValueError, match="not the"):
+        load_labels(path, mixed_rd[:1])
+
+
+def test_bc_affordance_replays_the_best_trajectory(mixed_rd, backend):
+    """Filtered BC with top-1: ranks the oracle episode first (its frames reach the goal) and replays it: success."""
+    from swim.agents.deploy import run_trials, task_episodes
+    from swim.agents.swim_agent import AgentConfig, BCAffordanceAgent
+
+    cfg = AgentConfig.preset("debug").with_overrides({"planning.top_trajectories": "1", "plan_length": "10"})
+    agent = BCAffordanceAgent(backend, task_episodes([str(r) for r in mixed_rd], "cabinet"), cfg)
+    res = run_trials(agent, "cabinet", 1, seed=3)
+    assert res.episodes[0].success, res.summary()
+    assert res.summary()["success_rate"] == 1.0 and res.summary()["trials"] == 1
