@@ -63,7 +63,8 @@ class RunConfig(Config):
     PRESETS: ClassVar = {
         "debug": {"tasks": ("cabinet", "drawer"), "human_clips": 10, "episodes_per_task": 4, "trials": 2,
                   "feature_input_size": 64, "agents": ("swim", "bc_affordance"), "continual_iterations": 1},
-        "quick": {"human_clips": 60, "episodes_per_task": 25, "feature_input_size": 128},
+        "quick": {"human_clips": 60, "episodes_per_task": 25, "feature_input_size": 128, "agents": ("swim", "bc_affordance"),
+                  "continual_iterations": 2},
         "paper": {},
     }
     #: preset values of nested fields (Config.PRESETS holds only this class's own fields)
@@ -73,9 +74,10 @@ class RunConfig(Config):
                   "finetune.seq_len": "6", "finetune.free_nats": "0", "finetune.pictures": "false",
                   "pretrain.train.pictures": "false"},
         "quick": {"humanvideo.width": "160", "humanvideo.height": "128", "extraction.compensate_camera": "false",
-                  "extraction.image_size": "64", "affordance.train.steps": "300", "affordance.train.checkpoint_every": "100",
+                  "extraction.image_size": "64", "affordance.train.steps": "60", "affordance.train.batch_size": "16",
+                  "affordance.train.checkpoint_every": "20",
                   "pretrain.train.iterations": "4", "pretrain.train.batches_per_iteration": "25",
-                  "finetune.iterations": "8", "finetune.batches_per_iteration": "25", "finetune.batch_size": "16",
+                  "finetune.iterations": "6", "finetune.batches_per_iteration": "25", "finetune.batch_size": "12",
                   "finetune.seq_len": "10", "finetune.pictures": "false", "pretrain.train.pictures": "false"},
         "paper": {"finetune.seq_len": "10"},
     }
@@ -220,25 +222,31 @@ class Pipeline:
             out[task] = self.stage(f"collect-{task}", {"episodes": c.episodes_per_task, "image_size": c.image_size}, fn)
         return out
 
-    def labels(self, name: str, roots: list[Path]) -> Path:
-        def fn(folder: Path) -> dict:
-            from swim.agents.rewards import compute_labels
+    def labels(self, roots: list[Path]) -> list[Path]:
+        """Reward labels of each episode directory (one stage per directory, so a later round reuses them)."""
+        out = []
+        for root in roots:
+            name = "rewards-" + "-".join(root.relative_to(self.cache.root).parts)
 
-            compute_labels(roots, self.backend(), folder, self.goals(), self.log)
-            return {"episodes": sum(len(list(Path(r).glob("episode_*.npz"))) for r in roots)}
+            def fn(folder: Path, root: Path = root) -> dict:
+                from swim.agents.rewards import compute_labels
 
-        self.stage(name, {"roots": [str(r) for r in roots], "features": self.cfg.features, "input": self.cfg.feature_input_size}, fn)
-        return self.p(name)
+                compute_labels([root], self.backend(), folder, self.goals(), self.log)
+                return {"episodes": len(list(root.glob("episode_*.npz")))}
 
-    def finetune(self, name: str, roots: list[Path], labels: Path, init: Path | None, iterations: int | None = None) -> Path:
+            self.stage(name, {"root": str(root), "features": self.cfg.features, "input": self.cfg.feature_input_size}, fn)
+            out.append(self.p(name))
+        return out
+
+    def finetune(self, name: str, roots: list[Path], init: Path | None, iterations: int | None = None) -> Path:
         def fn(folder: Path) -> dict:
             from swim.agents.rewards import load_labels, reward_fn
             from swim.worldmodel.data import EpisodeSequences
             from swim.worldmodel.trainer import train
 
             job = self.cfg.finetune_job(iterations)
-            src = EpisodeSequences([str(r) for r in roots], job.model.image_size, job.train.seq_len,
-                                   reward_fn(load_labels(labels, roots)))
+            labels = [r for root, lab in zip(roots, self.labels(roots)) for r in load_labels(lab, [root])]
+            src = EpisodeSequences([str(r) for r in roots], job.model.image_size, job.train.seq_len, reward_fn(labels))
             r = train(job, src, folder, init=init)
             return {"step": r.step, **r.metrics}
 
@@ -294,10 +302,10 @@ class Pipeline:
         rd = {t: [self.p(f"collect-{t}")] for t in c.tasks}
         for robot, tasks in robots.items():
             roots = [self.p(f"collect-{t}") for t in tasks]
-            labels = self.labels(f"rewards-{robot}", roots)
-            models["swim"][robot] = self.finetune(f"finetune-{robot}", roots, labels, self.p("pretrain"))
+            self.labels(roots)
+            models["swim"][robot] = self.finetune(f"finetune-{robot}", roots, self.p("pretrain"))
             if "mbrl_affordance" in c.agents:
-                models["mbrl_affordance"][robot] = self.finetune(f"mbrl-{robot}", roots, labels, None)
+                models["mbrl_affordance"][robot] = self.finetune(f"mbrl-{robot}", roots, None)
         results: dict[str, dict[str, dict]] = {}
         robot_of = {t: r for r, ts in robots.items() for t in ts}
         for kind in c.agents:
@@ -312,8 +320,8 @@ class Pipeline:
             round_results = {}
             for robot, tasks in robots.items():
                 roots = [r for t in tasks for r in rd[t]]
-                labels = self.labels(f"round{k}-rewards-{robot}", roots)
-                models["swim"][robot] = self.finetune(f"round{k}-finetune-{robot}", roots, labels, models["swim"][robot],
+                self.labels(roots)
+                models["swim"][robot] = self.finetune(f"round{k}-finetune-{robot}", roots, models["swim"][robot],
                                                       c.continual_iterations)
                 for t in tasks:
                     round_results[t] = {"robot": robot, **self.deploy(f"round{k}-deploy-swim-{t}", "swim", t, models["swim"][robot], rd[t], g)}

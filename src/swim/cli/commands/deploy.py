@@ -68,7 +68,7 @@ def _deploy(args: argparse.Namespace) -> int:
         writer = EpisodeWriter(args.out)
     res = run_trials(agent, args.task, args.trials, seed=DEPLOY_SEED + 1000 * args.seed, image_size=args.image_size,
                      closed_loop=config.closed_loop, goal=goal,
-                     on_trial=(lambda i, ep: writer.append(ep)) if writer else None)
+                     on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None)
     s = res.summary()
     s["rd_episodes"] = len(episodes)
     s["prepare_seconds"] = agent.prepare_seconds

@@ -1,0 +1,126 @@
+"""swim deploy: SWIM planning through a real (tiny) W and G, trials, closed loop, the CLI end to end, clear errors."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from swim import actions as A  # noqa: E402
+from swim.affordance import AffordanceConfig, AffordanceModel  # noqa: E402
+from swim.agents.deploy import build_agent, run_trials, task_episodes  # noqa: E402
+from swim.agents.policy import collect_episodes  # noqa: E402
+from swim.agents.swim_agent import AgentConfig, DeployError  # noqa: E402
+from swim.training import checkpoint  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    """R_D (3 random cabinet episodes), an untrained debug G on disk, a debug W fine-tuned for 2 steps with reward labels."""
+    from swim.agents.rewards import reward_fn
+    from swim.sim.rollout import make_policy
+    from swim.worldmodel.config import WorldModelJobConfig
+    from swim.worldmodel.data import EpisodeSequences
+    from swim.worldmodel.trainer import train
+
+    root = tmp_path_factory.mktemp("deploy")
+    collect_episodes("cabinet", make_policy("random"), 3, root / "rd", seed=0)
+    torch.manual_seed(0)
+    gcfg = AffordanceConfig.preset("debug")
+    checkpoint.save(root / "G", config=gcfg, model=AffordanceModel(gcfg.model))
+    job = WorldModelJobConfig.preset("debug").with_overrides({"train.iterations": "1", "train.batches_per_iteration": "2"})
+    rd = task_episodes([str(root / "rd")], "cabinet")
+    labels = [np.linspace(1.0, 0.5, len(e.rgb)).astype(np.float32) for e in rd]
+    train(job, EpisodeSequences([str(root / "rd")], job.model.image_size, job.train.seq_len, reward_fn(labels)), root / "W")
+    return root
+
+
+def _agent(setup, **over):
+    from swim.affordance import load
+
+    cfg = AgentConfig.preset("debug").with_overrides(over)
+    return build_agent("swim", task_episodes([str(setup / "rd")], "cabinet"), cfg, world_model=str(setup / "W"),
+                       affordance=load(setup / "G")).keep_pictures()
+
+
+def test_swim_plan_composition(setup):
+    from swim.sim.env import SwimEnv
+
+    agent = _agent(setup)
+    cfg = agent.config
+    env = SwimEnv("cabinet")
+    try:
+        obs, _ = env.reset(seed=7)
+        p = agent.plan(obs, env.goal_image(), env.robot_spec, seed=7)
+        again = agent.plan(obs, env.goal_image(), env.robot_spec, seed=7)
+        with pytest.raises(DeployError, match="goal image of size 32x32 but the camera gives 64x64"):
+            agent.plan(obs, env.goal_image()[::2, ::2], env.robot_spec, seed=7)
+    finally:
+        env.close()
+    assert p.actions.shape == (cfg.plan_length, A.DIM)
+    A.validate(p.actions, A.FRANKA)
+    assert np.array_equal(p.actions, again.actions)  # same seed, same plan
+    P = cfg.planning.population
+    assert p.proposals.shape == (P, cfg.plan_length, A.DIM) and p.scores.shape == (P,)
+    # the last N proposals come from G: 3-4 mode-0 actions, then Cartesian deltas
+    g = p.proposals[cfg.planning.gmm_proposals:]
+    n0 = (g[:, :, 0] == 0).sum(1)
+    assert set(n0.tolist()) <= {3, 4} and np.all(g[:, 0, 0] == 0) and np.all(g[:, -1, 0] == 1)
+    # the plan scores at least as well as every initial proposal (CEM keeps elites)
+    assert p.diagnostics["cem/score"] >= float(p.scores.max()) - 1e-4
+    assert p.source in ("gmm", "affordance") and p.seconds > 0
+
+
+def test_trials_open_and_closed_loop(setup):
+    agent = _agent(setup)
+    res = run_trials(agent, "cabinet", 2, seed=11)
+    s = res.summary()
+    assert s["trials"] == 2 and s["seeds"] == [11, 12] and 0 <= s["success_rate"] <= 1 and len(res.plan_seconds) == 2
+    assert all(e.actions.shape == (agent.config.plan_length, A.DIM) and e.policy == "swim" for e in res.episodes)
+    closed = run_trials(_agent(setup, closed_loop="true"), "cabinet", 1, seed=11, closed_loop=True)
+    assert len(closed.plan_seconds) == agent.config.plan_length  # one plan per executed step
+    assert closed.episodes[0].actions.shape == (agent.config.plan_length, A.DIM)
+
+
+def test_deploy_errors(setup, tmp_path):
+    from swim.eval.benchmark import Pipeline, RunConfig
+    from swim.features import FeatureError, make_backend
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(DeployError, match="R_D is empty"):
+        task_episodes([str(tmp_path / "empty")], "cabinet")
+    with pytest.raises(DeployError, match="no such directory"):
+        task_episodes([str(tmp_path / "missing")], "cabinet")
+    with pytest.raises(DeployError, match="no episode of task 'drawer'"):
+        task_episodes([str(setup / "rd")], "drawer")
+    with pytest.raises(DeployError, match="R_D is empty"):
+        build_agent("swim", [], AgentConfig.preset("debug"), world_model=str(setup / "W"))
+    with pytest.raises(FeatureError, match="no such file.*R3M"):
+        make_backend("r3m", tmp_path / "r3m.pt")
+    cfg = RunConfig.preset("debug").with_overrides({"features": "r3m", "r3m_weights": str(tmp_path / "r3m.pt")})
+    with pytest.raises(FeatureError, match="r3m.pt: no such file"):
+        Pipeline(cfg, tmp_path / "run")
+
+
+def test_deploy_cli_end_to_end(setup, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": "egl"}
+    base = [sys.executable, "-m", "swim", "deploy", "--task", "cabinet", "--world-model", str(setup / "W"),
+            "--affordance", str(setup / "G"), "--episodes", str(setup / "rd"), "--trials", "2", "--preset", "debug"]
+    out = subprocess.run(base + ["--json", "--out", str(tmp_path / "trials")], capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    s = json.loads(out.stdout)
+    assert s["task"] == "cabinet" and s["trials"] == 2 and 0.0 <= s["success_rate"] <= 1.0 and s["plan_seconds_median"] > 0
+    assert len(list((tmp_path / "trials").glob("episode_*.npz"))) == 2
+    from PIL import Image
+
+    Image.fromarray(np.zeros((48, 48, 3), np.uint8)).save(tmp_path / "goal.png")
+    bad = subprocess.run(base + ["--goal", str(tmp_path / "goal.png")], capture_output=True, text=True, env=env, timeout=600)
+    assert bad.returncode != 0 and "goal image of size 48x48" in bad.stderr and "Traceback" not in bad.stderr
