@@ -1,0 +1,80 @@
+"""swim run: presets, the stage cache resuming after a failure inside a stage, and (slow) the debug run end to end."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from swim.eval.benchmark import Pipeline, RunConfig, robots_of  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_presets():
+    paper = RunConfig.preset("paper")
+    assert paper.agent.planning.gmm_proposals == 1400 and paper.agent.planning.affordance_proposals == 600
+    assert paper.agent.planning.iterations == 3 and paper.trials == 25 and paper.continual_iterations == 50
+    assert paper.finetune.iterations == 300 and paper.finetune.batch_size == 24 and paper.pretrain.train.iterations == 6000
+    assert paper.pretrain.model.deter == 600 and paper.pretrain.model.stoch == 50
+    assert set(paper.agents) == {"swim", "mbrl_affordance", "bc_affordance"} and len(paper.tasks) == 6
+    quick = RunConfig.preset("quick")
+    assert quick.trials == 25 and len(quick.tasks) == 6 and quick.extraction.compensate_camera is False  # nested preset applied
+    assert quick.finetune_job().model == quick.pretrain.model  # fine-tuning keeps the pre-trained architecture
+    assert robots_of(paper.tasks) == {"franka": ["cabinet", "veggies", "knife"], "stretch": ["drawer", "dishwasher", "can"]}
+    with pytest.raises(ValueError, match="tasks"):
+        RunConfig.preset("debug").with_overrides({"tasks": "cabinet,nope"})
+    with pytest.raises(ValueError, match="r3m_weights"):
+        RunConfig.preset("debug").with_overrides({"features": "r3m"})
+
+
+def test_stage_cache_resumes_after_failure(tmp_path):
+    from swim.affordance import AffordanceModel
+    from swim.data.episodes import EpisodeDataset
+    from swim.training import checkpoint
+
+    cfg = RunConfig.preset("debug").with_overrides({"tasks": "drawer", "episodes_per_task": "2"})
+
+    def untrained_g(folder):
+        torch.manual_seed(0)
+        checkpoint.save(folder, config=cfg.affordance, model=AffordanceModel(cfg.affordance.model))
+        return {"untrained": True}
+
+    logs = []
+    pipe = Pipeline(cfg, tmp_path, log=logs.append, fail_at="collect-drawer")
+    pipe.stage("affordance", {"cfg": cfg.affordance.to_dict()}, untrained_g)  # the key train_affordance uses
+    with pytest.raises(RuntimeError, match="injected failure in stage collect-drawer"):
+        pipe.collect()
+    assert len(EpisodeDataset(tmp_path / "stages" / "collect-drawer")) == 2  # the work done is on disk
+    assert pipe.cache.done("collect-drawer") is None  # ... but the stage is not marked finished
+
+    logs.clear()
+    again = Pipeline(cfg, tmp_path, log=logs.append)
+    again.train_affordance()  # finished stage: not rerun (it would train G for real)
+    assert any("affordance: cached" in m for m in logs)
+    summary = again.collect()["drawer"]
+    assert summary == {"episodes": 2, "new": 0, "new_successes": 0}  # resumed: nothing recollected
+    assert again.cache.done("collect-drawer") is not None
+    bigger = Pipeline(cfg.with_overrides({"episodes_per_task": "3"}), tmp_path, log=logs.append)
+    with pytest.raises(Exception, match="other settings"):
+        bigger.collect()
+
+
+@pytest.mark.slow
+def test_swim_run_debug_end_to_end(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": "egl"}
+    cmd = [sys.executable, "-m", "swim", "run", "--preset", "debug", "--out", str(tmp_path / "run")]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=1800)
+    assert out.returncode == 0, out.stderr[-3000:]
+    report = tmp_path / "run" / "report"
+    res = json.loads((report / "results.json").read_text())
+    assert set(res["tasks"]) == {"cabinet", "drawer"} and len(res["continual"]) == 2
+    for name in ("index.html", "success_per_task.png", "continual.png", "rollouts_franka.png", "proposals_cabinet.png"):
+        assert (report / name).is_file(), name
+    rerun = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert rerun.returncode == 0 and "running" not in rerun.stdout  # every stage cached
