@@ -24,12 +24,13 @@ external D415 cameras); targets and Cartesian deltas are all in this frame.
 Suction (modelling choice). :meth:`Stretch.grasp` turns the suction on. A cup seals when the surface
 straight ahead of its centre (a ray along the approach axis) is within ``SUCTION_REACH`` of the cup
 face and faces the cup (within ``SUCTION_MAX_TILT``): a small handle seen edge-on, or a cup half off
-it, does not seal. The sealed body (if graspable) is attached by a position-only weld anchored at the
-tool point (a rubber cup holds the point but lets the surface turn, so a door swings about its hinge
-while held). Suction on nothing, or on the fixed kitchen, is a failed grasp (None).
+it, does not seal. The sealed body (if graspable) is attached by :meth:`Robot.attach`; the tasks
+declare their parts ``Graspable(..., rigid=False)``, a position-only weld anchored at the tool point
+(a rubber cup holds the point but lets the surface turn, so a door swings about its hinge while held).
+Suction on nothing, or on the fixed kitchen, is a failed grasp (None).
 
 Motion. Moves ramp the servo set-points at most ``MAX_SPEED`` per joint (m/s, rad/s), then settle
-until the joints are within ``pos_tolerance`` or ``max_settle_steps`` have run.
+until the joints are within ``pos_tolerance`` of them or at rest (at most ``max_settle_steps``).
 """
 
 from __future__ import annotations
@@ -60,7 +61,10 @@ MAST_BOTTOM = BASE_Z + BASE_HALF[2]
 LIFT_Z0 = 0.17  # height of the arm axis at lift = 0
 ARM_Y0 = -0.02  # where the arm sleeve starts on the carriage
 ARM_X = MAST_XY[0] + 0.075  # the arm runs along -y in front of the mast
-ARM_SEG_LEN = 0.30  # the fixed sleeve and the sliding inner segment
+ARM_SEG_LEN = 0.30  # the fixed sleeve; at arm = 0 the wrist sits at its end
+#: the sliding inner segment: longer than the arm's travel, so it never leaves the sleeve (at arm = 0
+#: its back end stands a few cm out of the robot's left side, as the real arm's does)
+ARM_INNER_LEN = ARM_RANGE[1] + 0.03
 WRIST_LEN = 0.05
 FINGER_LEN = 0.085
 CUP_RADIUS = 0.013
@@ -89,7 +93,7 @@ HIDDEN_GROUP = 3
 JOINTS = ("base_x", "lift", "arm", "roll")
 Q_LO = np.array([BASE_RANGE[0], LIFT_RANGE[0], ARM_RANGE[0], ROLL_RANGE[0]])
 Q_HI = np.array([BASE_RANGE[1], LIFT_RANGE[1], ARM_RANGE[1], ROLL_RANGE[1]])
-HOME = np.array([0.0, 0.45, 0.0, 0.0])  # arm retracted below the camera's view of the workspace
+HOME = np.array([0.0, 0.45, 0.0, 0.0])  # arm retracted, cups level at 0.62 m (their tips in view)
 #: the ee-site orientation at roll 0 (columns: site x, y, z in the base frame)
 R_ROLL0 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 ROLL_AXIS = np.array([0.0, -1.0, 0.0])
@@ -215,7 +219,8 @@ class Stretch(Robot):
 
         arm = mj.body(lift, n("arm_link"), pos=(ARM_X - mx, ARM_Y0 - my, 0))
         mj.slide(arm, n("arm"), axis=(0, -1, 0), range_=ARM_RANGE, damping=20, armature=0.5)
-        mj.box(arm, n("arm_inner"), (0.016, seg, 0.015), pos=(0, -seg, 0), rgba=dark, mass=0.5, **ghost)
+        inner = ARM_INNER_LEN / 2
+        mj.box(arm, n("arm_inner"), (0.016, inner, 0.015), pos=(0, -ARM_SEG_LEN + inner, 0), rgba=dark, mass=0.5, **ghost)
 
         wrist = mj.body(arm, n("wrist"), pos=(0, -ARM_SEG_LEN, 0))
         mj.hinge(wrist, n("roll"), axis=ROLL_AXIS, range_=ROLL_RANGE, damping=0.5, armature=0.05)
@@ -328,21 +333,6 @@ class Stretch(Robot):
         if body is not None:
             self.attach(body)
         return body
-
-    def attach(self, body: str) -> None:
-        """Position-only welds (``torquescale = 0``) are anchored at the tool point, so the held surface
-        turns about the cup; rigid ones as in :meth:`Robot.attach`."""
-        super().attach(body)
-        eq = self.welds[body]
-        m, d = self.model, self.data
-        if m.eq_data[eq, 10] != 0.0:
-            return
-        b1, b2 = m.eq_obj1id[eq], m.eq_obj2id[eq]
-        p = d.site_xpos[self.site_id]
-        R1, R2 = d.xmat[b1].reshape(3, 3), d.xmat[b2].reshape(3, 3)
-        # the weld point: in body2's frame (anchor) and in body1's frame (relpose position)
-        m.eq_data[eq, 0:3] = R2.T @ (p - d.xpos[b2])
-        m.eq_data[eq, 3:6] = R1.T @ (p - d.xpos[b1])
 
 
 def _mat_quat(R: np.ndarray) -> np.ndarray:

@@ -22,6 +22,8 @@ with mode-0 waypoints, and finishes with mode-1 Cartesian deltas along the same 
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
+from abc import abstractmethod
 from typing import Sequence
 
 import mujoco
@@ -30,7 +32,7 @@ import numpy as np
 from swim import actions as A
 from swim.sim import mjcf as mj
 from swim.sim.robots.base import Robot, SimError
-from swim.sim.robots.stretch import CAMERA_POS, Stretch
+from swim.sim.robots.stretch import CAMERA_POS, Stretch, show_whole_robot
 from swim.sim.tasks.base import Task
 from swim.sim.world import World
 
@@ -58,6 +60,8 @@ COUNTER_HEIGHT = 0.9
 COUNTER_DEPTH = 0.6
 CAMERA_JITTER_POS = 0.01  # m
 CAMERA_JITTER_ROT = math.radians(1.5)
+#: a world camera that sees the robot and the task object from the side (pictures only)
+OVERVIEW_CAMERA = "kitchen/overview"
 
 
 def geom_name(task: str, part: str, group: str | None = None) -> str:
@@ -78,8 +82,6 @@ class StretchKitchenTask(Task):
     #: the run's x offset and yaw jitter per seed
     x_jitter: float = 0.12
     yaw_jitter: float = 0.06
-    #: offscreen multisampling (MuJoCo's default is 4)
-    offsamples: int = 0
 
     def make_robot(self) -> Robot:
         return Stretch()
@@ -90,24 +92,22 @@ class StretchKitchenTask(Task):
     # ---- scene ----------------------------------------------------------------------------------
     def scene_mjcf(self, robot: Robot) -> str:
         scene = mj.MJCFScene(self.name)
-        # no multisampling: halves the cost of a frame (software GL), edges alias a little at 64x64
-        scene.root.find("visual/quality").set("offsamples", str(self.offsamples))
         world = scene.worldbody
         mj.light(world, "kitchen/light_main", pos=(0.3, -0.5, 2.6), dir_=(0, 0.1, -1), diffuse=(0.55, 0.55, 0.55))
         mj.light(world, "kitchen/light_fill", pos=(1.8, 1.2, 2.0), dir_=(-0.6, -0.6, -0.5), diffuse=(0.3, 0.3, 0.3))
         mj.geom(world, self.part("floor", "floor"), "plane", (4, 4, 0.5), rgba=(0.6, 0.5, 0.4, 1), **STATIC)
-        eye, target = np.array([1.55, 0.35, 1.55]), np.array([0.0, -0.5, 0.55])
-        mj.camera(world, "kitchen/overview", pos=eye, xyaxes=mj.look_at_xyaxes(eye, target), fovy=60)
+        eye, target = np.array([1.0, 1.1, 1.65]), np.array([-0.05, -0.5, 0.5])
+        mj.camera(world, OVERVIEW_CAMERA, pos=eye, xyaxes=mj.look_at_xyaxes(eye, target), fovy=60)
         run = mj.body(world, "kitchen/run", pos=(0, self.front_y, 0))
         self._build_run(run)
         self.build_object(scene, run)
         robot.add_to(scene, (0.0, 0.0, 0.0), 0.0, self.graspables)
         return scene.to_xml()
 
-    def _build_run(self, run) -> None:
+    def _build_run(self, run: ET.Element) -> None:
         """Wall, counter top and plain cabinets around the slot (run frame: front at y = 0, +y to the robot)."""
         d, h = COUNTER_DEPTH, COUNTER_HEIGHT
-        mj.box(run, self.part("wall", "wall"), (2.5, 0.02, 1.2), pos=(0, -d - 0.02, 1.2), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
+        mj.box(run, self.part("wall", "wall"), (4.0, 0.02, 1.2), pos=(0, -d - 0.02, 1.2), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
         mj.box(run, self.part("backsplash", "wall"), (2.5, 0.005, 0.25), pos=(0, -d + 0.005, h + 0.27), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
         mj.box(run, self.part("countertop", "counter"), (2.5, d / 2 + 0.015, 0.02), pos=(0, -d / 2 + 0.015, h - 0.02), rgba=(0.2, 0.2, 0.2, 1), **STATIC)
         mj.box(run, self.part("toe_kick", "interior"), (2.5, 0.01, 0.05), pos=(0, -0.06, 0.05), rgba=(0.1, 0.1, 0.1, 1), **STATIC)
@@ -119,7 +119,7 @@ class StretchKitchenTask(Task):
             rest = 2.5 - half - width
             mj.box(run, self.part(f"run_{side}", "cabinet"), (rest / 2, d / 2 - 0.01, h / 2 - 0.07), pos=(sign * (2.5 - rest / 2), -d / 2 + 0.01, h / 2 + 0.03), rgba=(0.9, 0.9, 0.9, 1), **STATIC)
 
-    def _plain_cabinet(self, run, name: str, cx: float, width: float, with_drawer: bool) -> None:
+    def _plain_cabinet(self, run: ET.Element, name: str, cx: float, width: float, with_drawer: bool) -> None:
         """A closed base cabinet: a door (and a drawer front above it) with small knobs."""
         h = COUNTER_HEIGHT - 0.04
         w = width / 2 - 0.004
@@ -133,9 +133,9 @@ class StretchKitchenTask(Task):
         knob_x = cx - np.sign(cx) * (w - 0.05)
         mj.box(run, self.part(f"{name}_knob", "metal"), (0.008, 0.008, 0.04), pos=(knob_x, 0.03, top - 0.1), rgba=(0.8, 0.8, 0.8, 1), **STATIC)
 
-    def build_object(self, scene: mj.MJCFScene, run) -> None:
-        """Add the task object to ``run`` (run frame); subclasses."""
-        raise NotImplementedError
+    @abstractmethod
+    def build_object(self, scene: mj.MJCFScene, run: ET.Element) -> None:
+        """Add the task object to ``run`` (run frame: counter front at y = 0, +y towards the robot)."""
 
     # ---- randomisation --------------------------------------------------------------------------
     def randomize(self, world: World, rng: np.random.Generator) -> None:
@@ -250,6 +250,17 @@ class ArticulatedTask(StretchKitchenTask):
         deltas = np.diff(points[n_way:], axis=0)
         actions += [A.cartesian(d.astype(np.float32)) for d in deltas]
         return np.stack(actions).astype(np.float32)
+
+
+def render_overview(world: World, size: int = 128) -> np.ndarray:
+    """(size, size, 3) uint8: the scene from the kitchen's overview camera, the whole robot shown
+    (the head camera's view hides the base and mast, which it cannot see). For pictures, not observations."""
+    renderer = mujoco.Renderer(world.model, size, size)
+    try:
+        renderer.update_scene(world.data, OVERVIEW_CAMERA, scene_option=show_whole_robot(mujoco.MjvOption()))
+        return renderer.render().copy()
+    finally:
+        renderer.close()
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
