@@ -55,16 +55,17 @@ class _Builder:
         """A material of colour ``rgb``; ``speckle`` adds random colour variation, ``checker`` tiles two colours;
         ``repeat`` is texture periods per metre (a checker period holds two tiles)."""
         name = f"m{self.n_mat}"
+        ttype = "2d"
         self.n_mat += 1
         c1 = " ".join(f"{v:.3f}" for v in np.clip(rgb, 0, 1))
         if checker is not None:
             c2 = " ".join(f"{v:.3f}" for v in np.clip(checker, 0, 1))
-            self.assets.append(f'<texture name="t{name}" type="2d" builtin="checker" width="64" height="64" rgb1="{c1}" rgb2="{c2}" '
+            self.assets.append(f'<texture name="t{name}" type="{ttype}" builtin="checker" width="64" height="64" rgb1="{c1}" rgb2="{c2}" '
                                f'mark="edge" markrgb="{c2}"/>')
             self.assets.append(f'<material name="{name}" texture="t{name}" texrepeat="{repeat} {repeat}" texuniform="true" specular="{specular}"/>')
         elif speckle > 0:
             mark = " ".join(f"{v:.3f}" for v in np.clip(rgb * (1 - 2 * speckle), 0, 1))
-            self.assets.append(f'<texture name="t{name}" type="2d" builtin="flat" width="64" height="64" rgb1="{c1}" '
+            self.assets.append(f'<texture name="t{name}" type="{ttype}" builtin="flat" width="64" height="64" rgb1="{c1}" '
                                f'mark="random" random="{0.25 * speckle + 0.02:.3f}" markrgb="{mark}"/>')
             self.assets.append(f'<material name="{name}" texture="t{name}" texrepeat="{repeat} {repeat}" texuniform="true" '
                                f'specular="{specular}"/>')
@@ -80,6 +81,12 @@ def _box(name: str, pos, size, mat: str, extra: str = "") -> str:
     p = " ".join(f"{v:.4f}" for v in pos)
     s = " ".join(f"{v:.4f}" for v in size)
     return f'<geom name="{name}" type="box" pos="{p}" size="{s}" material="{mat}" {extra}/>'
+
+
+def _plane(name: str, pos, half, euler, mat: str) -> str:
+    """A finite textured rectangle (normal along its local +z), for walls and worktop surfaces; not collidable."""
+    return (f'<geom name="{name}" type="plane" pos="{_v(pos)}" size="{half[0]:.4f} {half[1]:.4f} 0.5" '
+            f'euler="{_v(euler)}" material="{mat}" contype="0" conaffinity="0"/>')
 
 
 def _bar(name: str, centre, axis, length: float, radius: float, standoff_dir, standoff: float, mat: str) -> str:
@@ -106,9 +113,11 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
     floor = b.material(b.color(0.2, 0.8), checker=b.color(0.2, 0.8), repeat=float(rng.uniform(1.2, 2.5)))
     splash = b.material(b.color(0.5, 1.0), checker=b.color(0.4, 1.0), repeat=float(rng.uniform(3.0, 7.0)), specular=0.4)
     carcass_rgb = b.color(0.15, 0.95) if rng.random() < 0.5 else np.array([0.62, 0.45, 0.28]) * rng.uniform(0.6, 1.3)
-    front = b.material(carcass_rgb, speckle=0.08, repeat=2)
+    front = b.material(carcass_rgb)  # plain: MuJoCo smears 2-D textures over box faces
     carcass = b.material(carcass_rgb * 0.85, speckle=0.05)
-    top = b.material(b.color(0.1, 0.95), speckle=0.15, repeat=3, specular=0.4)
+    top_rgb = b.color(0.1, 0.95)
+    top = b.material(top_rgb, speckle=0.15, repeat=3, specular=0.4)
+    top_edge = b.material(top_rgb * 0.9, specular=0.4)
     metal = b.material(np.full(3, rng.uniform(0.25, 0.85)) * np.array([1.0, rng.uniform(0.9, 1.0), rng.uniform(0.7, 1.0)]),
                        specular=0.8)
     n_units = int(rng.integers(4, 7))
@@ -118,14 +127,16 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
     depth = 0.60
     b.bodies += [
         '<geom name="floor" type="plane" size="6 6 1.0" material="%s"/>' % floor,
-        _box("wall_back", (0, depth + 0.06, 1.4), (4, 0.01, 1.4), wall),
-        _box("wall_left", (x0 - 0.35, -0.5, 1.4), (0.01, 1.2, 1.4), wall),
-        _box("wall_right", (x1 + 0.35, -0.5, 1.4), (0.01, 1.2, 1.4), wall),
-        _box("splash", (0.5 * (x0 + x1), depth + 0.045, 1.17), (0.5 * (x1 - x0) + 0.02, 0.005, 0.27), splash),
+        # large flat surfaces are planes: MuJoCo stretches 2-D textures across big box faces
+        _plane("wall_back", (0, depth + 0.05, 1.4), (4, 1.4), (1.5708, 0, 0), wall),
+        _plane("wall_left", (x0 - 0.35, -0.5, 1.4), (1.2, 1.4), (0, 1.5708, 0), wall),
+        _plane("splash", (0.5 * (x0 + x1), depth + 0.045, 1.17), (0.5 * (x1 - x0) + 0.02, 0.27), (1.5708, 0, 0), splash),
         _box("carcass", (0.5 * (x0 + x1), FRONT_Y + depth / 2, 0.48), (0.5 * (x1 - x0), depth / 2, 0.38), carcass),
         _box("plinth", (0.5 * (x0 + x1), FRONT_Y + 0.06 + depth / 2, 0.05), (0.5 * (x1 - x0), depth / 2 - 0.05, 0.05), carcass),
         _box("worktop", (0.5 * (x0 + x1), FRONT_Y - 0.03 + (depth + 0.04) / 2, COUNTER_TOP - 0.02),
-             (0.5 * (x1 - x0) + 0.02, (depth + 0.04) / 2, 0.02), top),
+             (0.5 * (x1 - x0) + 0.02, (depth + 0.04) / 2, 0.02), top_edge),
+        _plane("worktop_surface", (0.5 * (x0 + x1), FRONT_Y - 0.03 + (depth + 0.04) / 2, COUNTER_TOP + 0.0005),
+               (0.5 * (x1 - x0) + 0.02, (depth + 0.04) / 2), (0, 0, 0), top),
     ]
     if rng.random() < 0.5:  # a window: a bright pane in the wall above the worktop
         glass = b.material(np.array([0.85, 0.92, 1.0]) * rng.uniform(0.8, 1.0))
@@ -138,14 +149,18 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
         x += w
     if rng.random() < 0.6:
         _wall_cabinets(b, x0, x1, front, carcass, metal)
+    right = x1
+    if rng.random() < 0.4:  # a tall fridge at the end of the run
+        right = _fridge(b, x1, metal)
     _worktop_items(b, x0, x1, metal)
+    b.bodies.append(_plane("wall_right", (right + 0.35, -0.5, 1.4), (1.2, 1.4), (0, -1.5708, 0), wall))
     n_lights = int(rng.integers(1, 4))
     lights = []
     for k in range(n_lights):
         d = rng.uniform(0.25, 0.6)
         colour = np.clip(d * np.array([1.0, rng.uniform(0.85, 1.0), rng.uniform(0.7, 1.0)]), 0, 1)
-        lights.append(f'<light name="light{k}" pos="{rng.uniform(x0, x1):.3f} {rng.uniform(-1.2, 0.3):.3f} {rng.uniform(2.0, 2.6):.3f}" '
-                      f'dir="0 {rng.uniform(0.1, 0.6):.3f} -1" diffuse="{_v(colour)}" specular="0.1 0.1 0.1" castshadow="false"/>')
+        lights.append(f'<light name="light{k}" directional="true" pos="{rng.uniform(x0, x1):.3f} {rng.uniform(-1.2, 0.3):.3f} {rng.uniform(2.0, 2.6):.3f}" '
+                      f'dir="{rng.uniform(-0.5, 0.5):.3f} {rng.uniform(0.2, 0.9):.3f} -1" diffuse="{_v(colour)}" specular="0.1 0.1 0.1" castshadow="false"/>')
     ambient = rng.uniform(0.15, 0.35)
     head = rng.uniform(0.2, 0.45)
     xml = (
@@ -153,7 +168,7 @@ def sample_kitchen(rng: np.random.Generator) -> Kitchen:
         '<compiler angle="radian"/>'
         '<option gravity="0 0 0"/>'
         f'<visual><headlight ambient="{ambient:.3f} {ambient:.3f} {ambient:.3f}" diffuse="{head:.3f} {head:.3f} {head:.3f}" specular="0 0 0"/>'
-        '<quality shadowsize="0" offsamples="0"/><map znear="0.01"/></visual>'
+        '<quality shadowsize="0" offsamples="0" numslices="14" numstacks="8" numquads="1"/><map znear="0.01"/></visual>'
         '<default><geom contype="2" conaffinity="1" condim="1"/></default>'
         '<asset>' + "".join(b.assets) + "{HAND_ASSET}</asset>"
         '<worldbody>' + "".join(lights) + "".join(b.bodies) +
@@ -180,7 +195,8 @@ def _lower_unit(b: _Builder, name: str, kind: str, x: float, w: float, front: st
 
 
 def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, front: str, metal: str,
-          handle_high: bool, y_face: float = FRONT_Y, noun: str = "cupboard") -> None:
+          handle_high: bool, y_face: float = FRONT_Y, noun: str = "cupboard", handle_z: float | None = None,
+          length: float | None = None, travel: tuple[float, float] = (0.7, 1.4)) -> None:
     """A hinged door in the plane y = y_face spanning [x, x + w] x [z_lo, z_hi], opening towards -y."""
     rng = b.rng
     hinge_left = bool(rng.random() < 0.5)
@@ -190,10 +206,12 @@ def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, 
     zc = 0.5 * (z_lo + z_hi)
     half_w = 0.5 * w - 0.006
     r = rng.uniform(0.006, 0.011)
-    standoff = rng.uniform(0.03, 0.04)
-    length = min(rng.uniform(0.10, 0.16), 0.8 * (z_hi - z_lo))
+    standoff = rng.uniform(0.035, 0.05)
+    length = length or min(rng.uniform(0.10, 0.16), 0.8 * (z_hi - z_lo))
     hz = (z_hi - z_lo) / 2 - length / 2 - 0.04
     hz = hz if handle_high else -hz
+    if handle_z is not None:
+        hz = handle_z - zc
     # handle: vertical bar near the free edge, in the door body's frame (origin on the hinge axis)
     hpos = (sign * (2 * half_w - 0.045), -t - standoff, hz)
     body = f"{name}_door"
@@ -206,7 +224,19 @@ def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, 
         + "</body>"
     )
     b.graspables.append(Graspable(body, noun, "door", f"{body}_hinge", hpos, (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), r,
-                                  float(rng.uniform(0.7, 1.4))))
+                                  float(rng.uniform(*travel))))
+
+
+def _fridge(b: _Builder, x: float, metal: str) -> float:
+    """A tall fridge from ``x`` (its door opens like a cupboard's); returns its right edge."""
+    rng = b.rng
+    w, depth, top = rng.uniform(0.55, 0.7), 0.66, rng.uniform(1.7, 1.9)
+    body = b.material(np.full(3, rng.uniform(0.75, 0.97)) if rng.random() < 0.7 else b.color(0.1, 0.9), specular=0.5)
+    y_face = FRONT_Y - 0.04
+    b.bodies.append(_box("fridge_box", (x + w / 2 + 0.01, y_face + depth / 2, top / 2), (w / 2, depth / 2, top / 2), body))
+    _door(b, "fridge", x + 0.01, w, 0.04, top - 0.01, body, metal, handle_high=True, y_face=y_face, noun="fridge",
+          handle_z=float(rng.uniform(1.0, 1.2)), length=float(rng.uniform(0.25, 0.4)), travel=(0.6, 1.0))
+    return x + w + 0.02
 
 
 def _drawer(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, front: str, metal: str) -> None:
@@ -215,7 +245,7 @@ def _drawer(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float
     zc = 0.5 * (z_lo + z_hi)
     hh = 0.5 * (z_hi - z_lo) - 0.004
     r = rng.uniform(0.006, 0.011)
-    standoff = rng.uniform(0.03, 0.04)
+    standoff = rng.uniform(0.035, 0.05)
     length = min(rng.uniform(0.10, 0.2), 0.7 * w)
     hpos = (0.0, -t - standoff, min(0.3 * hh, hh - 0.03))
     body = f"{name}_drawer"

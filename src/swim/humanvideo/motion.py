@@ -81,9 +81,12 @@ class _Head:
         self._from: tuple[np.ndarray, np.ndarray] | None = None
         self._to: tuple[np.ndarray, np.ndarray] | None = None
 
-    def stand_for(self, rng: np.random.Generator, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Where the person stands to act on ``point``: crouching for low cupboards, close for the worktop."""
-        if point[2] < 0.8:
+    def stand_for(self, rng: np.random.Generator, point: np.ndarray, tall: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Where the person stands to act on ``point``: crouching for low cupboards, close for the worktop, back from
+        ``tall`` doors (a fridge) so that the door swings clear of the head."""
+        if tall:
+            back, height = rng.uniform(0.62, 0.78), rng.uniform(1.55, 1.7)
+        elif point[2] < 0.8:
             back, height = rng.uniform(0.42, 0.56), point[2] + rng.uniform(0.55, 0.75)
         elif point[2] < 1.3:
             back, height = rng.uniform(0.22, 0.36), point[2] + rng.uniform(0.55, 0.75)
@@ -135,6 +138,8 @@ class _Performer:
         self.active: str | None = None
         self.segment: SegmentTruth | None = None
         self.hand = Pose(np.zeros(3), np.eye(3))  # placed by perform() once the head stands
+        self._travel = 0.0  # joint travel of the door or drawer being moved (rad or m)
+        self._lift = np.zeros(3)  # displacement of the lid or free object being moved (m)
 
     # ---- body model ----------------------------------------------------------------------------------
     def shoulder(self) -> np.ndarray:
@@ -171,7 +176,9 @@ class _Performer:
         z = approach
         rot = np.stack([x, np.cross(z, x), z], axis=1)
         s = self.scene.style.scale
-        offset = np.array([0.047 * s - 0.3 * g.radius, 0.0, PALM_HALF[2] * s + g.radius + 0.004])
+        # thin handles sit over the proximal phalanges, so that the fingers hook round them; round objects in the palm
+        along = 0.046 * s + max(0.0, 0.022 - 0.5 * g.radius) * s
+        offset = np.array([along, 0.0, PALM_HALF[2] * 1.25 * s + g.radius + 0.003])
         return Pose(point - rot @ offset, rot), approach
 
     def apply_hand(self, pose: Pose) -> None:
@@ -332,7 +339,7 @@ def perform(scene: Scene, rng: np.random.Generator, cfg: HumanVideoConfig, segme
     for seg in segments:
         scene.forward()
         point = scene.body_pose(seg.graspable.body).apply(seg.graspable.point)
-        stands.append(p.head.stand_for(rng, point))
+        stands.append(p.head.stand_for(rng, point, tall=seg.graspable.noun == "fridge"))
     p.head.place(stands[0])
     p.apply_hand(p.rest_pose())
     yield from p.rest(max(2, int(0.4 * cfg.fps)))
