@@ -14,6 +14,15 @@ from swim.worldmodel.synthetic import render
 TRAIN = TrainConfig.preset("debug")
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():  # type: ignore[no-untyped-def]
+    # tiny models: a second thread only adds synchronisation, which is very slow on a loaded machine
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def make(**over: str) -> WorldModel:
     torch.manual_seed(0)
     return WorldModel(WorldModelConfig.preset("debug").with_overrides(over))
@@ -46,6 +55,11 @@ def test_shapes(over: dict[str, str]) -> None:
     assert feats.shape == (7, 5, F) and feats.dtype == torch.float32
     assert m.reward(feats).shape == (7, 5)
     assert m.features(b["images"][:, 0]).shape == (3, F)
+    # channels-last frames (as environments give them) are the same images
+    torch.testing.assert_close(m.features(b["images"][:, 0].movedim(1, -1)), m.features(b["images"][:, 0]))
+    one = m.observe(b["images"][:1], b["actions"][:1])  # (1, T): imagine starts from its last frame
+    acts = torch.rand(2, 3, 9)
+    assert torch.equal(m.imagine(one, acts, precision="float32"), m.imagine(one[0, -1], acts, precision="float32"))
     assert m.decode(feats).shape == (7, 5, 3, 16, 16)
     loss, metrics = m(b, m.rssm.draw_noise((3, 4)), TRAIN)
     assert loss.ndim == 0 and {"loss/image", "loss/kl", "loss/reward", "loss/total"} <= set(metrics)
@@ -70,6 +84,9 @@ def test_imagine_float32_equals_prior_steps() -> None:
             state = m.rssm.prior_step(state, proj[:, t])
             ref.append(state.feature)
     torch.testing.assert_close(feats, torch.stack(ref, 1), atol=1e-5, rtol=1e-5)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        assert not torch.equal(m.imagine(start, acts), feats)  # follows the caller's autocast
+    assert torch.equal(m.imagine(start, acts), feats)  # float32 by default
     bf16 = m.imagine(start, acts, precision="bfloat16")
     assert (bf16 - feats).abs().max() < 0.1  # bf16 is close, not equal
     assert not torch.equal(bf16, feats)
@@ -159,8 +176,8 @@ def test_bad_inputs_give_clear_errors() -> None:
         m.observe(imgs, b["actions"], b["mask"])
     with pytest.raises(WorldModelInputError, match=r"expected \(\.\.\., 3, 16, 16\).*resize"):
         m.features(torch.zeros(2, 3, 32, 32))
-    with pytest.raises(WorldModelInputError, match="channels first"):
-        m.features(torch.zeros(2, 16, 16, 3))
+    with pytest.raises(WorldModelInputError, match=r"or \(\.\.\., 16, 16, 3\)"):
+        m.features(torch.zeros(2, 16, 3, 16))
     with pytest.raises(WorldModelInputError, match="actions"):
         m.observe(b["images"], b["actions"][:, :2], b["mask"])
     with pytest.raises(WorldModelInputError, match="padding must come at the end"):
@@ -178,12 +195,12 @@ def test_a_few_steps_lower_the_loss(precision: str) -> None:
     m = make()
     train = TRAIN.with_overrides({"precision": precision})
     opt = torch.optim.Adam(m.parameters(), lr=3e-3, eps=1e-5)
-    b = batch(B=4)
+    b = batch(B=2)
     rng = np.random.default_rng(0)
     frames = [[render(rng.uniform(0.2, 0.8, 2), 0.8, 16, np.array([250, 200, 10]), np.array([10, 40, 90]))
-               for _ in range(4)] for _ in range(4)]
+               for _ in range(4)] for _ in range(2)]
     b["images"] = torch.from_numpy(np.array(frames)).permute(0, 1, 4, 2, 3).contiguous()
-    noise = m.rssm.draw_noise((4, 4), torch.Generator().manual_seed(0))
+    noise = m.rssm.draw_noise((2, 4), torch.Generator().manual_seed(0))
     first = None
     for _ in range(25):
         loss, met = m(b, noise, train)
