@@ -77,9 +77,8 @@ class RunConfig(Config):
                   "extraction.image_size": "64", "affordance.train.steps": "60", "affordance.train.batch_size": "16",
                   "affordance.train.checkpoint_every": "20",
                   "pretrain.train.iterations": "4", "pretrain.train.batches_per_iteration": "25",
-                  "finetune.iterations": "5", "finetune.batches_per_iteration": "25", "finetune.batch_size": "8",
-                  "finetune.seq_len": "10", "finetune.pictures": "false", "pretrain.train.pictures": "false",
-                  "agent.planning.threads": "1"},
+                  "finetune.iterations": "6", "finetune.batches_per_iteration": "25", "finetune.batch_size": "12",
+                  "finetune.seq_len": "10", "finetune.pictures": "false", "pretrain.train.pictures": "false"},
         "paper": {"finetune.seq_len": "10", "finetune.iterations": "300", "finetune.batch_size": "24"},
     }
 
