@@ -2,8 +2,10 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -76,5 +78,12 @@ def test_swim_run_debug_end_to_end(tmp_path):
     assert set(res["tasks"]) == {"cabinet", "drawer"} and len(res["continual"]) == 2
     for name in ("index.html", "success_per_task.png", "continual.png", "rollouts_franka.png", "proposals_cabinet.png"):
         assert (report / name).is_file(), name
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser:  # every picture of the page decodes in a real browser
+        dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+                              f"--user-data-dir={tempfile.mkdtemp()}", "--virtual-time-budget=5000", "--dump-dom",
+                              (report / "index.html").as_uri()], capture_output=True, text=True, timeout=120).stdout
+        n = len(list(report.glob("*.png")))
+        assert f'data-images-loaded="{n}/{n}"' in dom
     rerun = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert rerun.returncode == 0 and "running" not in rerun.stdout  # every stage cached
