@@ -16,6 +16,8 @@ from swim.cli.common import print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    import swim.agents.policy  # noqa: F401  (registers the affordance-model policy, `--policy affordance`)
+
     p = sub.add_parser("collect", help="record episodes of a policy in a simulated task")
     p.add_argument("--task", required=True, help="task name (see `swim tasks`)")
     p.add_argument("--policy", required=True, help="random, oracle, or any policy registered in swim.sim.rollout.POLICIES")
@@ -26,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="KEY=VALUE",
         help="keyword argument for the policy's factory (repeatable), e.g. --policy-arg lift_std=0.05",
     )
+    p.add_argument("--affordance", help="trained affordance model G for --policy affordance (= --policy-arg affordance=DIR)")
     p.add_argument("--episodes", type=int, required=True, help="total episodes wanted in --out (resumes if some exist)")
     p.add_argument("--out", required=True, help="episode directory (created; appended to)")
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed SEED + i")
@@ -82,7 +85,14 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise ValueError(f"--episodes = {args.episodes}: collect at least one episode")
     get_task(args.task)
-    policy = make_policy(args.policy, **parse_policy_args(args.policy_arg))
+    policy_args = parse_policy_args(args.policy_arg)
+    if args.affordance:
+        if args.policy != "affordance":
+            raise ValueError("--affordance DIR goes with --policy affordance (and only with it): the trained G to execute")
+        policy_args["affordance"] = args.affordance
+    if args.policy == "affordance" and "affordance" not in policy_args:
+        raise ValueError("--policy affordance needs --affordance DIR: the trained G (`swim affordance train --out DIR`)")
+    policy = make_policy(args.policy, **policy_args)
     out = Path(args.out)
     done = check_resumable(out, args.task, args.policy, args.seed, args.image_size)
     writer = EpisodeWriter(out)
