@@ -7,6 +7,7 @@ distance 1 - cos(a, b), which lies in [0, 2] (0 = same direction).
 
 from __future__ import annotations
 
+import abc
 from typing import Callable
 
 import numpy as np
@@ -47,7 +48,7 @@ def cosine_distance(a: Tensor, b: Tensor) -> Tensor:
     return 1.0 - torch.nn.functional.cosine_similarity(a.float(), b.float(), dim=-1, eps=1e-8)
 
 
-class FeatureBackend:
+class FeatureBackend(abc.ABC):
     """Base of the feature backends. Subclasses set ``name`` and ``dim`` and implement :meth:`_features`."""
 
     name: str = "features"
@@ -59,9 +60,9 @@ class FeatureBackend:
         self.batch_size = batch_size
         self.precision = precision
 
+    @abc.abstractmethod
     def _features(self, images: Tensor) -> Tensor:
         """uint8 (B, H, W, 3) -> (B, F)."""
-        raise NotImplementedError
 
     def encode(self, images: np.ndarray | Tensor) -> Tensor:
         """Features (N, F) float32 of uint8 images (N, H, W, 3)."""
