@@ -14,13 +14,7 @@ from swim.worldmodel.synthetic import render
 TRAIN = TrainConfig.preset("debug")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():  # type: ignore[no-untyped-def]
-    # tiny models: a second thread only adds synchronisation, which is very slow on a loaded machine
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def make(**over: str) -> WorldModel:

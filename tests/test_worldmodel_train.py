@@ -28,13 +28,7 @@ os.environ["SWIM_PROGRESS"] = "0"
 JOB = WorldModelJobConfig.preset("debug")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():  # type: ignore[no-untyped-def]
-    # tiny models: a second thread only adds synchronisation, which is very slow on a loaded machine
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
