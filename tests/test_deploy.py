@@ -124,3 +124,9 @@ def test_deploy_cli_end_to_end(setup, tmp_path):
     Image.fromarray(np.zeros((48, 48, 3), np.uint8)).save(tmp_path / "goal.png")
     bad = subprocess.run(base + ["--goal", str(tmp_path / "goal.png")], capture_output=True, text=True, env=env, timeout=600)
     assert bad.returncode != 0 and "goal image of size 48x48" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_planning_compile_option_reaches_the_world_model(setup):
+    """PlanningConfig.compile (on in the paper preset) makes the agent's W run compiled rollouts; debug stays eager."""
+    assert _agent(setup).view.model._compiled_step is None
+    assert _agent(setup, **{"planning.compile": "true"}).view.model._compiled_step is not None

@@ -150,5 +150,5 @@ def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model:
     from swim.agents.view import WorldModelView
     from swim.worldmodel.trainer import load_model
 
-    view = WorldModelView(load_model(world_model), config.planning.precision)
+    view = WorldModelView(load_model(world_model), config.planning.precision, compile=config.planning.compile)
     return SwimAgent(view, episodes, config, affordance=affordance, name=kind)

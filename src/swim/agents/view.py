@@ -21,10 +21,10 @@ _PRECISION = {"bf16": "bfloat16", "float32": "float32"}
 class WorldModelView:
     """``observe``, ``imagine``, ``features``, ``reward`` of ``model`` on camera-sized HWC uint8 images."""
 
-    def __init__(self, model: WorldModel, precision: str = "bf16") -> None:
+    def __init__(self, model: WorldModel, precision: str = "bf16", compile: bool = False) -> None:
         if precision not in _PRECISION:
             raise ValueError(f"precision {precision!r}: choose bf16 or float32")
-        self.model = model
+        self.model = model.compile_imagine() if compile else model
         self.precision = _PRECISION[precision]
 
     def _images(self, images: Tensor | np.ndarray) -> Tensor:

@@ -41,6 +41,9 @@ class PlanningConfig(Config):
     reward_head_is_distance: bool = True
     #: reduced precision for the world-model rollouts (the CPU has AMX); ``float32`` to compare
     precision: Literal["float32", "bf16"] = "bf16"
+    #: fuse the rollout's per-step elementwise work with torch.compile (``WorldModel.compile_imagine``): the
+    #: first plan compiles for tens of seconds (cached on disk after), so only worth it for many long plans
+    compile: bool = True
     #: sequences scored per objective call (bounds memory); 0 = the whole population at once
     chunk: int = 0
     #: torch intra-op threads while planning (0 = leave torch's setting). On a loaded 2-core machine 1 thread
@@ -49,8 +52,9 @@ class PlanningConfig(Config):
     seed: int = 0
 
     PRESETS = {
-        "debug": {"gmm_proposals": 28, "affordance_proposals": 12, "iterations": 2, "top_trajectories": 4, "precision": "float32"},
-        "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 3, "top_trajectories": 6},
+        "debug": {"gmm_proposals": 28, "affordance_proposals": 12, "iterations": 2, "top_trajectories": 4, "precision": "float32",
+                  "compile": False},
+        "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 3, "top_trajectories": 6, "compile": False},
         "paper": {},
     }
 

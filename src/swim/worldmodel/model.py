@@ -33,27 +33,38 @@ class WorldModelInputError(ValueError):
 
 
 
-def _gru_step(w: dict[str, Tensor | None], proj: Tensor, stoch: Tensor, deter: Tensor, eps: float) -> tuple[Tensor, Tensor]:
-    """One prior step on :meth:`WorldModel._weights`' layout ``w``: proj (N, hidden) = in_action(a) + bias,
+def _gru_step(w: dict[str, Tensor | None], act: Tensor, stoch: Tensor, deter: Tensor, eps: float) -> tuple[Tensor, Tensor]:
+    """One prior step on :meth:`WorldModel._weights`' layout ``w``: act (N, 9) normalised actions,
     stoch (N or 1, S), deter (N or 1, D) -> (deter (N, D), hidden of the prior head (N, hidden))."""
     D = deter.shape[-1]
-    if stoch.shape[0] != proj.shape[0]:  # one shared start state: its GEMMs run on one row and broadcast
-        x = F.elu(proj + stoch @ w["w_in_s"].t())
+    fuse = torch.compiler.is_compiling()
+    if stoch.shape[0] != act.shape[0]:  # one shared start state: its GEMMs run on one row and broadcast
+        x = F.elu(torch.addmm(w["b_in"], act, w["w_in_a"].t()) + stoch @ w["w_in_s"].t())
         pre = x @ w["w_x"].t() + deter @ w["w_h"].t()
         pre = pre if w["b_gru"] is None else pre + w["b_gru"]
-    else:  # one GEMM over [x, h] (K = hidden + deter) rather than two accumulated ones
-        # compiled: bias adds stay outside the GEMMs, so inductor fuses them into the elementwise kernels
-        fuse = torch.compiler.is_compiling()
-        x = F.elu(proj + stoch @ w["w_in_s"].t() if fuse else torch.addmm(proj, stoch, w["w_in_s"].t()))
+    else:
+        # [z, a] in one GEMM, then one GEMM over [x, h] (K = hidden + deter) rather than two accumulated ones;
+        # compiled, bias adds stay outside the GEMMs so that inductor fuses them into the elementwise kernels
+        za = torch.cat([stoch, act], -1)
+        x = F.elu(za @ w["w_za"].t() + w["b_in"] if fuse else torch.addmm(w["b_in"], za, w["w_za"].t()))
         xh = torch.cat([x, deter], -1)
         pre = xh @ w["w_gru"].t() if w["b_gru"] is None else torch.addmm(w["b_gru"], xh, w["w_gru"].t())
+    if fuse:  # inductor's sigmoid, tanh and LayerNorm loops cost ~2x these one-exp forms (measured, 2000 x 1800)
+        p = pre.float()
+        if w["ln_w"] is not None:
+            mu = p.mean(-1, keepdim=True)
+            p = (p - mu) * torch.rsqrt((p - mu).square().mean(-1, keepdim=True) + eps) * w["ln_w"].float() + w["ln_b"].float()
+        gates = torch.reciprocal(1.0 + torch.exp(-p[:, : 2 * D]))  # [reset, update]; the update's -1 is in the bias
+        cand = 2.0 * torch.reciprocal(1.0 + torch.exp(-2.0 * gates[:, :D] * p[:, 2 * D :])) - 1.0  # tanh
+        h = deter.float()
+        new = (h + gates[:, D:] * (cand - h)).to(deter.dtype)
+        return new, F.elu(new @ w["w_ph"].t() + w["b_ph"])
     if w["ln_w"] is not None:
         pre = F.layer_norm(pre, (3 * D,), w["ln_w"], w["ln_b"], eps)
-    gates = torch.sigmoid(pre[:, : 2 * D])  # [reset, update]; the update's -1 is in the bias
+    gates = torch.sigmoid(pre[:, : 2 * D])
     cand = torch.tanh(gates[:, :D] * pre[:, 2 * D :])
     new = torch.lerp(deter.expand_as(cand), cand, gates[:, D:])
-    fuse = torch.compiler.is_compiling()
-    return new, F.elu(new @ w["w_ph"].t() + w["b_ph"] if fuse else torch.addmm(w["b_ph"], new, w["w_ph"].t()))
+    return new, F.elu(torch.addmm(w["b_ph"], new, w["w_ph"].t()))
 
 
 class WorldModel(nn.Module):
@@ -224,11 +235,10 @@ class WorldModel(nn.Module):
         a = self.normalise_actions(action_seqs, "action_seqs")
         noise = self.rssm.draw_noise((H, N), generator).to(self.device) if sample else None
         mean_only = noise is None and self.cfg.stoch_kind == "gaussian"
-        D, Hd = self.cfg.deter, self.cfg.hidden
+        D = self.cfg.deter
         with torch.inference_mode():
             w = self._weights(dtype)
-            # every action's input projection in one GEMM, laid out (H, N, hidden) so each step reads a block
-            proj = torch.addmm(w["b_in"], a.transpose(0, 1).reshape(H * N, -1).to(dtype), w["w_in_a"].t()).view(H, N, Hd)
+            a = a.transpose(0, 1).to(dtype).contiguous()  # (H, N, 9): each step reads a block
             out = torch.empty(N, H, self.cfg.feature_size, dtype=torch.float32, device=self.device)
             deter = state.deter.reshape(1, D).to(dtype)
             stoch = state.stoch.reshape(1, -1).to(dtype)
@@ -236,7 +246,7 @@ class WorldModel(nn.Module):
             for t in range(H):
                 # t = 0 (one shared start state, other shapes) runs eagerly
                 step = self._compiled_step if (self._compiled_step is not None and t) else _gru_step
-                deter, hid = step(w, proj[t], stoch, deter, eps)
+                deter, hid = step(w, a[t], stoch, deter, eps)
                 if mean_only:
                     stoch = torch.addmm(w["b_pm"], hid, w["w_pm"].t())
                 else:
@@ -277,6 +287,7 @@ class WorldModel(nn.Module):
             bias = (norm.bias if norm is not None else r.gru.linear.bias)[order] + shift
             out = {
                 "w_in_s": r.in_stoch.weight, "b_in": r.in_stoch.bias, "w_in_a": r.in_action.weight,
+                "w_za": torch.cat([r.in_stoch.weight, r.in_action.weight], 1),
                 "w_gru": w_gru, "w_x": w_gru[:, :hidden], "w_h": w_gru[:, hidden:],
                 "ln_w": norm.weight[order] if norm is not None else None, "ln_b": bias if norm is not None else None,
                 "b_gru": bias if norm is None else None,
