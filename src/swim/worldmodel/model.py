@@ -327,7 +327,13 @@ class WorldModel(nn.Module):
             "image": L.masked_mean(image_per, mask, den.get("image")),
             "kl": L.masked_mean(L.free_kl(kl, train.free_nats), mask, den.get("kl")),
         }
-        metrics = {"kl_raw": L.masked_mean(kl, mask).detach(),
+        first = torch.zeros_like(mask)
+        first[:, 0] = mask[:, 0]
+        # the first frame's KL is against the fixed prior of the zero state: the information the posterior
+        # takes from the image, which grows as reconstruction improves; the later frames' KL measures how
+        # well the prior predicts through the actions, which is what pre-training should lower
+        metrics = {"kl_raw": L.masked_mean(kl, mask).detach(), "kl_first": L.masked_mean(kl, first).detach(),
+                   "kl_transition": L.masked_mean(kl, mask & ~first).detach(),
                    "image_mse": (L.masked_mean(image_per, mask) * 2 / x[0, 0].numel()).detach()}
         if "reward" in batch:
             rmask = mask & batch["reward_mask"].to(self.device, torch.bool)
