@@ -160,11 +160,12 @@ class WorldModel(nn.Module):
         proj = self.rssm.in_action(actions)  # every action projected in one GEMM
         proj = torch.cat([torch.zeros_like(proj[:, :1]).expand(B, 1, -1), proj], 1) if T > 1 else torch.zeros(
             B, 1, self.cfg.hidden, dtype=embed.dtype, device=embed.device)
+        embed_proj = self.rssm.post_embed(embed)  # every frame's share of the posterior in one GEMM
         state = self.rssm.initial((B,), embed.device)
         posts, priors = [], []
         for t in range(T):
             prior = self.rssm.prior_step(state, proj[:, t], None)
-            stoch, stats = self.rssm.posterior(prior.deter, embed[:, t], None if noise is None else noise[:, t])
+            stoch, stats = self.rssm.posterior(prior.deter, embed_proj[:, t], None if noise is None else noise[:, t])
             state = RSSMState(prior.deter, stoch, stats)
             posts.append(state)
             priors.append(prior)

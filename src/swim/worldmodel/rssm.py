@@ -98,7 +98,10 @@ class RSSM(nn.Module):
         self.gru = FusedGRU(hidden, deter, cfg.gru_norm)
         self.prior_hidden = nn.Linear(deter, hidden)
         self.prior_out = nn.Linear(hidden, stat_size)
-        self.post_hidden = nn.Linear(deter + embed, hidden)
+        # the posterior's hidden layer on [h, e], split likewise: the e part of every frame is one GEMM before
+        # the time loop (per-step weight gradients of a 4096-wide input were ~15% of a training step)
+        self.post_deter = nn.Linear(deter, hidden, bias=False)
+        self.post_embed = nn.Linear(embed, hidden)
         self.post_out = nn.Linear(hidden, stat_size)
 
     # --- distributions -------------------------------------------------------------------------
@@ -166,7 +169,7 @@ class RSSM(nn.Module):
         stats = self._stats(self.prior_out(F.elu(self.prior_hidden(deter))))
         return RSSMState(deter, self._sample(stats, noise), stats)
 
-    def posterior(self, deter: Tensor, embed: Tensor, noise: Tensor | None = None) -> tuple[Tensor, Tensor]:
-        """(stoch, stats) of q(z_t | h_t, e_t)."""
-        stats = self._stats(self.post_out(F.elu(self.post_hidden(torch.cat([deter, embed], -1)))))
+    def posterior(self, deter: Tensor, embed_proj: Tensor, noise: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """(stoch, stats) of q(z_t | h_t, e_t); ``embed_proj`` = post_embed(e_t), shape (B, hidden)."""
+        stats = self._stats(self.post_out(F.elu(self.post_deter(deter) + embed_proj)))
         return self._sample(stats, noise), stats
