@@ -51,13 +51,15 @@ def bench(size: str, length: int, repeats: int, threads: int) -> dict:
     flops = cfg.iterations * cfg.population * length * step_flops(model)
     out, plans, objectives = {"gflop_per_plan": flops / 1e9}, {}, {}
     for precision in ("float32", "bf16"):
-        view = WorldModelView(model, precision)
+        view = WorldModelView(model, precision, compile=cfg.compile)
         with torch.inference_mode():
             state = view.observe(obs, torch.zeros(1, 0, A.DIM))
             goal = view.features(goal_img)[0]
         objective = GoalObjective(view, state, goal, precision=precision)
         c = cfg.with_overrides({"precision": precision, "threads": str(threads)})
-        plan(objective, props[:200], bounds, c.with_overrides({"gmm_proposals": "140", "affordance_proposals": "60"}))  # warm-up
+        t0 = time.perf_counter()
+        plan(objective, props, bounds, c)  # warm-up; compiles the rollout step for this population (or loads it)
+        out.setdefault("first_plan_s", {})[precision] = time.perf_counter() - t0
         times, cpu = [], []
         for _ in range(repeats):
             c0 = time.process_time()
