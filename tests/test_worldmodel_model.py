@@ -219,8 +219,14 @@ def test_compiled_imagine_equals_eager() -> None:
     start = m.observe(b["images"], b["actions"], b["mask"])[0, -1]
     acts = torch.rand(5, 6, 9)
     eager = {p: m.imagine(start, acts, precision=p) for p in ("float32", "bfloat16")}
+    feats = eager["float32"]
+    reward = m.reward(feats)
+    sampled = lambda: m.imagine(start, acts, precision="float32", sample=True, generator=torch.Generator().manual_seed(3))  # noqa: E731
+    eager_sampled = sampled()
     m.compile_imagine()
     torch.testing.assert_close(m.imagine(start, acts, precision="float32"), eager["float32"], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(m.reward(feats), reward, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(sampled(), eager_sampled, atol=1e-5, rtol=1e-5)
     assert (m.imagine(start, acts, precision="bfloat16") - eager["bfloat16"]).abs().max() < 0.05
     m.compile_imagine(False)
     assert torch.equal(m.imagine(start, acts, precision="float32"), eager["float32"])

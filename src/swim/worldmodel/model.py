@@ -12,7 +12,7 @@ No method changes its inputs.
 
 from __future__ import annotations
 
-from typing import Iterator
+from typing import Any, Iterator
 
 import torch
 import torch.nn.functional as F
@@ -67,6 +67,13 @@ def _gru_step(w: dict[str, Tensor | None], act: Tensor, stoch: Tensor, deter: Te
     return new, F.elu(torch.addmm(w["b_ph"], new, w["w_ph"].t()))
 
 
+def _mean_step(w: dict[str, Tensor | None], act: Tensor, stoch: Tensor, deter: Tensor, eps: float) -> tuple[Tensor, Tensor, Tensor]:
+    """:func:`_gru_step` then the Gaussian prior's mean -> (deter (N, D), stoch (N, S), feature (N, D + S) float32)."""
+    deter, hid = _gru_step(w, act, stoch, deter, eps)
+    stoch = hid @ w["w_pm"].t() + w["b_pm"] if torch.compiler.is_compiling() else torch.addmm(w["b_pm"], hid, w["w_pm"].t())
+    return deter, stoch, torch.cat([deter, stoch], -1).float()
+
+
 class WorldModel(nn.Module):
     def __init__(self, cfg: WorldModelConfig) -> None:
         super().__init__()
@@ -86,7 +93,7 @@ class WorldModel(nn.Module):
         self.reward_head = nn.Sequential(*layers, nn.Linear(width, 1))
         self.register_buffer("action_offset", torch.tensor(cfg.action_offset, dtype=torch.float32), persistent=False)
         self.register_buffer("action_scale", torch.tensor(cfg.action_scale, dtype=torch.float32), persistent=False)
-        self._compiled_step = None  # see compile_imagine()
+        self._compiled: dict[str, Any] = {}  # see compile_imagine()
         self._weight_cache: dict[torch.dtype, tuple[tuple[tuple[int, int], ...], dict[str, Tensor | None]]] = {}
 
     @property
@@ -198,7 +205,7 @@ class WorldModel(nn.Module):
         if features.shape[-1] != self.cfg.feature_size:
             raise WorldModelInputError(f"features: last dim {features.shape[-1]}, expected {self.cfg.feature_size}")
         with torch.inference_mode():
-            return self.reward_head(features.to(self.device, torch.float32)).squeeze(-1)
+            return self._compiled.get("reward", self.reward_head)(features.to(self.device, torch.float32)).squeeze(-1)
 
     def decode(self, features: Tensor) -> Tensor:
         """Mean images of features (..., F) -> (..., 3, H, W) float in 0..1."""
@@ -240,31 +247,33 @@ class WorldModel(nn.Module):
         with torch.inference_mode():
             w = self._weights(dtype)
             a = a.transpose(0, 1).to(dtype).contiguous()  # (H, N, 9): each step reads a block
-            out = torch.empty(N, H, self.cfg.feature_size, dtype=torch.float32, device=self.device)
             deter = state.deter.reshape(1, D).to(dtype)
             stoch = state.stoch.reshape(1, -1).to(dtype)
             eps = self.rssm.gru.norm.eps if w["ln_w"] is not None else 0.0
+            feats = []
             for t in range(H):
                 # t = 0 (one shared start state, other shapes) runs eagerly
-                step = self._compiled_step if (self._compiled_step is not None and t) else _gru_step
-                deter, hid = step(w, a[t], stoch, deter, eps)
+                compiled = self._compiled if t else {}
                 if mean_only:
-                    stoch = torch.addmm(w["b_pm"], hid, w["w_pm"].t())
+                    deter, stoch, f = compiled.get("mean", _mean_step)(w, a[t], stoch, deter, eps)
                 else:
+                    deter, hid = compiled.get("gru", _gru_step)(w, a[t], stoch, deter, eps)
                     stats = self.rssm._stats(torch.addmm(w["b_po"], hid, w["w_po"].t()))
                     stoch = self.rssm._sample(stats, None if noise is None else noise[t].to(dtype))
-                out[:, t, :D].copy_(deter)
-                out[:, t, D:].copy_(stoch)
-            return out
+                    f = torch.cat([deter, stoch], -1).float()
+                feats.append(f)
+            return torch.stack(feats, 1)
 
     def compile_imagine(self, enable: bool = True) -> "WorldModel":
-        """Run :meth:`imagine`'s per-step elementwise work (input ELU, LayerNorm, GRU gates, head ELU)
-        as kernels that torch.compile (inductor, a C++ compiler on CPU) fuses around the GEMMs.
+        """Run :meth:`imagine`'s per-step elementwise work (input ELU, LayerNorm, GRU gates, head ELU,
+        feature writes) and :meth:`reward`'s MLP as kernels that torch.compile (inductor, a C++ compiler on
+        CPU) fuses around the GEMMs.
 
-        The first call per (dtype, N) compiles (tens of seconds on 2 cores; inductor
+        The first call per (dtype, shape) compiles (tens of seconds on 2 cores; inductor
         caches the code on disk, so later processes start in seconds). Results equal the eager path
         to float rounding. Returns ``self``."""
-        self._compiled_step = torch.compile(_gru_step, dynamic=False) if enable else None
+        self._compiled = {"mean": torch.compile(_mean_step, dynamic=False), "gru": torch.compile(_gru_step, dynamic=False),
+                          "reward": torch.compile(self.reward_head, dynamic=False)} if enable else {}
         return self
 
     def _weights(self, dtype: torch.dtype) -> dict[str, Tensor | None]:
