@@ -44,8 +44,9 @@ def as_image_batch(images: np.ndarray | Tensor, name: str = "images") -> Tensor:
 
 
 def cosine_distance(a: Tensor, b: Tensor) -> Tensor:
-    """1 - cos(a, b) over the last dimension, broadcast: (..., F), (..., F) -> (...), float32."""
-    return 1.0 - torch.nn.functional.cosine_similarity(a.float(), b.float(), dim=-1, eps=1e-8)
+    """1 - cos(a, b) over the last dimension, broadcast: (..., F), (..., F) -> (...), float32, in [0, 2]
+    (clamped: rounding makes cos of equal vectors exceed 1 by an ulp with some thread counts)."""
+    return (1.0 - torch.nn.functional.cosine_similarity(a.float(), b.float(), dim=-1, eps=1e-8)).clamp(0.0, 2.0)
 
 
 class FeatureBackend(abc.ABC):
