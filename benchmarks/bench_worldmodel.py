@@ -20,6 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode
 
+from swim.planning.objective import cosine_similarity
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
 from swim.worldmodel.model import WorldModel
 from swim.worldmodel.rssm import RSSMState
@@ -79,7 +80,7 @@ def naive_imagine(model: WorldModel, state: RSSMState, acts: torch.Tensor) -> to
 
 def objective(model: WorldModel, feats: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
     """The planner's score of each sequence: summed cosine to the goal feature plus the reward head."""
-    return (F.cosine_similarity(feats, goal, dim=-1) + model.reward(feats)).sum(-1)
+    return (cosine_similarity(goal, feats) + model.reward(feats)).sum(-1)
 
 
 def main() -> None:
