@@ -49,15 +49,25 @@ def _gru_step(w: dict[str, Tensor | None], act: Tensor, stoch: Tensor, deter: Te
         x = F.elu(za @ w["w_za"].t() + w["b_in"] if fuse else torch.addmm(w["b_in"], za, w["w_za"].t()))
         xh = torch.cat([x, deter], -1)
         pre = xh @ w["w_gru"].t() if w["b_gru"] is None else torch.addmm(w["b_gru"], xh, w["w_gru"].t())
-    if fuse:  # inductor's sigmoid, tanh and LayerNorm loops cost ~2x these one-exp forms (measured, 2000 x 1800)
+    if fuse:
+        # LayerNorm as row statistics applied to each gate's column block, and one-exp sigmoid/tanh: inductor
+        # then runs the gates as one loop over (N, D) reading the GEMM output once, instead of writing the
+        # normalised (N, 3D) and gate (N, 2D) values out in float32 (measured ~1.3x faster per step)
         p = pre.float()
         if w["ln_w"] is not None:
             mu = p.mean(-1, keepdim=True)
-            p = (p - mu) * torch.rsqrt((p - mu).square().mean(-1, keepdim=True) + eps) * w["ln_w"].float() + w["ln_b"].float()
-        gates = torch.reciprocal(1.0 + torch.exp(-p[:, : 2 * D]))  # [reset, update]; the update's -1 is in the bias
-        cand = 2.0 * torch.reciprocal(1.0 + torch.exp(-2.0 * gates[:, :D] * p[:, 2 * D :])) - 1.0  # tanh
+            rstd = torch.rsqrt((p - mu).square().mean(-1, keepdim=True) + eps)
+        lw, lb = (w["ln_w"].float(), w["ln_b"].float()) if w["ln_w"] is not None else (None, None)
+
+        def block(i: int) -> Tensor:
+            x = p[:, i * D : (i + 1) * D]
+            return x if lw is None else (x - mu) * rstd * lw[i * D : (i + 1) * D] + lb[i * D : (i + 1) * D]
+
+        reset = torch.reciprocal(1.0 + torch.exp(-block(0)))
+        update = torch.reciprocal(1.0 + torch.exp(-block(1)))  # its -1 is in the bias
+        cand = 2.0 * torch.reciprocal(1.0 + torch.exp(-2.0 * reset * block(2))) - 1.0  # tanh
         h = deter.float()
-        new = (h + gates[:, D:] * (cand - h)).to(deter.dtype)
+        new = (h + update * (cand - h)).to(deter.dtype)
         return new, F.elu(new @ w["w_ph"].t() + w["b_ph"])
     if w["ln_w"] is not None:
         pre = F.layer_norm(pre, (3 * D,), w["ln_w"], w["ln_b"], eps)
