@@ -230,3 +230,16 @@ def test_compiled_imagine_equals_eager() -> None:
     assert (m.imagine(start, acts, precision="bfloat16") - eager["bfloat16"]).abs().max() < 0.05
     m.compile_imagine(False)
     assert torch.equal(m.imagine(start, acts, precision="float32"), eager["float32"])
+
+
+def test_checkpoints_with_the_unsplit_posterior_layer_load() -> None:
+    """State dicts from before the posterior's Linear on [h, e] was split (post_hidden) load into the split layers."""
+    m = make()
+    sd = m.state_dict()
+    old = {k: v for k, v in sd.items() if not k.startswith(("rssm.post_deter.", "rssm.post_embed."))}
+    old["rssm.post_hidden.weight"] = torch.cat([sd["rssm.post_deter.weight"], sd["rssm.post_embed.weight"]], 1)
+    old["rssm.post_hidden.bias"] = sd["rssm.post_embed.bias"]
+    fresh = WorldModel(m.cfg)
+    fresh.load_state_dict(old)
+    b = batch()
+    assert torch.equal(fresh.observe(b["images"], b["actions"], b["mask"]).feature, m.observe(b["images"], b["actions"], b["mask"]).feature)

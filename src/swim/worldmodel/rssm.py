@@ -104,6 +104,15 @@ class RSSM(nn.Module):
         self.post_embed = nn.Linear(embed, hidden)
         self.post_out = nn.Linear(hidden, stat_size)
 
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):  # type: ignore[no-untyped-def]
+        # checkpoints written before the posterior's layer was split hold one Linear on [h, e]: split it
+        old = state_dict.pop(prefix + "post_hidden.weight", None)
+        if old is not None:
+            state_dict[prefix + "post_deter.weight"] = old[:, : self.cfg.deter]
+            state_dict[prefix + "post_embed.weight"] = old[:, self.cfg.deter :]
+            state_dict[prefix + "post_embed.bias"] = state_dict.pop(prefix + "post_hidden.bias")
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     # --- distributions -------------------------------------------------------------------------
     def _stats(self, raw: Tensor) -> Tensor:
         if self.cfg.stoch_kind == "gaussian":
