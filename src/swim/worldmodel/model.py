@@ -52,7 +52,7 @@ def _gru_step(w: dict[str, Tensor | None], act: Tensor, stoch: Tensor, deter: Te
     if fuse:
         # LayerNorm as row statistics applied to each gate's column block, and one-exp sigmoid/tanh: inductor
         # then runs the gates as one loop over (N, D) reading the GEMM output once, instead of writing the
-        # normalised (N, 3D) and gate (N, 2D) values out in float32 (measured ~1.3x faster per step)
+        # normalised (N, 3D) and gate (N, 2D) values out in float32 (measured 1.1-1.3x faster per step)
         p = pre.float()
         if w["ln_w"] is not None:
             mu = p.mean(-1, keepdim=True)
