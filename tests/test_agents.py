@@ -144,3 +144,21 @@ def test_bc_affordance_replays_the_best_trajectory(mixed_rd, backend):
     res = run_trials(agent, "cabinet", 1, seed=3)
     assert res.episodes[0].success, res.summary()
     assert res.summary()["success_rate"] == 1.0 and res.summary()["trials"] == 1
+
+
+def test_cli_finetune_trains_the_reward_head_on_goal_distances(mixed_rd, tmp_path, capsys):
+    """`swim worldmodel finetune` labels the episodes' goal distances (cached in OUT/rewards.npz) and trains the head."""
+    from swim.cli.main import main
+    from swim.training.metrics import read_metrics
+
+    out = tmp_path / "W"
+    args = ["worldmodel", "finetune", "--episodes", *map(str, mixed_rd), "--out", str(out), "--preset", "debug"]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert (out / "rewards.npz").is_file()
+    losses = [m["train/loss/reward"] for m in read_metrics(out)]
+    assert losses and all(v > 0 for v in losses)
+    without = tmp_path / "W0"
+    assert main(args[:-4] + ["--out", str(without), "--preset", "debug", "--rewards", "none"]) == 0
+    assert not (without / "rewards.npz").exists()
+    assert all(m["train/loss/reward"] == 0 for m in read_metrics(without))

@@ -169,8 +169,12 @@ def test_cli_pretrain_finetune_rollout(data: dict[str, Path], tmp_path: Path, ca
     pre, fine, png = tmp_path / "pre", tmp_path / "fine", tmp_path / "rollout.png"
     assert main(["worldmodel", "pretrain", "--clips", str(data["clips"]), "--out", str(pre), "--preset", "debug"]) == 0
     assert json.loads(capsys.readouterr().out)["step"] == 6
+    # synthetic episodes have no simulated task, so no goal image to label rewards with: a clear error, then none
     assert main(["worldmodel", "finetune", "--episodes", str(data["episodes"]), "--init", str(pre), "--out", str(fine),
-                 "--preset", "debug", "--set", "train.pictures=true"]) == 0
+                 "--preset", "debug"]) == 2
+    assert "--rewards none" in capsys.readouterr().err
+    assert main(["worldmodel", "finetune", "--episodes", str(data["episodes"]), "--init", str(pre), "--out", str(fine),
+                 "--preset", "debug", "--set", "train.pictures=true", "--rewards", "none"]) == 0
     capsys.readouterr()
     assert sorted(p.name for p in (fine / "pictures").iterdir()) == ["step_00000003.png", "step_00000006.png"]
     keys = read_metrics(fine)[0]
@@ -182,7 +186,7 @@ def test_cli_pretrain_finetune_rollout(data: dict[str, Path], tmp_path: Path, ca
     assert img.shape[0] == 2 + 6 * (16 + 2)  # 2 episodes x (real, reconstruction, imagination) rows
     # a mismatched --init is refused with a message that says what to do
     assert main(["worldmodel", "finetune", "--episodes", str(data["episodes"]), "--init", str(pre), "--out",
-                 str(tmp_path / "bad"), "--preset", "debug", "--set", "model.deter=8"]) == 2
+                 str(tmp_path / "bad"), "--preset", "debug", "--set", "model.deter=8", "--rewards", "none"]) == 2
     assert "model config differs" in capsys.readouterr().err
 
 

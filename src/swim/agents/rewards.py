@@ -54,7 +54,11 @@ def compute_labels(roots: Sequence[str | Path], backend, out: str | Path, goals:
     goals = goals or GoalCache()
     arrays: dict[str, np.ndarray] = {"paths": np.array([str(p) for p in data.paths]), "backend": np.array(backend.name)}
     for i in range(len(data)):
-        arrays[f"r{i}"] = episode_labels(data[i], backend, goals)
+        try:
+            arrays[f"r{i}"] = episode_labels(data[i], backend, goals)
+        except ValueError as exc:  # an episode of no simulated task: its goal image cannot be rendered
+            raise DataFormatError(f"{data.paths[i]}: no goal image for reward labels ({exc}); label episodes of the "
+                                  "simulated tasks only, or train without a reward head (--rewards none)") from exc
         if (i + 1) % 25 == 0:
             log(f"reward labels: {i + 1}/{len(data)} episodes")
     path = Path(out) / LABELS

@@ -22,6 +22,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fine.add_argument("--episodes", required=True, nargs="+", help="episode directories (swim.episodes); several = joint")
     fine.add_argument("--init", help="a pre-trained W (output dir of pretrain); none = MBRL-Affordance baseline")
     fine.add_argument("--out", required=True, help="output directory (rerun to resume)")
+    fine.add_argument("--rewards", default="efficientnet_lite0", choices=("efficientnet_lite0", "r3m", "none"),
+                      help="train the reward head on each frame's distance to its task's goal image in this feature "
+                           "space (labels cached in OUT/rewards.npz; default efficientnet_lite0); none: no reward head")
+    fine.add_argument("--r3m-weights", help="R3M ResNet18 checkpoint file (with --rewards r3m)")
     add_config_args(fine)
     fine.set_defaults(func=_finetune)
 
@@ -60,8 +64,20 @@ def _finetune(args: argparse.Namespace) -> int:
     from swim.worldmodel.trainer import train
 
     job = _job(args)
-    source = EpisodeSequences(args.episodes, job.model.image_size, job.train.seq_len)
+    rewards = None if args.rewards == "none" else _reward_labels(args)
+    source = EpisodeSequences(args.episodes, job.model.image_size, job.train.seq_len, rewards)
     return _report(train(job, source, args.out, init=args.init))
+
+
+def _reward_labels(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """The reward function of the goal-distance labels in ``OUT/rewards.npz``, computed first if absent."""
+    from swim.agents.rewards import LABELS, compute_labels, load_labels, reward_fn
+    from swim.features import make_backend
+
+    path = Path(args.out) / LABELS
+    if not path.is_file():
+        compute_labels(args.episodes, make_backend(args.rewards, args.r3m_weights), args.out, log=print)
+    return reward_fn(load_labels(path, args.episodes))
 
 
 def _rollout(args: argparse.Namespace) -> int:
