@@ -14,7 +14,7 @@ S="${PYTHON:-python} -m swim"
 mkdir -p "$O"
 for T in $TASKS; do
   $S collect --task "$T" --policy oracle --episodes 25 --out "$O/rd_$T" --seed 0
-  $S worldmodel finetune --episodes "$O/rd_$T" --init "$W0" --out "$O/W_$T" --preset quick \
+  $S worldmodel finetune --episodes "$O/rd_$T" --init "$W0" --out "$O/W_$T" --preset quick --rewards none \
      --set train.iterations=6 --set train.batches_per_iteration=25 --set train.batch_size=12 > /dev/null
   common=(--task "$T" --episodes "$O/rd_$T" --trials 25 --preset quick --json)
   $S deploy "${common[@]}" --world-model "$O/W_$T" --affordance "$G" --set planning.reward_head_weight=0 > "$O/swim_$T.json"
