@@ -53,12 +53,16 @@ def compute_labels(roots: Sequence[str | Path], backend, out: str | Path, goals:
     data = EpisodeDataset(*roots).require_nonempty()
     goals = goals or GoalCache()
     arrays: dict[str, np.ndarray] = {"paths": np.array([str(p) for p in data.paths]), "backend": np.array(backend.name)}
+    from swim.sim.tasks.base import task_names
+
+    known = task_names()
     for i in range(len(data)):
-        try:
-            arrays[f"r{i}"] = episode_labels(data[i], backend, goals)
-        except ValueError as exc:  # an episode of no simulated task: its goal image cannot be rendered
-            raise DataFormatError(f"{data.paths[i]}: no goal image for reward labels ({exc}); label episodes of the "
-                                  "simulated tasks only, or train without a reward head (--rewards none)") from exc
+        ep = data[i]
+        if ep.task not in known:
+            raise DataFormatError(f"{data.paths[i]}: task {ep.task!r} is no simulated task ({', '.join(known)}), so it has "
+                                  "no goal image for reward labels; label episodes of the simulated tasks only, or train "
+                                  "without a reward head (--rewards none)")
+        arrays[f"r{i}"] = episode_labels(ep, backend, goals)
         if (i + 1) % 25 == 0:
             log(f"reward labels: {i + 1}/{len(data)} episodes")
     path = Path(out) / LABELS
