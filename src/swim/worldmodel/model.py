@@ -54,14 +54,15 @@ def _gru_step(w: dict[str, Tensor | None], act: Tensor, stoch: Tensor, deter: Te
         # then runs the gates as one loop over (N, D) reading the GEMM output once, instead of writing the
         # normalised (N, 3D) and gate (N, 2D) values out in float32 (measured 1.1-1.3x faster per step)
         p = pre.float()
-        if w["ln_w"] is not None:
+        norm = w["ln_w"] is not None
+        if norm:
             mu = p.mean(-1, keepdim=True)
             rstd = torch.rsqrt((p - mu).square().mean(-1, keepdim=True) + eps)
-        lw, lb = (w["ln_w"].float(), w["ln_b"].float()) if w["ln_w"] is not None else (None, None)
+            lw, lb = w["ln_w"].float(), w["ln_b"].float()
 
         def block(i: int) -> Tensor:
-            x = p[:, i * D : (i + 1) * D]
-            return x if lw is None else (x - mu) * rstd * lw[i * D : (i + 1) * D] + lb[i * D : (i + 1) * D]
+            x, cols = p[:, i * D : (i + 1) * D], slice(i * D, (i + 1) * D)
+            return (x - mu) * rstd * lw[cols] + lb[cols] if norm else x
 
         reset = torch.reciprocal(1.0 + torch.exp(-block(0)))
         update = torch.reciprocal(1.0 + torch.exp(-block(1)))  # its -1 is in the bias
