@@ -27,6 +27,7 @@ from bench_planning import gemm_ceiling, proposals  # noqa: E402
 from swim import actions as A  # noqa: E402
 from swim.agents.view import WorldModelView  # noqa: E402
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, plan  # noqa: E402
+from swim.nn.memory import retain_freed_memory  # noqa: E402
 from swim.worldmodel import WorldModel, WorldModelConfig  # noqa: E402
 
 
@@ -102,8 +103,11 @@ def main() -> None:
     ap.add_argument("--sizes", default="quick,paper")
     ap.add_argument("--threads", type=int, default=1, help="torch threads while planning (PlanningConfig.threads)")
     ap.add_argument("--json", help="also write the figures here")
+    ap.add_argument("--system-malloc", action="store_true",
+                    help="keep glibc's default malloc thresholds (swim's commands retain freed memory: swim.nn.memory)")
     args = ap.parse_args()
-    report = {"threads": args.threads, "proposals": 2000, "iterations": 3, "length": args.length,
+    retained = False if args.system_malloc else retain_freed_memory()
+    report = {"threads": args.threads, "malloc_retains_freed_memory": retained, "proposals": 2000, "iterations": 3, "length": args.length,
               "sizes": {s: bench(s, args.length, args.repeats, args.threads) for s in args.sizes.split(",")}}
     print(json.dumps(report, indent=2))
     if args.json:

@@ -20,6 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode
 
+from swim.nn.memory import retain_freed_memory
 from swim.planning.objective import cosine_similarity
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
 from swim.worldmodel.model import WorldModel
@@ -91,12 +92,15 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's choice)")
     ap.add_argument("--curve-steps", type=int, default=50, help="training steps per precision for the loss curves (0: none)")
     ap.add_argument("--json", help="write the results here too")
+    ap.add_argument("--system-malloc", action="store_true",
+                    help="keep glibc's default malloc thresholds (swim's commands retain freed memory: swim.nn.memory)")
     args = ap.parse_args()
+    retained = False if args.system_malloc else retain_freed_memory()
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     load0 = os.getloadavg()
-    out: dict[str, object] = {"threads": torch.get_num_threads(),
+    out: dict[str, object] = {"threads": torch.get_num_threads(), "malloc_retains_freed_memory": retained,
                               "note": "shared machine: seconds are CPU seconds per thread; compare ratios within this run"}
 
     ceil32, ceil16 = gemm_ceiling(torch.float32, args.reps), gemm_ceiling(torch.bfloat16, args.reps)

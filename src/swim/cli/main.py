@@ -9,6 +9,7 @@ import sys
 
 from swim import __version__
 from swim.cli import commands
+from swim.nn.memory import retain_freed_memory
 
 
 class UserError(Exception):
@@ -34,6 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    retain_freed_memory()  # the command owns the process: big tensors reuse heap pages (swim.nn.memory)
     try:
         result = args.func(args)
     except KeyboardInterrupt:
