@@ -27,7 +27,7 @@ from torch import Tensor
 from swim import actions as A
 from swim.config import Config
 from swim.data.episodes import Episode
-from swim.planning import ActionBounds, GoalObjective, PlanningConfig, gmm_proposals, plan
+from swim.planning import ActionBounds, GoalObjective, PlanningConfig, initial_proposals, plan
 from swim.planning.proposals import GMMProposer, complete_with_cartesian, fit_length, rank_trajectories
 
 
@@ -100,14 +100,13 @@ class SwimAgent:
                   seed: int) -> tuple[Tensor, int]:
         """(P, length, 9) initial proposals: M from the GMM first, then N from G; returns them and M."""
         cfg = self.config.planning
-        bounds = ActionBounds.for_robot(spec)
-        n_gmm = cfg.gmm_proposals if self.affordance is not None else cfg.population
-        gmm = gmm_proposals(goal_features, self.frame_features, self.actions, n_gmm, length, bounds,
-                            top=cfg.top_trajectories, components=cfg.gmm_components, rank_by=cfg.rank_by, seed=seed)
-        parts = [gmm.seqs]
-        if self.affordance is not None and cfg.affordance_proposals > 0:
-            parts.append(affordance_proposals(self.affordance, obs, spec, cfg.affordance_proposals, length, seed))
-        return torch.cat(parts).float(), int(gmm.seqs.shape[0])
+        if self.affordance is None:  # GMM only: the whole population from R_D
+            cfg = replace(cfg, gmm_proposals=cfg.population, affordance_proposals=0)
+        g_seqs = (affordance_proposals(self.affordance, obs, spec, cfg.affordance_proposals, length, seed)
+                  if cfg.affordance_proposals > 0 else None)
+        props, _ = initial_proposals(goal_features, self.frame_features, self.actions, g_seqs, cfg,
+                                     ActionBounds.for_robot(spec), length, seed)
+        return props, cfg.gmm_proposals
 
     def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,
              history: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Plan:
@@ -127,8 +126,7 @@ class SwimAgent:
             state = self.view.observe(np.stack(frames)[None], torch.from_numpy(np.asarray(done, np.float32).reshape(1, len(done), A.DIM)))
         full, m = self.proposals(obs, goal_f, spec, self.config.plan_length, seed)
         props = full[:, len(done):]
-        objective = GoalObjective(self.view, state, goal_f, aggregate=cfg.aggregate, reward_head_weight=cfg.reward_head_weight,
-                                  reward_head_is_distance=cfg.reward_head_is_distance, precision=cfg.precision)
+        objective = GoalObjective.from_config(self.view, state, goal_f, cfg)
         result = plan(objective, props, ActionBounds.for_robot(spec), replace(cfg, seed=cfg.seed + seed))
         seconds = time.perf_counter() - start
         with torch.inference_mode():

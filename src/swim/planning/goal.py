@@ -9,7 +9,7 @@ goal objective. The plan is executed open-loop by the caller.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 import torch
@@ -64,20 +64,35 @@ def plan_to_goal(
     """
     objective = GoalObjective.from_images(model, image, goal_image, config, executed=executed)
     encode = encode or (lambda imgs: model.features(torch.as_tensor(np.asarray(imgs)).permute(0, 3, 1, 2)))
-    parts, gmm = [], None
+    feats, acts, goal = [], [], None
     if config.gmm_proposals > 0:
         with torch.inference_mode():
             feats, acts = episode_frame_features(episodes, encode)
             goal = encode(np.asarray(goal_image)[None])[0]
-        gmm = gmm_proposals(goal, feats, acts, config.gmm_proposals, length, bounds, top=config.top_trajectories,
-                            components=config.gmm_components, rank_by=config.rank_by, seed=config.seed)
+    g_seqs = None
+    if config.affordance_proposals > 0 and affordance_proposals is not None:
+        generator = torch.Generator().manual_seed(config.seed)
+        g_seqs = complete_with_cartesian(affordance_proposals[: config.affordance_proposals].float(), length, generator,
+                                         bounds=bounds)
+    proposals, gmm = initial_proposals(goal, feats, acts, g_seqs, config, bounds, length, config.seed)
+    return GoalPlan(plan(objective, proposals, bounds, config), proposals, config.gmm_proposals, gmm)
+
+
+def initial_proposals(goal: Tensor | None, frame_features: Sequence[Tensor], actions: Sequence[np.ndarray],
+                      affordance_seqs: Tensor | None, config: PlanningConfig, bounds: ActionBounds, length: int,
+                      seed: int) -> tuple[Tensor, GMMProposals | None]:
+    """CEM's first population (M + N, length, 9): ``config.gmm_proposals`` sequences from the GMM fitted to the
+    R_D trajectories nearest ``goal`` (F,) (frame features (T_i + 1, F) and actions (T_i, 9) per episode),
+    then the first ``config.affordance_proposals`` of G's ``affordance_seqs`` (n, length, 9)."""
+    parts, gmm = [], None
+    if config.gmm_proposals > 0:
+        gmm = gmm_proposals(goal, frame_features, actions, config.gmm_proposals, length, bounds, top=config.top_trajectories,
+                            components=config.gmm_components, rank_by=config.rank_by, seed=seed)
         parts.append(gmm.seqs)
     n = config.affordance_proposals
     if n > 0:
-        if affordance_proposals is None or affordance_proposals.shape[0] < n:
-            got = 0 if affordance_proposals is None else affordance_proposals.shape[0]
+        got = 0 if affordance_seqs is None else affordance_seqs.shape[0]
+        if got < n:
             raise PlanningError(f"config asks for {n} affordance-model proposals but {got} were given")
-        generator = torch.Generator().manual_seed(config.seed)
-        parts.append(complete_with_cartesian(affordance_proposals[:n].float(), length, generator, bounds=bounds))
-    proposals = torch.cat(parts)
-    return GoalPlan(plan(objective, proposals, bounds, config), proposals, config.gmm_proposals, gmm)
+        parts.append(affordance_seqs[:n])
+    return torch.cat(parts).float(), gmm

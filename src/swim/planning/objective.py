@@ -106,15 +106,13 @@ class GoalObjective:
         with torch.inference_mode():
             state = model.observe(frames.permute(0, 3, 1, 2)[None], executed[None])
             goal = model.features(goal_image.permute(2, 0, 1)[None])[0]
-        return cls(
-            model,
-            state,
-            goal,
-            aggregate=config.aggregate,
-            reward_head_weight=config.reward_head_weight,
-            reward_head_is_distance=config.reward_head_is_distance,
-            precision=config.precision,
-        )
+        return cls.from_config(model, state, goal, config)
+
+    @classmethod
+    def from_config(cls, model: WorldModelAPI, state: Any, goal_features: Tensor, config: PlanningConfig) -> "GoalObjective":
+        """Objective from a start ``state`` and goal features (F,), with the objective settings of ``config``."""
+        return cls(model, state, goal_features, aggregate=config.aggregate, reward_head_weight=config.reward_head_weight,
+                   reward_head_is_distance=config.reward_head_is_distance, precision=config.precision)
 
     def step_rewards(self, features: Tensor) -> Tensor:
         """r_t (N, L) float32 from predicted features (N, L, F)."""
