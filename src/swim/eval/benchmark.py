@@ -102,6 +102,16 @@ class RunConfig(Config):
         self.check(self.features != "r3m" or bool(self.r3m_weights), "r3m_weights",
                    "features = r3m needs the R3M ResNet18 file: --set r3m_weights=PATH")
 
+    def seeded(self) -> "RunConfig":
+        """The config the stages run: ``seed`` added to the training seeds of G, W's pre-training and fine-tuning,
+        so that one seed changes every random draw of the run (human videos, initial weights, batches, robot
+        data, trials). Seed 0 leaves the parts' seeds as they are."""
+        if self.seed == 0:
+            return self
+        return self.with_overrides({"affordance.train.seed": str(self.affordance.train.seed + self.seed),
+                                    "pretrain.train.seed": str(self.pretrain.train.seed + self.seed),
+                                    "finetune.seed": str(self.finetune.seed + self.seed)})
+
     def finetune_job(self, iterations: int | None = None) -> WorldModelJobConfig:
         """The fine-tuning job: the pre-trained model's architecture with the fine-tuning schedule."""
         train = self.finetune if iterations is None else self.finetune.with_overrides({"iterations": str(iterations)})
@@ -126,7 +136,7 @@ class Pipeline:
                  fail_at: str | None = None) -> None:
         from swim.eval.stages import StageCache
 
-        self.cfg, self.out, self.log = config, Path(out), log
+        self.spec, self.cfg, self.out, self.log = config, config.seeded(), Path(out), log
         self.out.mkdir(parents=True, exist_ok=True)
         self.cache = StageCache(self.out / "stages", log)
         self.fail_at = fail_at  # tests: raise inside this stage, after its work, before it is marked done
@@ -369,8 +379,10 @@ class Pipeline:
             "baselines": {k: v for k, v in results.items() if k != "swim"},
             "continual": continual,
             "collection": collected,
-            "settings": c.to_dict(),
-            "seeds": {"run": c.seed, "collection": f"{c.seed} + i", "deployment": "100000 + 1000 * seed + i"},
+            "settings": self.spec.to_dict(),
+            "seeds": {"run": c.seed, "collection": f"{c.seed} + i", "deployment": "100000 + 1000 * seed + i",
+                      "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
+                                   "finetune": c.finetune.seed}},
             "timings": {**self.cache.timings, "total_this_invocation": seconds},
         }
         page = write_report(self.out / "report", results_json, pictures)
@@ -379,7 +391,7 @@ class Pipeline:
 
     def _preset_name(self) -> str:
         for name in ("debug", "quick", "paper"):
-            if RunConfig.preset(name) == self.cfg:
+            if RunConfig.preset(name) == self.spec:
                 return name
         return "custom"
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from swim.data.atomic import atomic_path
 from swim.data.episodes import Episode
+from swim.eval.plotting import pyplot, save_figure
 from swim.worldmodel.data import resize_frames, to_model_images
 from swim.worldmodel.pictures import grid, save_png
 
@@ -36,11 +36,7 @@ def proposals_on_frame(frame: np.ndarray, proposals: np.ndarray, scores: np.ndar
                        path: str | Path, title: str = "") -> Path:
     """PNG: the first mode-0 pixel (grasp) of every proposal on ``frame`` (coloured by score when given) and the
     chosen plan's mode-0 pixels joined in order (white)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     H, W = frame.shape[:2]
     fig, ax = plt.subplots(figsize=(4, 4), dpi=100)
     ax.imshow(frame, extent=(0, 1, 1, 0))
@@ -56,8 +52,4 @@ def proposals_on_frame(frame: np.ndarray, proposals: np.ndarray, scores: np.ndar
     ax.set_title(title, fontsize=8)
     ax.axis("off")
     fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -14,21 +14,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from swim.data.atomic import atomic_path, atomic_write_text
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from swim.data.atomic import atomic_write_text
+from swim.eval.plotting import pyplot, save_figure
 
 
 def plot_success(tasks: Mapping[str, Mapping[str, Any]], path: Path, title: str = "Success per task") -> None:
     """Bar chart of success rates with 95% intervals; ``tasks[name] = {"success_rate", "ci95", "trials"}``."""
-    plt = _pyplot()
+    plt = pyplot()
     names = list(tasks)
     rates = np.array([tasks[n]["success_rate"] for n in names])
     lo = np.array([tasks[n]["ci95"][0] for n in names])
@@ -41,14 +33,12 @@ def plot_success(tasks: Mapping[str, Mapping[str, Any]], path: Path, title: str 
     ax.set_ylabel("success rate")
     ax.set_title(f"{title} ({tasks[names[0]]['trials']} trials each, 95% Wilson intervals)" if names else title, fontsize=9)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_continual(rounds: list[Mapping[str, Any]], path: Path) -> None:
     """Success per continual-improvement round: mean over tasks and one line per task."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.2), dpi=100)
     xs = [r["round"] for r in rounds]
     tasks = sorted({t for r in rounds for t in r.get("per_task", {})})
@@ -61,9 +51,7 @@ def plot_continual(rounds: list[Mapping[str, Any]], path: Path) -> None:
     ax.set_ylabel("success rate")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 _PAGE = """<!doctype html>

@@ -1,4 +1,4 @@
-"""``swim run``: the whole paper on the built-in simulated benchmark (:mod:`swim.eval.benchmark`)."""
+"""``swim run``: the whole paper on the built-in simulated benchmark (:mod:`swim.eval.benchmark`), once or per seed."""
 
 from __future__ import annotations
 
@@ -10,14 +10,28 @@ from swim.cli.common import add_config_args, config_from_args
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="human videos -> G, W -> robot data -> fine-tune -> deploy -> continual -> report")
     p.add_argument("--out", default="runs/swim", help="output folder (rerun the same command to resume); default runs/swim")
+    p.add_argument("--seeds", metavar="S,S,...",
+                   help="run once per seed in OUT/seed-S and report their pooled success and spread in OUT/report, "
+                        "e.g. --seeds 0,1,2 (instead of --set seed=S)")
     add_config_args(p, default_preset="quick")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    from swim.cli.main import UserError
     from swim.eval.benchmark import Pipeline, RunConfig
+    from swim.eval.seeds import run_seeds
 
     cfg = config_from_args(RunConfig, args)  # RunConfig.preset also sets its parts' preset fields
-    page = Pipeline(cfg, args.out).run()
+    if args.seeds is None:
+        page = Pipeline(cfg, args.out).run()
+    else:
+        if any(s.partition("=")[0].strip() == "seed" for s in args.set):
+            raise UserError("give the seeds with --seeds only, not also --set seed=...")
+        try:
+            seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+        except ValueError:
+            raise UserError(f"--seeds {args.seeds!r}: give integers separated by commas, e.g. --seeds 0,1,2") from None
+        page = run_seeds(cfg, seeds, args.out)
     print(f"report: {page}")
     return 0
