@@ -18,6 +18,14 @@ def test_wilson_interval_known_values():
         wilson_interval(0, 0)
 
 
+def test_wilson_interval_holds_the_rate_despite_rounding():
+    # before the clamp, 105 of these (e.g. 4 of 4, 0 of 75) had a bound a hair past the rate: negative error bars
+    for n in range(1, 301):
+        for k in range(n + 1):
+            lo, hi = wilson_interval(k, n)
+            assert 0.0 <= lo <= k / n <= hi <= 1.0, (k, n)
+
+
 def _results():
     tasks = {t: {"robot": "franka", **success_summary([True, False, True, True]), "plan_seconds_median": 0.4} for t in ("cabinet", "knife")}
     continual = [{"round": 0, "success_rate": 0.5, "per_task": {"cabinet": 0.5, "knife": 0.5}},

@@ -15,7 +15,8 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[f
     denom = 1 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denom
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # the interval holds p mathematically; clamping keeps it so where rounding puts a bound a hair past p (k = 0 or n)
+    return max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half))
 
 
 def success_summary(outcomes: list[bool]) -> dict[str, float | int | list[float]]:
