@@ -53,6 +53,13 @@ def test_aggregate_refuses_runs_of_other_tasks(tmp_path):
     assert plot_per_seed(agg, tmp_path / "p.png").stat().st_size > 1000
 
 
+def test_the_report_page_lists_every_seed(tmp_path):
+    from swim.eval.report import write_report
+
+    page = write_report(tmp_path, aggregate({0: result({"cabinet": 1}), 1: result({"cabinet": 2})})).read_text()
+    assert "<th>per seed</th>" in page and "<td>0.25, 0.50</td>" in page
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--seeds", "0,x"], "give integers separated by commas"),
     (["--seeds", "0,1", "--set", "seed=2"], "with --seeds only"),

@@ -69,7 +69,7 @@ pre {{ background: #f7f7f7; padding: 1em; overflow-x: auto; font-size: 0.8em; }}
 <h1>{title}</h1>
 <p>{summary}</p>
 <h2>Success per task</h2>
-<table id="success"><tr><th>task</th><th>robot</th><th>trials</th><th>success rate</th><th>95% interval</th><th>plan s (median)</th></tr>
+<table id="success"><tr><th>task</th><th>robot</th><th>trials</th><th>success rate</th><th>95% interval</th><th>plan s (median)</th>{seed_header}</tr>
 {rows}
 </table>
 {figures}
@@ -110,10 +110,12 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
         if Path(src).resolve() != (out / name).resolve():
             shutil.copyfile(src, out / name)
         figures.append((name, caption))
+    per_seed = all("per_seed" in t for t in tasks.values())  # a report over several seeds (swim.eval.seeds)
     rows = "\n".join(
-        "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.2f}</td><td>{:.2f} - {:.2f}</td><td>{}</td></tr>".format(
+        "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.2f}</td><td>{:.2f} - {:.2f}</td><td>{}</td>{}</tr>".format(
             html.escape(name), html.escape(str(t.get("robot", ""))), t["trials"], t["success_rate"], t["ci95"][0], t["ci95"][1],
             f"{t['plan_seconds_median']:.2f}" if t.get("plan_seconds_median") is not None else "",
+            f"<td>{', '.join(f'{r:.2f}' for r in t['per_seed'])}</td>" if per_seed else "",
         )
         for name, t in tasks.items()
     )
@@ -126,6 +128,7 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
         title=html.escape(results.get("title", "swim run")),
         summary=html.escape(results.get("summary", f"Mean success over {len(tasks)} tasks: {mean:.2f}.")),
         rows=rows,
+        seed_header="<th>per seed</th>" if per_seed else "",
         figures=figs,
         settings=html.escape(json.dumps({k: results.get(k) for k in ("settings", "seeds", "timings") if k in results}, indent=2, default=float)),
     )
