@@ -130,3 +130,15 @@ def test_planning_compile_option_reaches_the_world_model(setup):
     """PlanningConfig.compile (on in the paper preset) makes the agent's W run compiled rollouts; debug stays eager."""
     assert not _agent(setup).view.model._compiled
     assert set(_agent(setup, **{"planning.compile": "true"}).view.model._compiled) == {"mean", "gru", "reward"}
+
+
+def test_summary_counts_success_by_plan_source():
+    from types import SimpleNamespace
+
+    from swim.agents.deploy import TrialResults
+
+    eps = [SimpleNamespace(success=s, seed=i) for i, s in enumerate([True, False, True, True])]
+    res = TrialResults("cabinet", "swim", episodes=eps, plan_seconds=[0.1] * 4, sources=["gmm", "affordance", "affordance", "gmm"])
+    s = res.summary()
+    assert s["plan_sources"] == {"affordance": 2, "gmm": 2}
+    assert s["success_by_source"] == {"affordance": {"trials": 2, "successes": 1}, "gmm": {"trials": 2, "successes": 2}}

@@ -75,7 +75,11 @@ class TrialResults:
         sec = np.asarray(self.plan_seconds) if self.plan_seconds else np.zeros(1)
         return {"task": self.task, "agent": self.agent, **s, "plan_seconds_median": float(np.median(sec)),
                 "plan_seconds_max": float(sec.max()), "seeds": [e.seed for e in self.episodes],
-                "plan_sources": {k: self.sources.count(k) for k in sorted(set(self.sources))}}
+                "plan_sources": {k: self.sources.count(k) for k in sorted(set(self.sources))},
+                # did plans from G's proposals succeed as often as those from R_D's GMM? (trial's first plan)
+                "success_by_source": {k: {"trials": self.sources.count(k),
+                                          "successes": sum(e.success for e, src in zip(self.episodes, self.sources) if src == k)}
+                                      for k in sorted(set(self.sources))}}
 
 
 def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, image_size: int = 64,
