@@ -9,6 +9,8 @@ into one dataclass (fields that are themselves configs). Conventions:
 * Derived values are properties, never written back.
 * ``with_overrides({"worldmodel.deter": "600"})`` returns a new validated config; strings are parsed
   with the field's type, so ``--set`` on the CLI reaches every field.
+* ``ALIASES`` maps a field to old spellings of its values (``{"precision": {"bf16": "bfloat16"}}``): they
+  are accepted everywhere (constructor, ``--set``, saved JSON) and stored as the canonical value.
 """
 
 from __future__ import annotations
@@ -32,9 +34,18 @@ class Config:
     """Base of every config dataclass (frozen: configs are never mutated at run time)."""
 
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+    ALIASES: ClassVar[Mapping[str, Mapping[str, str]]] = {}
 
     def __post_init__(self) -> None:
+        for name in self.ALIASES:
+            object.__setattr__(self, name, self._unalias(name, getattr(self, name)))
         self.validate()
+
+    @classmethod
+    def _unalias(cls, name: str, value: Any) -> Any:
+        """The canonical spelling of ``value`` for field ``name`` (see ``ALIASES``)."""
+        aliases = cls.ALIASES.get(name, {})
+        return aliases.get(value, value) if isinstance(value, str) else value
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` for invalid values. Subclasses extend this."""
@@ -77,7 +88,7 @@ class Config:
         kwargs = {}
         for key, value in data.items():
             sub = _config_class(hints[key])
-            kwargs[key] = sub.from_dict(value) if sub is not None else _coerce(value, hints[key], f"{cls.__name__}.{key}")
+            kwargs[key] = sub.from_dict(value) if sub is not None else _coerce(cls._unalias(key, value), hints[key], f"{cls.__name__}.{key}")
         return cls(**kwargs)
 
     def save(self, path: str | Path) -> None:
@@ -112,7 +123,7 @@ class Config:
                     raise ConfigError(f"{type(self).__name__}.{head} is not a nested config (override {key!r})")
                 nested.setdefault(head, {})[rest] = value
             else:
-                direct[head] = _coerce(value, hints[head], f"{type(self).__name__}.{head}")
+                direct[head] = _coerce(self._unalias(head, value), hints[head], f"{type(self).__name__}.{head}")
         for head, sub in nested.items():
             direct[head] = getattr(self, head).with_overrides(sub)
         return dataclasses.replace(self, **direct)

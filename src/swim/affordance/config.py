@@ -8,9 +8,9 @@ narrow widths, the same 6 x 8 transformer); ``debug`` is tiny, for tests (fewer 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 from swim.config import Config
+from swim.nn.precision import ALIASES as PRECISION_ALIASES, CHOOSE, PRECISIONS, Precision
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ class AffordanceTrainConfig(Config):
     grad_clip: float = 10.0
     seed: int = 0
     workers: int = 0  # DataLoader worker processes (0 = load in the training process)
-    precision: Literal["fp32", "bf16"] = "bf16"  # bf16 autocast (AMX on CPU / tensor cores on GPU); losses in fp32
+    precision: Precision = "auto"  # autocast of the forward pass (auto: bf16 where it is fast, swim.nn.precision); losses in float32
     device: str = "auto"
     log_every: int = 50
     checkpoint_every: int = 1000
@@ -80,8 +80,9 @@ class AffordanceTrainConfig(Config):
     PRESETS = {
         "paper": {},
         "quick": {"steps": 1500, "batch_size": 32, "lr": 1e-3, "log_every": 25, "checkpoint_every": 250},
-        "debug": {"steps": 20, "batch_size": 8, "lr": 2e-3, "log_every": 5, "checkpoint_every": 10, "precision": "fp32"},
+        "debug": {"steps": 20, "batch_size": 8, "lr": 2e-3, "log_every": 5, "checkpoint_every": 10, "precision": "float32"},
     }
+    ALIASES = {"precision": PRECISION_ALIASES}
 
     def validate(self) -> None:
         self.check(self.steps >= 1, "steps", "must be >= 1")
@@ -90,7 +91,7 @@ class AffordanceTrainConfig(Config):
         self.check(self.weight_decay >= 0, "weight_decay", "must be >= 0")
         self.check(self.grad_clip > 0, "grad_clip", "must be positive")
         self.check(self.workers >= 0, "workers", "must be >= 0")
-        self.check(self.precision in ("fp32", "bf16"), "precision", "fp32 or bf16")
+        self.check(self.precision in PRECISIONS, "precision", CHOOSE)
         self.check(self.log_every >= 1, "log_every", "must be >= 1")
         self.check(self.checkpoint_every >= 1, "checkpoint_every", "must be >= 1")
         self.check(self.max_contacts >= 1, "max_contacts", "must be >= 1")

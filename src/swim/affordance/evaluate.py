@@ -3,7 +3,8 @@
 * keypoint_error: distance from G's best keypoint (largest mixture weight) to the nearest true contact point;
 * trajectory_error: mean distance of the W predicted waypoints (from the best keypoint) to the label's;
 * trajectory_error_true_grasp: the same with the trajectory head given the labelled contact centroid;
-* baselines for scale: the image centre as keypoint; a hand that stays at the true contact (no motion).
+* baselines for scale: the image centre as keypoint; a hand that stays at the true contact (no motion);
+* precision: what ``precision`` resolved to on the model's device (float32 or bfloat16).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import torch
 from swim.affordance.config import AffordanceConfig
 from swim.affordance.data import ClipSamples
 from swim.affordance.model import AffordanceModel
-from swim.nn.precision import autocast
+from swim.nn.precision import autocast, resolve
 
 
 def _dist(a: torch.Tensor, b: torch.Tensor, aspect: torch.Tensor) -> torch.Tensor:
@@ -27,11 +28,12 @@ def _dist(a: torch.Tensor, b: torch.Tensor, aspect: torch.Tensor) -> torch.Tenso
 
 @torch.no_grad()
 def evaluate(
-    model: AffordanceModel, clips: str | Path, config: AffordanceConfig, *, batch_size: int = 64, precision: str = "fp32"
-) -> dict[str, float]:
+    model: AffordanceModel, clips: str | Path, config: AffordanceConfig, *, batch_size: int = 64, precision: str = "auto"
+) -> dict[str, float | int | str]:
     """Mean (and median keypoint) errors over every clip in ``clips`` (no augmentation)."""
     data = ClipSamples(clips, config)
     device = next(model.parameters()).device
+    precision = resolve(precision, device)
     loader = torch.utils.data.DataLoader(data, batch_size=batch_size, sampler=[(i, -1) for i in range(len(data))])
     model.eval()
     parts: dict[str, list[torch.Tensor]] = {k: [] for k in ("kp", "traj", "traj_true", "kp_centre", "traj_static")}
@@ -63,4 +65,5 @@ def evaluate(
         "trajectory_error_true_grasp": float(v["traj_true"].mean()),
         "baseline_keypoint_error_centre": float(v["kp_centre"].mean()),
         "baseline_trajectory_error_static": float(v["traj_static"].mean()),
+        "precision": precision,
     }

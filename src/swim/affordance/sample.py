@@ -75,7 +75,7 @@ def _encode(model: AffordanceModel, crop: np.ndarray, precision: str):
 
 
 @torch.no_grad()
-def predict(model: AffordanceModel, rgb: np.ndarray, *, box: Box | None = None, precision: str = "fp32") -> Prediction:
+def predict(model: AffordanceModel, rgb: np.ndarray, *, box: Box | None = None, precision: str = "auto") -> Prediction:
     """G on one (H, W, 3) image (optionally only the crop ``box``), mapped back to full-image coordinates."""
     _check_rgb(rgb)
     crop, box = _snap(rgb, box)
@@ -127,7 +127,7 @@ def propose(
     config: SampleConfig = SampleConfig(),
     box: Box | None = None,
     greedy_first: bool = False,
-    precision: str = "fp32",
+    precision: str = "auto",
 ) -> np.ndarray:
     """N proposals (n, 1 + config.waypoints, 9) float32 of mode-0 hybrid actions for an RGB-D view.
 
@@ -135,6 +135,7 @@ def propose(
     robot (rotation axes, depth range). ``box`` (u0, v0, u1, v1) restricts proposals to a crop around an
     object (G sees only the crop). ``greedy_first``: proposal 0 is G's best keypoint and its trajectory,
     without noise and with rotation 0 (the "top proposal"). Every action passes ``actions.validate(.., spec)``.
+    ``precision``: G's autocast (``auto`` resolved for the model's device, :mod:`swim.nn.precision`).
     """
     _check_rgb(rgb)
     if depth.shape != rgb.shape[:2]:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from swim import actions as A
+from swim.nn.precision import canonical
 from swim.sim.rollout import N_AFFORDANCE, N_CARTESIAN, register_policy
 
 
@@ -23,7 +24,7 @@ class AffordancePolicy:
 
     name = "affordance"
 
-    def __init__(self, affordance: str | Path | Any, delta_std: float = A.DELTA_STD, precision: str = "fp32") -> None:
+    def __init__(self, affordance: str | Path | Any, delta_std: float = A.DELTA_STD, precision: str = "auto") -> None:
         from swim.affordance import load
 
         if isinstance(affordance, (str, Path)):
@@ -34,7 +35,7 @@ class AffordancePolicy:
         else:  # an already loaded (model, config) pair
             self.model, self.config = affordance
         self.delta_std = float(delta_std)
-        self.precision = precision
+        self.precision = canonical(precision, "AffordancePolicy precision")
 
     def plan(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
         from swim.affordance import propose

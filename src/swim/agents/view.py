@@ -1,8 +1,9 @@
 """The world model W behind the planner's verbs (:class:`swim.planning.WorldModelAPI`).
 
 The planner speaks camera images, uint8 (..., H, W, 3) at the camera's size; W wants channels-first
-images at its own ``image_size``. This view converts (area resize), keeps the planner's precision name
-(``bf16`` / ``float32``), and returns the state after the last observed frame.
+images at its own ``image_size``. This view converts (area resize), runs the rollouts in the planner's
+precision (``auto`` resolved for the model's device, :mod:`swim.nn.precision`), and returns the state after
+the last observed frame.
 """
 
 from __future__ import annotations
@@ -11,21 +12,19 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from swim.nn.precision import choice
 from swim.worldmodel.data import to_model_images
 from swim.worldmodel.model import WorldModel
 from swim.worldmodel.rssm import RSSMState
-
-_PRECISION = {"bf16": "bfloat16", "float32": "float32"}
 
 
 class WorldModelView:
     """``observe``, ``imagine``, ``features``, ``reward`` of ``model`` on camera-sized HWC uint8 images."""
 
-    def __init__(self, model: WorldModel, precision: str = "bf16", compile: bool = False) -> None:
-        if precision not in _PRECISION:
-            raise ValueError(f"precision {precision!r}: choose bf16 or float32")
+    def __init__(self, model: WorldModel, precision: str = "auto", compile: bool = False) -> None:
+        self.choice = choice(precision, model.device)  # the record of what precision resolved to, and why
+        self.precision = self.choice["resolved"]
         self.model = model.compile_imagine() if compile else model
-        self.precision = _PRECISION[precision]
 
     def _images(self, images: Tensor | np.ndarray) -> Tensor:
         arr = images.cpu().numpy() if isinstance(images, Tensor) else np.asarray(images)

@@ -28,6 +28,16 @@ def config_from_args(cls: type[C], args: argparse.Namespace) -> C:
     return base.with_overrides(parse_overrides(args.set))
 
 
+def precision_arg(text: str) -> str:
+    """argparse ``type`` of a precision flag: the canonical name (``fp32`` / ``bf16`` accepted)."""
+    from swim.nn.precision import canonical
+
+    try:
+        return canonical(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("precision = ")) from exc
+
+
 def print_json(obj: Any) -> None:
     json.dump(obj, sys.stdout, indent=2, sort_keys=True, default=float)
     sys.stdout.write("\n")

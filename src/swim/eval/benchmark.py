@@ -71,7 +71,7 @@ class RunConfig(Config):
     NESTED: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "debug": {"humanvideo.width": "160", "humanvideo.height": "120", "extraction.compensate_camera": "false",
                   "finetune.iterations": "2", "finetune.batches_per_iteration": "3", "finetune.batch_size": "4",
-                  "finetune.seq_len": "6", "finetune.free_nats": "0", "finetune.pictures": "false",
+                  "finetune.seq_len": "6", "finetune.free_nats": "0", "finetune.pictures": "false", "finetune.precision": "float32",
                   "pretrain.train.pictures": "false"},
         "quick": {"humanvideo.width": "160", "humanvideo.height": "128", "extraction.compensate_camera": "false",
                   "extraction.image_size": "64", "affordance.train.steps": "60", "affordance.train.batch_size": "16",

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from swim.nn.precision import autocast
+from swim.nn.precision import autocast, canonical
 
 
 class FeatureError(ValueError):
@@ -55,11 +55,12 @@ class FeatureBackend(abc.ABC):
     name: str = "features"
     dim: int = 0
 
-    def __init__(self, batch_size: int = 64, precision: str = "float32") -> None:
-        if precision not in ("float32", "bf16"):
-            raise FeatureError(f"precision = {precision!r}; choose 'float32' or 'bf16'")
+    def __init__(self, batch_size: int = 64, precision: str = "auto") -> None:
+        try:
+            self.precision = canonical(precision)  # auto is resolved where the backbone runs
+        except ValueError as exc:
+            raise FeatureError(str(exc)) from exc
         self.batch_size = batch_size
-        self.precision = precision
 
     @abc.abstractmethod
     def _features(self, images: Tensor) -> Tensor:

@@ -1,30 +1,176 @@
-"""Numeric precision for inference and training: float32, or bfloat16 autocast (AMX on CPUs, tensor cores on GPUs)."""
+"""Numeric precision of every part: ``auto``, ``float32``, or ``bfloat16`` autocast, and what ``auto`` means here.
+
+One vocabulary: ``auto``, ``float32``, ``bfloat16`` (``fp32`` and ``bf16`` are read as aliases of the
+last two, so old configs and flags still work). ``float32`` and ``bfloat16`` are always honoured as
+given; ``auto`` is resolved at the point of use, once per process and device type:
+
+* CUDA: ``bfloat16`` when ``torch.cuda.is_bf16_supported()``, else ``float32``;
+* CPU: ``bfloat16`` only when the CPU does bf16 natively (``amx_bf16`` / ``avx512_bf16`` on x86, ``bf16``
+  on ARM) *and* a timed probe (256 x 256 matmuls, best of 3, in both dtypes) measures bf16 at least
+  :data:`MIN_SPEEDUP` x faster; elsewhere bf16 is emulated and many times slower, so ``float32``. The probe's
+  timings are cached per machine (CPU model, torch's CPU capability, torch version) in a JSON file:
+  ``$SWIM_PRECISION_CACHE``, else ``$XDG_CACHE_HOME/swim/precision.json`` (``~/.cache/swim/precision.json``);
+* other devices: ``float32``.
+
+``SWIM_PRECISION=float32|bfloat16`` forces what ``auto`` resolves to (explicit values stay as given).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any, Literal
 
 import torch
 
-#: accepted names; bf16 aliases give the same autocast
-PRECISIONS = {"float32": None, "fp32": None, "bfloat16": torch.bfloat16, "bf16": torch.bfloat16}
+from swim import machine
+
+Precision = Literal["auto", "float32", "bfloat16"]
+PRECISIONS: tuple[str, ...] = ("auto", "float32", "bfloat16")
+#: old spellings, read as the canonical names
+ALIASES = {"fp32": "float32", "bf16": "bfloat16"}
+CHOOSE = "choose auto, float32 or bfloat16"
+#: environment variables: force ``auto``'s resolution; where the probe's cache lives
+ENV, CACHE_ENV = "SWIM_PRECISION", "SWIM_PRECISION_CACHE"
+#: how much faster the probe must measure bf16 than float32 for ``auto`` to pick it on a CPU
+MIN_SPEEDUP = 1.2
+#: side of the probe's square matmuls and timed repeats: ~0.2 s in all where bf16 is emulated
+PROBE_SIZE, PROBE_REPEATS = 256, 3
+
+_NATIVE_FLAGS = ("amx_bf16", "avx512_bf16", "bf16")
+_auto: dict[str, dict[str, Any]] = {}  # device type -> the resolution of auto (this process)
 
 
-def check_precision(precision: str, what: str = "precision") -> None:
-    """Raise ValueError unless ``precision`` names a known precision."""
-    if precision not in PRECISIONS:
-        raise ValueError(f"{what} = {precision!r}: choose one of {', '.join(PRECISIONS)}")
+def canonical(precision: str, what: str = "precision") -> str:
+    """``precision`` as one of :data:`PRECISIONS` (aliases mapped); ValueError naming ``what`` otherwise."""
+    name = ALIASES.get(precision, precision) if isinstance(precision, str) else precision
+    if name not in PRECISIONS:
+        raise ValueError(f"{what} = {precision!r}: {CHOOSE}")
+    return name
 
 
-def is_reduced(precision: str) -> bool:
-    check_precision(precision)
-    return PRECISIONS[precision] is not None
+def resolve(precision: str, device: torch.device | str = "cpu") -> str:
+    """``float32`` or ``bfloat16``: ``precision`` itself, or what ``auto`` means on ``device``'s type."""
+    return choice(precision, device)["resolved"]
+
+
+def choice(precision: str, device: torch.device | str = "cpu") -> dict[str, Any]:
+    """The record of a resolution: ``{"requested", "resolved", "device", "reason", "probe"}`` (JSON-able)."""
+    requested = canonical(precision)
+    kind = torch.device(device).type
+    if requested != "auto":
+        return {"requested": requested, "resolved": requested, "device": kind, "reason": "explicit", "probe": None}
+    forced = os.environ.get(ENV, "auto").strip() or "auto"
+    if canonical(forced, ENV) != "auto":
+        return {"requested": "auto", "resolved": canonical(forced), "device": kind, "reason": f"forced by {ENV}", "probe": None}
+    if kind not in _auto:
+        _auto[kind] = _resolve_auto(kind)
+    return {"requested": "auto", "device": kind, **_auto[kind]}
+
+
+def clear_cache() -> None:
+    """Forget this process's resolutions of ``auto`` (the next use resolves again; the probe's file stays)."""
+    _auto.clear()
+
+
+def _resolve_auto(kind: str) -> dict[str, Any]:
+    if kind == "cuda":
+        ok = bool(torch.cuda.is_bf16_supported())
+        return {"resolved": "bfloat16" if ok else "float32", "probe": None,
+                "reason": f"torch.cuda.is_bf16_supported() is {ok}"}
+    if kind != "cpu":
+        return {"resolved": "float32", "probe": None, "reason": f"no bf16 check for {kind} devices"}
+    native, why = native_bf16()
+    probe = cpu_probe()
+    if not native:
+        return {"resolved": "float32", "probe": probe, "reason": f"{why}: bf16 matmuls are emulated"}
+    if probe["speedup"] < MIN_SPEEDUP:
+        return {"resolved": "float32", "probe": probe,
+                "reason": f"{why}, but the probe measured bf16 at {probe['speedup']:.2f}x float32 (< {MIN_SPEEDUP}x)"}
+    return {"resolved": "bfloat16", "probe": probe, "reason": f"{why} and the probe measured bf16 at {probe['speedup']:.2f}x float32"}
+
+
+def native_bf16() -> tuple[bool, str]:
+    """Whether the CPU has bf16 instructions, and why (the flags found, or their absence)."""
+    found = [f for f in _NATIVE_FLAGS if f in machine.cpu_flags()]
+    if found:
+        return True, "CPU flags " + ", ".join(found)
+    return False, f"no native bf16 (none of {', '.join(_NATIVE_FLAGS)}; torch CPU capability {cpu_capability()})"
+
+
+def cpu_capability() -> str:
+    """torch's CPU dispatch level (``AVX2``, ``AVX512``, ``DEFAULT``, ...)."""
+    return str(torch.backends.cpu.get_cpu_capability())
+
+
+def probe_timings(size: int = PROBE_SIZE, repeats: int = PROBE_REPEATS) -> dict[str, float]:
+    """Best-of-``repeats`` seconds of one ``size`` x ``size`` matmul in each dtype (after a warm-up each).
+
+    Uses its own generator, so the global RNG (and with it a seeded run) is untouched."""
+    gen = torch.Generator().manual_seed(0)
+    out = {}
+    with torch.inference_mode():
+        for name, dtype in (("float32", torch.float32), ("bfloat16", torch.bfloat16)):
+            a, b = (torch.randn(size, size, generator=gen).to(dtype) for _ in range(2))
+            torch.matmul(a, b)
+            best = float("inf")
+            for _ in range(repeats):
+                start = time.perf_counter()
+                torch.matmul(a, b)
+                best = min(best, time.perf_counter() - start)
+            out[f"{name}_s"] = best
+    return out
+
+
+def cache_path() -> Path:
+    """The probe's cache file (see the module docstring)."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return root / "swim" / "precision.json"
+
+
+def cpu_probe() -> dict[str, Any]:
+    """The probe's result for this machine: from the cache file, else measured now and written there.
+
+    A corrupt or unreadable cache is ignored (and rewritten); an unwritable one only costs the next process
+    another probe."""
+    from swim.data.atomic import atomic_write_text
+
+    key = f"{machine.cpu_model()} | {cpu_capability()} | torch {torch.__version__}"
+    path = cache_path()
+    entries = _read_entries(path)
+    entry = entries.get(key)
+    if isinstance(entry, dict) and all(isinstance(entry.get(k), (int, float)) and entry[k] > 0 for k in ("float32_s", "bfloat16_s")):
+        return {**entry, "speedup": entry["float32_s"] / entry["bfloat16_s"], "key": key, "cached": True}
+    times = probe_timings()
+    entry = {**times, "speedup": times["float32_s"] / times["bfloat16_s"], "size": PROBE_SIZE, "threads": torch.get_num_threads()}
+    try:
+        atomic_write_text(path, json.dumps({"entries": {**entries, key: entry}}, indent=2, sort_keys=True) + "\n")
+    except OSError:
+        pass
+    return {**entry, "key": key, "cached": False}
+
+
+def _read_entries(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    entries = data.get("entries") if isinstance(data, dict) else None
+    return entries if isinstance(entries, dict) else {}
+
+
+def dtype(precision: str, device: torch.device | str = "cpu") -> torch.dtype:
+    """The compute dtype ``precision`` resolves to on ``device``."""
+    return torch.bfloat16 if resolve(precision, device) == "bfloat16" else torch.float32
 
 
 def autocast(precision: str, device: torch.device | str = "cpu") -> contextlib.AbstractContextManager:
-    """bf16 autocast on ``device``'s type for a reduced precision, a no-op for float32."""
-    check_precision(precision)
-    dtype = PRECISIONS[precision]
-    if dtype is None:
+    """bf16 autocast on ``device``'s type where ``precision`` resolves to bfloat16, a no-op for float32."""
+    if dtype(precision, device) == torch.float32:
         return contextlib.nullcontext()
-    return torch.autocast(device_type=torch.device(device).type, dtype=dtype)
+    return torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16)

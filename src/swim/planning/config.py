@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from swim.config import Config
+from swim.nn.precision import ALIASES as PRECISION_ALIASES, CHOOSE, PRECISIONS, Precision
 
 
 @dataclass(frozen=True)
@@ -39,8 +40,8 @@ class PlanningConfig(Config):
     reward_head_weight: float = 1.0
     #: the reward head regresses a goal *distance* (lower is better), so it enters with a minus sign
     reward_head_is_distance: bool = True
-    #: reduced precision for the world-model rollouts (the CPU has AMX); ``float32`` to compare
-    precision: Literal["float32", "bf16"] = "bf16"
+    #: precision of the world-model rollouts: ``auto`` = bf16 where it is fast (AMX CPUs, bf16 GPUs), else float32
+    precision: Precision = "auto"
     #: fuse the rollout's per-step elementwise work with torch.compile (``WorldModel.compile_imagine``): the
     #: first plan compiles for tens of seconds (cached on disk after), so only worth it for many long plans
     compile: bool = True
@@ -57,8 +58,10 @@ class PlanningConfig(Config):
         "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 3, "top_trajectories": 6, "compile": False},
         "paper": {},
     }
+    ALIASES = {"precision": PRECISION_ALIASES}
 
     def validate(self) -> None:
+        self.check(self.precision in PRECISIONS, "precision", CHOOSE)
         self.check(self.gmm_proposals >= 0, "gmm_proposals", "must be >= 0")
         self.check(self.affordance_proposals >= 0, "affordance_proposals", "must be >= 0")
         self.check(self.population >= 2, "gmm_proposals", "gmm_proposals + affordance_proposals must be >= 2")

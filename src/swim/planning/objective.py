@@ -23,7 +23,7 @@ from torch import Tensor
 from swim import actions as A
 from swim.planning.cem import PlanningError
 from swim.planning.config import PlanningConfig
-from swim.nn.precision import autocast, check_precision
+from swim.nn.precision import autocast, canonical
 
 
 @runtime_checkable
@@ -69,7 +69,7 @@ class GoalObjective:
         aggregate: str = "sum",
         reward_head_weight: float = 1.0,
         reward_head_is_distance: bool = True,
-        precision: str = "float32",
+        precision: str = "auto",
     ) -> None:
         if aggregate not in ("sum", "last"):
             raise PlanningError(f"aggregate = {aggregate!r}; choose 'sum' or 'last'")
@@ -80,8 +80,7 @@ class GoalObjective:
         self.aggregate = aggregate
         self.weight = float(reward_head_weight)
         self.sign = -1.0 if reward_head_is_distance else 1.0
-        self.precision = precision
-        check_precision(precision, "GoalObjective precision")
+        self.precision = canonical(precision, "GoalObjective precision")
 
     @classmethod
     def from_images(cls, model: WorldModelAPI, image: Tensor, goal_image: Tensor, config: PlanningConfig,

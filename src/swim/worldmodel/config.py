@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, Mapping
 
 from swim.config import Config
+from swim.nn.precision import ALIASES as PRECISION_ALIASES, CHOOSE, PRECISIONS, Precision
 
 
 @dataclass(frozen=True)
@@ -80,10 +81,11 @@ class TrainConfig(Config):
 
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "debug": dict(batch_size=4, iterations=2, batches_per_iteration=3, seq_len=4, checkpoint_every=1, log_every=1, free_nats=0.0,
-                      pictures=False),
+                      pictures=False, precision="float32"),
         "quick": dict(batch_size=16, iterations=6, batches_per_iteration=25, seq_len=10),
         "paper": dict(batch_size=80, iterations=6000),
     }
+    ALIASES: ClassVar[Mapping[str, Mapping[str, str]]] = {"precision": PRECISION_ALIASES}
 
     lr: float = 3e-4
     eps: float = 1e-5
@@ -99,7 +101,7 @@ class TrainConfig(Config):
     batches_per_iteration: int = 100
     checkpoint_every: int = 1  # iterations
     seed: int = 0
-    precision: Literal["float32", "bfloat16"] = "float32"  # autocast dtype of the forward pass
+    precision: Precision = "auto"  # autocast of the conv encoder / decoder (auto: bf16 where it is fast, swim.nn.precision)
     clip_depth_range: tuple[float, float] = (0.3, 1.2)  # m; depth of human-clip actions is sampled here
     pictures: bool = True  # PNG grids of reconstructions and rollouts at each checkpoint
     log_every: int = 10  # steps per metrics line (means over the window)
@@ -112,7 +114,7 @@ class TrainConfig(Config):
         self.check(0.0 <= self.kl_balance <= 1.0, "kl_balance", "must lie in 0..1")
         self.check(self.free_nats >= 0, "free_nats", "must be >= 0")
         self.check(self.seq_len >= 2, "seq_len", "must be >= 2 frames")
-        self.check(self.precision in ("float32", "bfloat16"), "precision", "choose float32 or bfloat16")
+        self.check(self.precision in PRECISIONS, "precision", CHOOSE)
         lo, hi = self.clip_depth_range
         self.check(0 < lo < hi, "clip_depth_range", "expected 0 < low < high (metres)")
 

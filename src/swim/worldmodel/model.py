@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from swim import actions as A
-from swim.nn.precision import autocast, is_reduced
+from swim.nn.precision import autocast, dtype as precision_dtype
 from swim.worldmodel import losses as L
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
 from swim.worldmodel.conv import ConvDecoder, ConvEncoder
@@ -247,7 +247,7 @@ class WorldModel(nn.Module):
             ambient = torch.is_autocast_enabled(self.device.type) and torch.get_autocast_dtype(self.device.type) == torch.bfloat16
             precision = "bfloat16" if ambient else "float32"
         try:
-            dtype = torch.bfloat16 if is_reduced(precision) else torch.float32
+            dtype = precision_dtype(precision, self.device)
         except ValueError as exc:
             raise WorldModelInputError(str(exc)) from exc
         N, H, _ = action_seqs.shape

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.cli.common import add_config_args, config_from_args, precision_arg, print_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,7 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--model", required=True, help="a trained G (training output or checkpoint directory)")
     p.add_argument("--clips", required=True, help="held-out clip directory")
     p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--precision", choices=("fp32", "bf16"), default="fp32")
+    p.add_argument("--precision", type=precision_arg, default="auto",
+                   help="G's autocast: auto (bf16 where it is fast), float32 or bfloat16 (fp32 / bf16 accepted)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.set_defaults(func=_evaluate)

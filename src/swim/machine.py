@@ -1,0 +1,68 @@
+"""What the machine is: CPU model and SIMD flags, installed versions of the key packages, GPUs.
+
+Shared by ``swim info`` (bug reports), ``swim run``'s results.json and the precision probe
+(:mod:`swim.nn.precision`), so all three name the machine the same way.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import platform
+from pathlib import Path
+
+#: the x86 CPU flags that decide how fast float32 and bf16 matmuls run
+RELEVANT_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
+#: distributions whose versions a result depends on (opencv as the headless wheel pyproject.toml names)
+KEY_PACKAGES = ("torch", "mujoco", "numpy", "scikit-learn", "safetensors", "opencv-python-headless")
+
+
+@functools.cache
+def _cpuinfo() -> dict[str, str]:
+    """The first processor block of /proc/cpuinfo as {field: value} (empty where there is none)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(errors="replace")
+    except OSError:
+        return {}
+    out: dict[str, str] = {}
+    for line in text.split("\n\n")[0].splitlines():
+        key, sep, value = line.partition(":")
+        if sep:
+            out[key.strip().lower()] = value.strip()
+    return out
+
+
+def cpu_model() -> str:
+    """The CPU's model string (``model name`` of /proc/cpuinfo, else what the platform says)."""
+    info = _cpuinfo()
+    return info.get("model name") or info.get("hardware") or platform.processor() or platform.machine() or "unknown"
+
+
+def cpu_flags() -> frozenset[str]:
+    """Every flag /proc/cpuinfo lists for the CPU (x86 ``flags``, ARM ``features``); empty elsewhere."""
+    info = _cpuinfo()
+    return frozenset((info.get("flags") or info.get("features") or "").split())
+
+
+def relevant_flags() -> dict[str, bool]:
+    """Which of :data:`RELEVANT_FLAGS` the CPU has."""
+    flags = cpu_flags()
+    return {f: f in flags for f in RELEVANT_FLAGS}
+
+
+def package_versions(names: tuple[str, ...] = KEY_PACKAGES) -> dict[str, str | None]:
+    """Installed version of each distribution (None: not installed)."""
+    out: dict[str, str | None] = {}
+    for name in names:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def gpus() -> list[str]:
+    """Names of the CUDA devices torch sees (empty without CUDA)."""
+    import torch
+
+    return [torch.cuda.get_device_name(i) for i in range(torch.cuda.device_count())] if torch.cuda.is_available() else []

@@ -1,0 +1,155 @@
+"""swim.nn.precision: what auto resolves to (probe timings and CPU flags faked), the probe's cache, the one
+vocabulary in every config and entry point (old spellings load), explicit precisions, and ``swim info``."""
+
+import json
+
+import pytest
+import torch
+
+from swim.nn import precision as P
+
+FAST, SLOW = dict(float32_s=1.0, bfloat16_s=0.5), dict(float32_s=1.0, bfloat16_s=2.0)  # bf16 2x faster / 2x slower
+
+
+def test_auto_picks_bf16_only_where_native_and_measured_faster(fake_cpu):
+    fake_cpu(native=True, **FAST)
+    c = P.choice("auto", "cpu")
+    assert c["requested"] == "auto" and c["resolved"] == "bfloat16" and c["device"] == "cpu"
+    assert c["probe"]["speedup"] == 2.0 and c["probe"]["cached"] is False
+    assert P.dtype("auto") == torch.bfloat16
+    fake_cpu(native=True, **SLOW)
+    assert P.resolve("auto") == "float32" and "< 1.2x" in P.choice("auto")["reason"]
+    fake_cpu(native=False, **FAST)  # no bf16 instructions: emulated, whatever a (faked) probe says
+    assert P.resolve("auto", torch.device("cpu")) == "float32" and "emulated" in P.choice("auto")["reason"]
+
+
+def test_auto_is_resolved_once_per_process_and_device_type(fake_cpu, monkeypatch):
+    fake_cpu(native=True, **FAST)
+    assert P.resolve("auto") == "bfloat16"
+    monkeypatch.setattr(P, "native_bf16", lambda: (False, "changed"))
+    assert P.resolve("auto") == "bfloat16"  # cached for this process
+    monkeypatch.setattr(torch.cuda, "is_bf16_supported", lambda: False)
+    assert P.choice("auto", "cuda:0")["resolved"] == "float32"  # its own device type
+    P.clear_cache()
+    monkeypatch.setattr(torch.cuda, "is_bf16_supported", lambda: True)
+    assert P.resolve("auto", "cuda") == "bfloat16"
+    assert P.resolve("auto", "meta") == "float32"  # no check for other devices
+
+
+def test_probe_cache_is_written_reused_and_survives_corruption(fake_cpu, monkeypatch, tmp_path):
+    fake_cpu(native=True, **FAST)
+    P.resolve("auto")
+    path = tmp_path / "precision.json"
+    entries = json.loads(path.read_text())["entries"]
+    (key, entry), = entries.items()
+    assert "torch" in key and entry["float32_s"] == 1.0 and entry["bfloat16_s"] == 0.5
+
+    def no_probe():
+        raise AssertionError("the cached probe should be reused")
+
+    P.clear_cache()
+    monkeypatch.setattr(P, "probe_timings", no_probe)
+    assert P.choice("auto")["probe"]["cached"] is True and P.resolve("auto") == "bfloat16"
+    for corrupt in ("{not json", "[1, 2]", '{"entries": {"%s": {"float32_s": "x"}}}' % key, "\udcff"):
+        fake_cpu(native=True, **SLOW)
+        path.write_text(corrupt, errors="surrogateescape")
+        assert P.resolve("auto") == "float32"  # ignored, measured again ...
+        assert json.loads(path.read_text())["entries"][key]["bfloat16_s"] == 2.0  # ... and rewritten
+    (tmp_path / "a_file").write_text("")
+    fake_cpu(native=True, **FAST)
+    monkeypatch.setenv(P.CACHE_ENV, str(tmp_path / "a_file" / "precision.json"))  # cannot be written: no crash
+    assert P.resolve("auto") == "bfloat16"
+
+
+def test_cache_location(monkeypatch, tmp_path):
+    monkeypatch.delenv(P.CACHE_ENV, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert P.cache_path() == tmp_path / "swim" / "precision.json"
+    monkeypatch.setenv(P.CACHE_ENV, str(tmp_path / "mine.json"))
+    assert P.cache_path() == tmp_path / "mine.json"
+
+
+def test_swim_precision_forces_auto_only(fake_cpu, monkeypatch):
+    fake_cpu(native=False, **SLOW)
+    monkeypatch.setenv(P.ENV, "bf16")
+    assert P.choice("auto") == {"requested": "auto", "resolved": "bfloat16", "device": "cpu",
+                                "reason": f"forced by {P.ENV}", "probe": None}
+    assert P.resolve("float32") == "float32"  # explicit values stay as given
+    monkeypatch.setenv(P.ENV, "fp16")
+    with pytest.raises(ValueError, match="SWIM_PRECISION = 'fp16': choose auto, float32 or bfloat16"):
+        P.resolve("auto")
+
+
+def test_explicit_precisions_and_aliases():
+    assert P.canonical("fp32") == "float32" and P.canonical("bf16") == "bfloat16" and P.canonical("auto") == "auto"
+    with pytest.raises(ValueError, match="precision = 'fp16': choose auto, float32 or bfloat16"):
+        P.canonical("fp16")
+    assert P.choice("bf16") == {"requested": "bfloat16", "resolved": "bfloat16", "device": "cpu", "reason": "explicit",
+                                "probe": None}
+    with P.autocast("bfloat16", "cpu"):
+        assert torch.is_autocast_enabled("cpu") and (torch.ones(2, 2) @ torch.ones(2, 2)).dtype == torch.bfloat16
+    with P.autocast("float32", "cpu"):
+        assert not torch.is_autocast_enabled("cpu")
+    with P.autocast("auto", "cpu"):  # the test session forces auto to float32
+        assert not torch.is_autocast_enabled("cpu")
+
+
+def _configs():
+    from swim.affordance.config import AffordanceTrainConfig
+    from swim.planning.config import PlanningConfig
+    from swim.worldmodel.config import TrainConfig
+
+    return [AffordanceTrainConfig, TrainConfig, PlanningConfig]
+
+
+@pytest.mark.parametrize("cls", _configs(), ids=lambda c: c.__name__)
+def test_every_precision_field_speaks_the_same_vocabulary(cls, tmp_path):
+    from swim.config import ConfigError
+
+    assert cls().precision == "auto"
+    assert cls.preset("debug").precision == "float32"  # debug pins float32: deterministic tests
+    assert cls(precision="bf16").precision == "bfloat16" and cls(precision="fp32").precision == "float32"
+    assert cls().with_overrides({"precision": "bf16"}).precision == "bfloat16"
+    assert cls.from_dict({**cls().to_dict(), "precision": "fp32"}).precision == "float32"
+    old = tmp_path / "config.json"  # a config saved before the vocabulary was one
+    old.write_text(json.dumps({**cls().to_dict(), "precision": "bf16"}))
+    loaded = cls.load(old)
+    assert loaded.precision == "bfloat16" and loaded.to_dict()["precision"] == "bfloat16"
+    for bad in (lambda: cls(precision="fp16"), lambda: cls().with_overrides({"precision": "fp16"})):
+        with pytest.raises(ConfigError, match=f"{cls.__name__}.precision = 'fp16'"):
+            bad()
+    with pytest.raises(ConfigError, match="choose auto, float32 or bfloat16"):
+        cls(precision="fp16")
+
+
+def test_old_saved_configs_of_composed_jobs_load(tmp_path):
+    from swim.affordance.config import AffordanceConfig
+    from swim.eval.benchmark import RunConfig
+
+    saved = RunConfig.preset("debug").to_dict()
+    saved["affordance"]["train"]["precision"] = "bf16"
+    saved["agent"]["planning"]["precision"] = "fp32"
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    run = RunConfig.load(tmp_path / "config.json")
+    assert run.affordance.train.precision == "bfloat16" and run.agent.planning.precision == "float32"
+    assert AffordanceConfig().with_overrides({"train.precision": "fp32"}).train.precision == "float32"
+
+
+def test_entry_points_take_aliases():
+    from swim.affordance import AffordanceConfig, AffordanceModel
+    from swim.agents.policy import AffordancePolicy
+    from swim.agents.view import WorldModelView
+    from swim.cli.common import precision_arg
+    from swim.features import CallableFeatures, FeatureError
+    from swim.worldmodel import WorldModel, WorldModelConfig
+
+    cfg = AffordanceConfig.preset("debug")
+    assert AffordancePolicy((AffordanceModel(cfg.model), cfg), precision="bf16").precision == "bfloat16"
+    assert AffordancePolicy((AffordanceModel(cfg.model), cfg)).precision == "auto"
+    view = WorldModelView(WorldModel(WorldModelConfig.preset("debug")), "bf16")
+    assert view.precision == "bfloat16" and view.choice["requested"] == "bfloat16"
+    assert WorldModelView(WorldModel(WorldModelConfig.preset("debug"))).choice["requested"] == "auto"
+    assert CallableFeatures(lambda x: x.flatten(1).float(), precision="fp32").precision == "float32"
+    with pytest.raises(FeatureError, match="precision = 'half'"):
+        CallableFeatures(lambda x: x, precision="half")
+    assert precision_arg("bf16") == "bfloat16"
