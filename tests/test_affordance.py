@@ -131,7 +131,9 @@ def _weights(path) -> dict[str, torch.Tensor]:
 
 def test_train_resume_is_bitwise_and_load_roundtrips(clips, tmp_path) -> None:
     cfg = DEBUG.with_overrides({"train.steps": "8", "train.checkpoint_every": "4", "train.log_every": "2", "train.batch_size": "4"})
-    train(clips, tmp_path / "a", cfg, log=lambda s: None)
+    summary = train(clips, tmp_path / "a", cfg, log=lambda s: None)
+    assert summary["precision"]["requested"] == "float32" and summary["precision"]["resolved"] == "float32"
+    assert "train/loss/total" in summary
     train(clips, tmp_path / "b", cfg, stop_after=6, log=lambda s: None)  # killed after step 6, between checkpoints
     assert checkpoint.load(tmp_path / "b" / "checkpoint", _model()).step == 4
     train(clips, tmp_path / "b", cfg, log=lambda s: None)

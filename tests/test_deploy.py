@@ -84,10 +84,26 @@ def test_trials_open_and_closed_loop(setup):
     res = run_trials(agent, "cabinet", 2, seed=11)
     s = res.summary()
     assert s["trials"] == 2 and s["seeds"] == [11, 12] and 0 <= s["success_rate"] <= 1 and len(res.plan_seconds) == 2
+    assert s["precision"]["requested"] == "float32" and s["precision"]["resolved"] == "float32"  # debug pins float32
     assert all(e.actions.shape == (agent.config.plan_length, A.DIM) and e.policy == "swim" for e in res.episodes)
     closed = run_trials(_agent(setup, closed_loop="true"), "cabinet", 1, seed=11, closed_loop=True)
     assert len(closed.plan_seconds) == agent.config.plan_length  # one plan per executed step
     assert closed.episodes[0].actions.shape == (agent.config.plan_length, A.DIM)
+
+
+def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_cpu):
+    from swim.sim.env import SwimEnv
+
+    fake_cpu(native=True, float32_s=1.0, bfloat16_s=2.0)  # the probe says bf16 is slower here
+    auto, f32 = _agent(setup, **{"planning.precision": "auto"}), _agent(setup, **{"planning.precision": "float32"})
+    assert auto.precision["requested"] == "auto" and auto.precision["resolved"] == "float32"
+    env = SwimEnv("cabinet")
+    try:
+        obs, _ = env.reset(seed=7)
+        a, b = (agent.plan(obs, env.goal_image(), env.robot_spec, seed=7) for agent in (auto, f32))
+    finally:
+        env.close()
+    assert np.array_equal(a.actions, b.actions) and np.array_equal(a.scores, b.scores)
 
 
 def test_deploy_errors(setup, tmp_path):

@@ -76,6 +76,12 @@ def test_swim_run_debug_end_to_end(tmp_path):
     report = tmp_path / "run" / "report"
     res = json.loads((report / "results.json").read_text())
     assert set(res["tasks"]) == {"cabinet", "drawer"} and len(res["continual"]) == 2
+    # what each part's precision resolved to, from the stages that ran it (the debug preset pins float32)
+    assert set(res["precision"]) == {"affordance_training", "worldmodel_pretraining", "worldmodel_finetuning", "planning",
+                                     "bc_features"}
+    assert all(p["resolved"] == "float32" for p in res["precision"].values())
+    assert res["precision"]["affordance_training"]["requested"] == "float32"
+    assert res["settings"]["versions"]["torch"] == torch.__version__ and res["settings"]["versions"]["mujoco"]
     for name in ("index.html", "success_per_task.png", "continual.png", "rollouts_franka.png", "proposals_cabinet.png"):
         assert (report / name).is_file(), name
     browser = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -104,6 +104,7 @@ def test_empty_data_sets_give_clear_errors(tmp_path: Path) -> None:
 
 def test_checkpoint_round_trip_is_bitwise(data: dict[str, Path], tmp_path: Path) -> None:
     result = train(JOB, ClipSequences(str(data["clips"]), 16), tmp_path / "run")
+    assert result.precision["requested"] == "float32" and result.precision["resolved"] == "float32"  # debug pins float32
     loaded = load_model(tmp_path / "run")
     for k, v in weights(result.model).items():
         assert torch.equal(v, loaded.state_dict()[k]), k

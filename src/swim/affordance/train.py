@@ -1,8 +1,8 @@
-"""Training loop of G: streamed clip batches, AdamW with warm-up + cosine decay, bf16 autocast, checkpoints, resume, DDP.
+"""Training loop of G: streamed clip batches, AdamW with warm-up + cosine decay, autocast, checkpoints, resume, DDP.
 
 Layout of ``OUT``: ``checkpoint/`` (config.json, model.safetensors, state.pt; replaced atomically),
 ``metrics.jsonl`` and ``tb/`` (TensorBoard). Rerunning the same command resumes from ``checkpoint/`` and
-continues bitwise as if never stopped (CPU, fp32 or bf16, same number of processes). Under
+continues bitwise as if never stopped (CPU, float32 or bfloat16, same number of processes). Under
 ``torchrun --nproc_per_node K`` each process trains on its slice of every global batch (gradients
 averaged by DDP); only rank 0 writes.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import torch
 
@@ -20,7 +20,7 @@ from swim.affordance.config import AffordanceConfig
 from swim.affordance.data import ClipSamples, StepBatches
 from swim.affordance.losses import losses
 from swim.affordance.model import AffordanceModel
-from swim.nn.precision import autocast
+from swim.nn import precision as P
 from swim.config import ConfigError
 from swim.progress import progress_bar
 from swim.training import checkpoint, distributed
@@ -62,15 +62,19 @@ def train(
     *,
     stop_after: int | None = None,
     log: Callable[[str], None] = print,
-) -> dict[str, float]:
+) -> dict[str, Any]:
     """Train G on the clips in ``clips`` into ``out`` (resuming if ``out/checkpoint`` exists).
 
     ``stop_after``: quit after this many steps in total without saving, as a killed job would (for tests).
-    Returns the last logged metrics.
+    Returns the last logged metrics and ``precision``, the record of the precision used
+    (:func:`swim.nn.precision.choice`).
     """
     out = Path(out)
     t = config.train
     info = distributed.init(t.device)
+    precision = P.choice(t.precision, info.device)
+    if info.is_main:
+        log(f"precision: {precision['requested']} -> {precision['resolved']} on {precision['device']} ({precision['reason']})")
     data = ClipSamples(clips, config)
     seed_everything(t.seed)
     model = AffordanceModel(config.model).to(info.device)
@@ -108,7 +112,7 @@ def train(
                 lr = learning_rate(step, config)
                 for group in optimizer.param_groups:
                     group["lr"] = lr
-                with autocast(t.precision, info.device):
+                with P.autocast(precision["resolved"], info.device):
                     enc, traj = ddp(batch["image"], batch["grasp"])
                 terms = losses(enc, traj, batch, t)
                 optimizer.zero_grad(set_to_none=True)
@@ -135,4 +139,4 @@ def train(
                 distributed.barrier(info)
     finally:
         metrics.close()
-    return last
+    return {**last, "precision": precision}

@@ -61,7 +61,8 @@ def closed_loop_episode(env: Any, agent: Any, seed: int, goal: np.ndarray | None
 
 @dataclass
 class TrialResults:
-    """Outcomes of K trials: ``episodes`` (one per trial), ``plan_seconds`` (one per plan)."""
+    """Outcomes of K trials: ``episodes`` (one per trial), ``plan_seconds`` (one per plan), ``precision`` (the
+    agent's record of the precision it planned in, :func:`swim.nn.precision.choice`; None if it keeps none)."""
 
     task: str
     agent: str
@@ -69,6 +70,7 @@ class TrialResults:
     plan_seconds: list[float] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
     first_plan: Any = None  # the first trial's Plan (pictures)
+    precision: dict[str, Any] | None = None
 
     def summary(self) -> dict[str, Any]:
         s = success_summary([e.success for e in self.episodes])
@@ -79,7 +81,8 @@ class TrialResults:
                 # did plans from G's proposals succeed as often as those from R_D's GMM? (trial's first plan)
                 "success_by_source": {k: {"trials": self.sources.count(k),
                                           "successes": sum(e.success for e, src in zip(self.episodes, self.sources) if src == k)}
-                                      for k in sorted(set(self.sources))}}
+                                      for k in sorted(set(self.sources))},
+                "precision": self.precision}
 
 
 def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, image_size: int = 64,
@@ -92,7 +95,7 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
 
     if trials < 1:
         raise ValueError(f"trials = {trials}: run at least one trial")
-    res = TrialResults(task=task, agent=agent.name)
+    res = TrialResults(task=task, agent=agent.name, precision=getattr(agent, "precision", None))
     env = SwimEnv(task, image_size=image_size)
     try:
         for i in range(trials):

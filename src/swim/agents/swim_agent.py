@@ -96,6 +96,11 @@ class SwimAgent:
             self.frame_features = [view.features(f).float() for f in frames]
         self.prepare_seconds = time.perf_counter() - start
 
+    @property
+    def precision(self) -> dict[str, Any] | None:
+        """The record of the rollouts' precision (:func:`swim.nn.precision.choice`), where the view keeps one."""
+        return getattr(self.view, "choice", None)
+
     def proposals(self, obs: dict[str, np.ndarray], goal_features: Tensor, spec: A.RobotActionSpec, length: int,
                   seed: int) -> tuple[Tensor, int]:
         """(P, length, 9) initial proposals: M from the GMM first, then N from G; returns them and M."""
@@ -174,6 +179,13 @@ class BCAffordanceAgent:
         start = time.perf_counter()
         self.frame_features = [backend.encode(f) for f in frames]
         self.prepare_seconds = time.perf_counter() - start
+
+    @property
+    def precision(self) -> dict[str, Any]:
+        """The record of the feature backbone's precision (:func:`swim.nn.precision.choice`; it runs on the CPU)."""
+        from swim.nn.precision import choice
+
+        return choice(self.backend.precision, "cpu")
 
     def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,
              history: Any = None) -> Plan:

@@ -12,6 +12,8 @@ Stages (each a folder of ``OUT/stages/`` with a ``stage.json`` when finished, :c
 8. ``deploy-<agent>-<task>``: ``trials`` trials per task and agent (SWIM, MBRL-Affordance, BC-Affordance);
 9. ``round<k>-*``: continual improvement: the evaluation's episodes join R_D, +50 iterations, evaluate again;
 10. the report (``OUT/report``): results.json, plots, imagined-vs-real rollouts, CEM proposals, index.html.
+    results.json records the versions of the key packages (``settings.versions``) and what each part's
+    precision resolved to (``precision``, from the stages' summaries; :mod:`swim.nn.precision`).
 
 A rerun of the same command skips finished stages and resumes the unfinished one inside its folder
 (checkpoints, episode-by-episode collection and trials).
@@ -31,6 +33,7 @@ from swim.affordance.config import AffordanceConfig
 from swim.agents.swim_agent import AgentConfig
 from swim.config import Config
 from swim.hands.extract import ExtractionConfig
+from swim.machine import package_versions
 from swim.humanvideo.config import HumanVideoConfig
 from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
 
@@ -212,7 +215,7 @@ class Pipeline:
 
             job = self.cfg.pretrain
             r = train(job, ClipSequences(str(self.p("clips")), job.model.image_size, job.train.clip_depth_range), folder)
-            return {"step": r.step, **r.metrics}
+            return {"step": r.step, **r.metrics, "precision": r.precision}
 
         self.stage("pretrain", {"cfg": self.cfg.pretrain.to_dict()}, fn)
 
@@ -258,7 +261,7 @@ class Pipeline:
             labels = [r for root, lab in zip(roots, self.labels(roots)) for r in load_labels(lab, [root])]
             src = EpisodeSequences([str(r) for r in roots], job.model.image_size, job.train.seq_len, reward_fn(labels))
             r = train(job, src, folder, init=init)
-            return {"step": r.step, **r.metrics}
+            return {"step": r.step, **r.metrics, "precision": r.precision}
 
         job = self.cfg.finetune_job(iterations)
         self.stage(name, {"cfg": job.to_dict(), "roots": [str(r) for r in roots], "init": str(init)}, fn)
@@ -379,7 +382,8 @@ class Pipeline:
             "baselines": {k: v for k, v in results.items() if k != "swim"},
             "continual": continual,
             "collection": collected,
-            "settings": self.spec.to_dict(),
+            "settings": {**self.spec.to_dict(), "versions": package_versions()},
+            "precision": self._precisions(),
             "seeds": {"run": c.seed, "collection": f"{c.seed} + i", "deployment": "100000 + 1000 * seed + i",
                       "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
                                    "finetune": c.finetune.seed}},
@@ -388,6 +392,16 @@ class Pipeline:
         page = write_report(self.out / "report", results_json, pictures)
         self.log(f"report: {page}")
         return page
+
+    def _precisions(self) -> dict[str, Any]:
+        """What each part's precision resolved to, from the summaries of the stages that ran it (None: a stage
+        made before precisions were recorded)."""
+        parts = {"affordance_training": "affordance", "worldmodel_pretraining": "pretrain",
+                 "worldmodel_finetuning": f"finetune-{next(iter(robots_of(self.cfg.tasks)))}",
+                 "planning": f"deploy-swim-{self.cfg.tasks[0]}"}
+        if "bc_affordance" in self.cfg.agents:
+            parts["bc_features"] = f"deploy-bc_affordance-{self.cfg.tasks[0]}"
+        return {part: (self.cache.done(stage) or {}).get("summary", {}).get("precision") for part, stage in parts.items()}
 
     def _preset_name(self) -> str:
         for name in ("debug", "quick", "paper"):

@@ -76,6 +76,7 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
         "continual": rounds,
         "seeds": {"runs": seeds, "folders": [folder_of(s) for s in seeds]},
         "settings": {k: v for k, v in runs[0].get("settings", {}).items() if k != "seed"},
+        "precision": runs[0].get("precision"),
         "timings": {str(s): r.get("timings", {}).get("total_this_invocation") for s, r in zip(seeds, runs)},
     }
 

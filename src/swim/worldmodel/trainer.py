@@ -11,11 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import torch
 import torch.distributed as dist
 
+from swim.nn.precision import choice
 from swim.progress import progress_bar
 from swim.training import checkpoint as ckpt
 from swim.training import distributed as D
@@ -39,6 +40,7 @@ class TrainResult:
     metrics: dict[str, float]  # the last logged window's means, ``train/...`` keys
     out: Path
     model: WorldModel
+    precision: dict[str, Any]  # the precision used (swim.nn.precision.choice: requested, resolved, why)
 
 
 def _schedule_free(job: WorldModelJobConfig) -> dict:
@@ -74,6 +76,7 @@ def train(
     out = Path(out)
     cfg = job.train
     info = D.init(cfg.device)
+    precision = choice(cfg.precision, info.device)  # what the model's autocast resolves cfg.precision to
     per_rank = D.shard_batch(cfg.batch_size, info)
     if len(source) == 0:
         raise TrainingError("empty data set: no sequences to train on")
@@ -146,7 +149,7 @@ def train(
                     on_step(step)
     finally:
         writer.close()
-    return TrainResult(step=step, metrics=metrics_out, out=out, model=model)
+    return TrainResult(step=step, metrics=metrics_out, out=out, model=model, precision=precision)
 
 
 def _denominators(batch: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, torch.Tensor] | None:

@@ -68,8 +68,9 @@ def _train(args: argparse.Namespace) -> int:
         last = train(args.clips, args.out, config)
     finally:
         distributed.shutdown()
-    if last:
-        print(" ".join(f"{k}={v:.4g}" for k, v in sorted(last.items())))
+    metrics = {k: v for k, v in last.items() if k != "precision"}  # the precision was logged as training began
+    if metrics:
+        print(" ".join(f"{k}={v:.4g}" for k, v in sorted(metrics.items())))
     return 0
 
 

@@ -46,7 +46,7 @@ def _job(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 def _report(result) -> int:  # type: ignore[no-untyped-def]
-    print_json({"out": str(result.out), "step": result.step, "metrics": result.metrics})
+    print_json({"out": str(result.out), "step": result.step, "metrics": result.metrics, "precision": result.precision})
     return 0
 
 
