@@ -153,3 +153,21 @@ def test_entry_points_take_aliases():
     with pytest.raises(FeatureError, match="precision = 'half'"):
         CallableFeatures(lambda x: x, precision="half")
     assert precision_arg("bf16") == "bfloat16"
+
+
+def test_swim_info(fake_cpu, capsys, monkeypatch):
+    from swim.cli.main import main
+
+    fake_cpu(native=False, **SLOW)
+    assert main(["info", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert set(info["cpu"]["flags"]) == {"avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile"}
+    assert info["cpu"]["torch_capability"] == torch.backends.cpu.get_cpu_capability() and info["cpu"]["model"]
+    assert info["versions"]["torch"] == torch.__version__
+    assert {"numpy", "mujoco", "scikit-learn", "safetensors", "opencv-python-headless"} <= set(info["versions"])
+    assert info["precision"]["auto"]["cpu"]["resolved"] == "float32" and info["precision"]["probe"]["bfloat16_s"] == 2.0
+    assert info["torch_threads"] == torch.get_num_threads() and info["python"] and "MUJOCO_GL" in info
+    assert main(["info"]) == 0
+    text = capsys.readouterr().out
+    assert "precision auto on cpu: float32" in text and "cpu flags: avx2" in text
+    assert "bfloat16 2000.00 ms" in text
