@@ -61,9 +61,10 @@ def main() -> None:
     rows = []
     for n in sizes:
         run = work / f"G-{n}"
-        train(subset(source, n, work / f"clips-{n}"), run, config, log=lambda s: None)
+        trained = train(subset(source, n, work / f"clips-{n}"), run, config, log=lambda s: None)
         model, cfg = load(run)
-        result = {"train_clips": n, "steps": args.steps, **evaluate(model, test, cfg)}
+        result = {"train_clips": n, "steps": args.steps, "train_precision": trained["precision"]["resolved"],
+                  **evaluate(model, test, cfg)}
         print(json.dumps(result), flush=True)
         rows.append(result)
     print("| training clips | keypoint error | median | trajectory error | centre baseline |")

@@ -19,7 +19,8 @@ import torch
 from swim import actions
 from swim.affordance import AffordanceConfig, AffordanceModel, propose
 from swim.affordance.losses import losses
-from swim.affordance.model import autocast, parameter_count
+from swim.affordance.model import parameter_count
+from swim.nn.precision import autocast, choice
 from swim.affordance.toy import toy_clip
 
 
@@ -58,6 +59,7 @@ def main() -> None:
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
     out: dict[str, object] = {
         "preset": args.preset, "image_size": S, "parameters": parameter_count(model), "threads": torch.get_num_threads(),
+        "auto_precision": choice("auto"),  # which of the two columns swim's default (auto) uses on this CPU
         "batch": args.batch, "proposals": args.proposals,
     }
     for precision in ("fp32", "bf16"):

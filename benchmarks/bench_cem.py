@@ -28,6 +28,7 @@ from swim import actions as A  # noqa: E402
 from swim.agents.view import WorldModelView  # noqa: E402
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, plan  # noqa: E402
 from swim.nn.memory import retain_freed_memory  # noqa: E402
+from swim.nn.precision import choice  # noqa: E402
 from swim.worldmodel import WorldModel, WorldModelConfig  # noqa: E402
 
 
@@ -107,7 +108,7 @@ def main() -> None:
                     help="keep glibc's default malloc thresholds (swim's commands retain freed memory: swim.nn.memory)")
     args = ap.parse_args()
     retained = False if args.system_malloc else retain_freed_memory()
-    report = {"threads": args.threads, "malloc_retains_freed_memory": retained, "proposals": 2000, "iterations": 3, "length": args.length,
+    report = {"threads": args.threads, "malloc_retains_freed_memory": retained, "auto_precision": choice("auto"), "proposals": 2000, "iterations": 3, "length": args.length,
               "sizes": {s: bench(s, args.length, args.repeats, args.threads) for s in args.sizes.split(",")}}
     print(json.dumps(report, indent=2))
     if args.json:

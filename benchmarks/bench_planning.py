@@ -28,6 +28,7 @@ import torch
 from torch import Tensor, nn
 
 from swim import actions as A
+from swim.nn.precision import choice
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, plan
 
 DETER, STOCH, HIDDEN, REWARD_HIDDEN = 600, 50, 600, 400
@@ -223,6 +224,7 @@ def main() -> None:
     report = {
         "plan": {"proposals": cfg.population, "iterations": cfg.iterations, "length": args.length, "elites": cfg.num_elites},
         "world_model": args.factory or args.world_model,
+        "auto_precision": choice("auto"),  # which of the two precisions swim's default (auto) plans in on this CPU
         "runs": [run(args, int(t)) for t in args.threads.split(",")],
     }
     print(json.dumps(report, indent=2))

@@ -21,6 +21,7 @@ import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode
 
 from swim.nn.memory import retain_freed_memory
+from swim.nn.precision import choice
 from swim.planning.objective import cosine_similarity
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
 from swim.worldmodel.model import WorldModel
@@ -101,6 +102,7 @@ def main() -> None:
     torch.manual_seed(0)
     load0 = os.getloadavg()
     out: dict[str, object] = {"threads": torch.get_num_threads(), "malloc_retains_freed_memory": retained,
+                              "auto_precision": choice("auto"),  # which precision swim's default (auto) uses here
                               "note": "shared machine: seconds are CPU seconds per thread; compare ratios within this run"}
 
     ceil32, ceil16 = gemm_ceiling(torch.float32, args.reps), gemm_ceiling(torch.bfloat16, args.reps)

@@ -55,7 +55,7 @@ def main() -> None:
         return base.with_overrides({"train.iterations": "1", "train.batches_per_iteration": str(steps),
                                     "train.log_every": str(args.log_every), "train.pictures": "true"})
 
-    train(job(args.pretrain_steps), ClipSequences(str(clips), size, base.train.clip_depth_range), out / "pretrain")
+    pretrained = train(job(args.pretrain_steps), ClipSequences(str(clips), size, base.train.clip_depth_range), out / "pretrain")
     robot = EpisodeSequences([str(eps)], size, base.train.seq_len)
     train(job(args.finetune_steps), robot, out / "finetune_pretrained", init=out / "pretrain")
     train(job(args.finetune_steps), robot, out / "finetune_scratch")
@@ -65,7 +65,7 @@ def main() -> None:
     scratch = [(s, v) for s, v, _, _ in curves["finetune_scratch"]]
     pre = [(s, v) for s, v, _, _ in curves["finetune_pretrained"]]
     final_scratch = float(np.mean([v for _, v in scratch[-3:]]))
-    result = {"config": base.to_dict(), "final_scratch_image_loss": final_scratch, "levels": {}}
+    result = {"config": base.to_dict(), "precision": pretrained.precision, "final_scratch_image_loss": final_scratch, "levels": {}}
     first = scratch[0][1]
     for frac in (0.5, 0.25, 0.0):  # levels between the first loss and the scratch run's final loss
         level = final_scratch + frac * (first - final_scratch)
