@@ -10,6 +10,9 @@ A :class:`Task` is stateless: it describes a scene and judges a :class:`~swim.si
 * ``success(world)``: the success predicate on simulator state; ``privileged(world)``: a dict of
   named float arrays of ground-truth state (``target_pos`` (3,) in the base frame at least);
   ``target_moved(world, initial)``: whether the task's target object moved.
+* ``progress(world)``: how far the task has come, 1.0 at the success threshold (0 at rest): a
+  continuous outcome for diagnostics (:mod:`swim.eval.funnel`); ``target_bodies``: the graspable
+  bodies a grasp must hold to count as contact with the task's object.
 * ``oracle(world)``: a scripted policy, (T, 9) hybrid actions computed from privileged state at the
   start of the episode, executed open loop by the same :class:`~swim.sim.executor.Executor` that
   learned policies use.
@@ -45,6 +48,8 @@ class Task(ABC):
     description: str  # one sentence: what success means
     camera: str = "rgbd"  # MJCF camera name
     graspables: tuple[Graspable, ...] = ()
+    #: bodies whose grasp is contact with the task's object (default: every graspable of the task)
+    target_bodies: tuple[str, ...] = ()
     #: physics steps after randomisation so loose objects come to rest
     settle_steps: int = 40
     #: a target counts as moved when it moved by more than this (m, or rad for joints)
@@ -70,6 +75,14 @@ class Task(ABC):
     def privileged(self, world: World) -> dict[str, np.ndarray]:
         """Ground-truth state: name -> float array; includes ``target_pos`` (3,) (base frame) and the
         task's progress variable (e.g. ``hinge_angle`` or ``lift_height``)."""
+
+    @abstractmethod
+    def progress(self, world: World) -> float:
+        """The task's progress variable scaled so that 1.0 is the success threshold (0 at rest)."""
+
+    def targets(self) -> tuple[str, ...]:
+        """Bodies a grasp must hold to touch the task's object: ``target_bodies``, else every graspable."""
+        return self.target_bodies or tuple(g.body for g in self.graspables)
 
     @abstractmethod
     def oracle(self, world: World) -> np.ndarray:

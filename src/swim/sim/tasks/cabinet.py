@@ -17,6 +17,7 @@ class Cabinet(PlayKitchenTask):
     name = "cabinet"
     description = "open the cabinet door by its handle (success: the hinge opens past 0.6 rad, ~34 deg)"
     open_angle = 0.6
+    target_bodies = ("cabinet/door",)
     #: the oracle's handle waypoints (hinge angles, rad) and its final Cartesian pulls
     waypoint_angles = (0.4, 0.75, 1.05)
     pull_steps = 6
@@ -27,6 +28,9 @@ class Cabinet(PlayKitchenTask):
 
     def success(self, world: World) -> bool:
         return self.hinge(world) > self.open_angle
+
+    def progress(self, world: World) -> float:
+        return self.hinge(world) / self.open_angle
 
     def privileged(self, world: World) -> dict[str, np.ndarray]:
         angle = np.array([self.hinge(world)])

@@ -198,6 +198,9 @@ class ArticulatedTask(StretchKitchenTask):
     def success(self, world: World) -> bool:
         return self.joint_value(world) > self.threshold
 
+    def progress(self, world: World) -> float:
+        return self.joint_value(world) / self.threshold
+
     def privileged(self, world: World) -> dict[str, np.ndarray]:
         """``target_pos`` (handle grasp point, base frame), ``target_joint`` (1,), the joint's axis and
         anchor (base frame) and ``progress`` (joint value / threshold)."""
@@ -208,7 +211,7 @@ class ArticulatedTask(StretchKitchenTask):
             "target_joint": np.array([q]),
             "joint_axis": axis,
             "joint_anchor": anchor,
-            "progress": np.array([q / self.threshold]),
+            "progress": np.array([self.progress(world)]),
         }
 
     def _joint_axis(self, world: World) -> tuple[np.ndarray, np.ndarray]:

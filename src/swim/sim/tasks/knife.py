@@ -15,6 +15,7 @@ class Knife(PlayKitchenTask):
     name = "knife"
     description = "lift the knife out of the knife block (success: the blade's tip clears the block's top)"
     clearance = 0.01  # m between the blade tip and the block top
+    target_bodies = ("knife",)
 
     def blade_tip_z(self, world: World) -> float:
         """Lowest point of the blade (base frame z), for an upright knife."""
@@ -22,6 +23,10 @@ class Knife(PlayKitchenTask):
 
     def success(self, world: World) -> bool:
         return self.blade_tip_z(world) > COUNTER_TOP + 2 * BLOCK_HALF[2] + self.clearance
+
+    def progress(self, world: World) -> float:
+        rest = self.knife_rest_z() - 2 * BLADE_HALF[2]  # the tip on the slot floor
+        return (self.blade_tip_z(world) - rest) / (COUNTER_TOP + 2 * BLOCK_HALF[2] + self.clearance - rest)
 
     def privileged(self, world: World) -> dict[str, np.ndarray]:
         pos = world.body_pos("knife")

@@ -15,6 +15,7 @@ class Veggies(PlayKitchenTask):
     name = "veggies"
     description = "pick up one of the two vegetables and hold it in the air (success: one is 10 cm above the counter)"
     lift_height = 0.10
+    target_bodies = tuple(VEGGIES)
     hold_z = 0.22  # the oracle's carrying height (m above the counter)
 
     def heights(self, world: World) -> dict[str, float]:
@@ -22,6 +23,10 @@ class Veggies(PlayKitchenTask):
 
     def success(self, world: World) -> bool:
         return max(self.heights(world).values()) > self.lift_height
+
+    def progress(self, world: World) -> float:
+        # per vegetable: 0 lying on the counter (centre at its radius), 1 at the success height
+        return max((h - VEGGIES[v][0]) / (self.lift_height - VEGGIES[v][0]) for v, h in self.heights(world).items())
 
     def target_name(self, world: World) -> str:
         """The vegetable the oracle picks: the one that started nearer the middle of the vegetable

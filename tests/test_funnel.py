@@ -1,0 +1,112 @@
+"""swim diagnose: the success funnel replays proposals faithfully and agrees with the deployment it diagnoses."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from swim import actions as A  # noqa: E402
+from swim.eval.funnel import FunnelConfig, Replayer, auc, pool, spearman, table, task_funnel  # noqa: E402
+
+
+def test_replayer_judges_the_oracle_and_a_still_robot():
+    replay = Replayer("drawer", 64)
+    try:
+        replay.world.reset(3)
+        good = replay(3, replay.task.oracle(replay.world))
+        still = replay(3, np.stack([A.cartesian(np.zeros(3, np.float32))] * 3))
+    finally:
+        replay.close()
+    assert good.success and good.contact and good.progress > 1.0
+    assert not still.success and not still.contact and abs(still.progress) < 0.05
+
+
+def test_auc_and_spearman():
+    s = np.array([0.9, 0.8, 0.1, 0.2])
+    assert auc(s, np.array([True, True, False, False])) == 1.0
+    assert auc(s, np.array([False, False, True, True])) == 0.0
+    assert auc(np.ones(4), np.array([True, False, True, False])) == 0.5  # ties count half
+    assert auc(s, np.zeros(4, bool)) is None  # no success: undefined, not 0.5
+    assert spearman(s, np.array([4.0, 3.0, 1.0, 2.0])) == pytest.approx(1.0)
+    assert spearman(s, np.ones(4)) is None
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A finished one-task debug run's folder: config, G (untrained), R_D (3 random episodes), W (2 steps)."""
+    from swim.affordance import AffordanceModel
+    from swim.agents.policy import collect_episodes
+    from swim.eval.benchmark import RunConfig
+    from swim.sim.rollout import make_policy
+    from swim.training import checkpoint
+    from swim.worldmodel.data import EpisodeSequences
+    from swim.worldmodel.trainer import train
+
+    root = tmp_path_factory.mktemp("funnel")
+    cfg = RunConfig.preset("debug").with_overrides({"tasks": "cabinet", "episodes_per_task": "3"})
+    cfg.save(root / "config.json")
+    st = root / "stages"
+    collect_episodes("cabinet", make_policy("random"), 3, st / "collect-cabinet", seed=0)
+    torch.manual_seed(0)
+    checkpoint.save(st / "affordance", config=cfg.affordance, model=AffordanceModel(cfg.affordance.model))
+    job = cfg.finetune_job().with_overrides({"train.iterations": "1", "train.batches_per_iteration": "2"})
+    train(job, EpisodeSequences([str(st / "collect-cabinet")], job.model.image_size, job.train.seq_len), st / "finetune-franka")
+    for name in ("collect-cabinet", "affordance", "finetune-franka"):
+        (st / name / "stage.json").write_text(json.dumps({"key": {}, "summary": {}, "seconds": 0}))
+    return root, cfg
+
+
+def test_funnel_agrees_with_deployment(run, one_torch_thread):
+    from swim.affordance import load
+    from swim.agents.deploy import DEPLOY_SEED, build_agent, run_trials, task_episodes
+
+    root, cfg = run
+    f = task_funnel(root, "cabinet", FunnelConfig(trials=2, top=3, random=4), log=lambda m: None)
+    assert f["collection"]["episodes"] == 3 and f["collection"]["replay_mismatches"] == 0
+    assert len(f["trials"]) == 2 and set(f["trials"][0]["variants"]) == {"default", "no_head"}
+    for t in f["trials"]:
+        assert t["gmm"]["n"] == 4 and t["affordance"]["n"] == 4
+        assert t["executed"] <= 4 + 4 + 2 * 3  # random picks and top-k overlap, each executed once
+        assert t["population"] == cfg.agent.planning.population
+        for v in t["variants"].values():
+            assert 0.0 <= v["top"] <= 1.0 and v["plan_source"] in ("gmm", "affordance")
+    # the plan the funnel scores is the plan `swim run` executes in the same world
+    episodes = task_episodes([str(root / "stages" / "collect-cabinet")], "cabinet")
+    agent = build_agent("swim", episodes, cfg.agent, world_model=str(root / "stages" / "finetune-franka"),
+                        affordance=load(root / "stages" / "affordance"))
+    res = run_trials(agent, "cabinet", 2, seed=DEPLOY_SEED + 1000 * cfg.seed)
+    assert [e.success for e in res.episodes] == [t["variants"]["default"]["plan"] for t in f["trials"]]
+    replay = Replayer("cabinet", cfg.image_size)
+    try:
+        for e, t in zip(res.episodes, f["trials"]):
+            assert replay(e.seed, e.actions).progress == pytest.approx(t["variants"]["default"]["plan_progress"])
+    finally:
+        replay.close()
+    pooled = pool([f, f])
+    assert pooled["summary"]["trials"] == 4
+    md = table({"cabinet": pooled}, ["default", "no_head"])
+    assert md.count("\n") == 2 and "| cabinet |" in md
+
+
+def test_diagnose_cli(run, tmp_path, capsys):
+    from swim.cli.commands.diagnose import parse_variants
+    from swim.cli.main import main
+
+    with pytest.raises(ValueError, match="NAME:KEY=VALUE"):
+        parse_variants(["oops"])
+    with pytest.raises(ValueError, match="taken"):
+        parse_variants(["default:planning.iterations=1"])
+    root, _ = run
+    assert main(["diagnose", "--run", str(root), "--task", "nope"]) == 2
+    assert "not among the run's tasks" in capsys.readouterr().err
+    out = tmp_path / "f.json"
+    code = main(["diagnose", "--run", str(root), "--trials", "1", "--top", "2", "--random", "2", "--out", str(out),
+                 "--variant", "one_iter:planning.iterations=1"])
+    assert code == 0
+    res = json.loads(out.read_text())
+    assert set(res["pooled"]["cabinet"]["summary"]["variants"]) == {"default", "no_head", "one_iter"}
+    assert "| cabinet |" in capsys.readouterr().out
