@@ -75,7 +75,8 @@ def test_collection_resumes_after_kill(tmp_path):
         collect_episodes("drawer", _KillAt(AffordancePolicy(g), 2), 3, tmp_path / "a", seed=5)
     assert len(EpisodeDataset(tmp_path / "a")) == 2  # finished episodes kept
     s = collect_episodes("drawer", AffordancePolicy(g), 3, tmp_path / "a", seed=5)
-    assert s == {"episodes": 3, "new": 1, "new_successes": s["new_successes"]}
+    assert s["episodes"] == 3 and s["new"] == 1 and s["successes"] == sum(e.success for e in EpisodeDataset(tmp_path / "a"))
+    assert s["contact_rate"] == np.mean([e.info["contact"] for e in EpisodeDataset(tmp_path / "a")])
     collect_episodes("drawer", AffordancePolicy(g), 3, tmp_path / "b", seed=5)
     for x, y in zip(EpisodeDataset(tmp_path / "a"), EpisodeDataset(tmp_path / "b")):
         assert x.seed == y.seed and np.array_equal(x.actions, y.actions) and np.array_equal(x.rgb, y.rgb)

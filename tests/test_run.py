@@ -35,6 +35,21 @@ def test_presets():
         RunConfig.preset("debug").with_overrides({"features": "r3m"})
 
 
+def test_collection_and_deployment_worlds_are_disjoint():
+    from swim.agents.deploy import DEPLOY_SEED
+    from swim.eval.benchmark import collection_seed
+
+    for seed in (0, 1, 7):
+        cfg = RunConfig.preset("quick").with_overrides({"seed": str(seed)})
+        worlds = {t: set(range(collection_seed(t, seed), collection_seed(t, seed) + cfg.episodes_per_task)) for t in cfg.tasks}
+        trials = set(range(DEPLOY_SEED + 1000 * seed, DEPLOY_SEED + 1000 * seed + cfg.trials))
+        for t, w in worlds.items():
+            assert not w & trials  # no trial replays a collection world
+            assert all(not w & v for u, v in worlds.items() if u != t)  # the kitchen's tasks collect in different worlds
+    with pytest.raises(ValueError, match="episodes_per_task"):
+        RunConfig.preset("debug").with_overrides({"episodes_per_task": "1001"})
+
+
 def test_stage_cache_resumes_after_failure(tmp_path):
     from swim.affordance import AffordanceModel
     from swim.data.episodes import EpisodeDataset
@@ -60,7 +75,7 @@ def test_stage_cache_resumes_after_failure(tmp_path):
     again.train_affordance()  # finished stage: not rerun (it would train G for real)
     assert any("affordance: cached" in m for m in logs)
     summary = again.collect()["drawer"]
-    assert summary == {"episodes": 2, "new": 0, "new_successes": 0}  # resumed: nothing recollected
+    assert summary["episodes"] == 2 and summary["new"] == 0  # resumed: nothing recollected
     assert again.cache.done("collect-drawer") is not None
     bigger = Pipeline(cfg.with_overrides({"episodes_per_task": "3"}), tmp_path, log=logs.append)
     with pytest.raises(Exception, match="other settings"):

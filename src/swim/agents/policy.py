@@ -55,7 +55,8 @@ def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, 
     """Record ``episodes`` episodes of ``policy`` in ``task`` into ``out`` (episode i: seed ``seed + i``).
 
     Each episode is written atomically as it finishes; a rerun after a kill keeps them and continues at the
-    next index, giving the episodes an uninterrupted run gives. Returns {episodes, new, successes}."""
+    next index, giving the episodes an uninterrupted run gives. Returns ``new`` (episodes recorded now) and
+    the outcomes of all of them (:meth:`~swim.data.episodes.EpisodeDataset.outcomes`)."""
     from swim.data.episodes import EpisodeDataset, EpisodeWriter
     from swim.sim.env import SwimEnv
     from swim.sim.rollout import run_episode
@@ -67,14 +68,11 @@ def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, 
         if (meta.get("task"), meta.get("policy"), meta.get("seed")) != (task, policy.name, seed + done - 1):
             raise ValueError(f"{out}: holds episodes of another run (task {meta.get('task')!r}, policy {meta.get('policy')!r}, "
                              f"last seed {meta.get('seed')}); use another folder")
-    successes = 0
     if done < episodes:
         env = SwimEnv(task, image_size=image_size)
         try:
             for i in range(done, episodes):
-                ep = run_episode(env, policy, seed + i)
-                writer.append(ep)
-                successes += ep.success
+                writer.append(run_episode(env, policy, seed + i))
         finally:
             env.close()
-    return {"episodes": len(writer), "new": max(0, episodes - done), "new_successes": successes}
+    return {"new": max(0, episodes - done), **EpisodeDataset(out).outcomes()}

@@ -181,6 +181,16 @@ class EpisodeDataset:
         with Record(self.paths[i]) as rec:
             return rec.meta
 
+    def outcomes(self) -> dict[str, Any]:
+        """``episodes``, ``successes``, ``success_rate`` and ``contact_rate`` (episodes whose gripper held the
+        task's object; None for episodes recorded without that field), from the metadata alone."""
+        metas = [self.meta(i) for i in range(len(self))]
+        n = len(metas)
+        k = sum(bool(m.get("success")) for m in metas)
+        contact = [m.get("info", {}).get("contact") for m in metas]
+        return {"episodes": n, "successes": k, "success_rate": k / n if n else 0.0,
+                "contact_rate": sum(map(bool, contact)) / n if n and None not in contact else None}
+
     def require_nonempty(self) -> "EpisodeDataset":
         if not self.paths:
             raise DataFormatError(

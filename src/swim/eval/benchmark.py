@@ -92,8 +92,9 @@ class RunConfig(Config):
         known = task_names()
         self.check(len(self.tasks) >= 1 and all(t in known for t in self.tasks), "tasks", f"choose among {', '.join(known)}")
         self.check(self.human_clips >= 1, "human_clips", "must be >= 1")
-        self.check(self.episodes_per_task >= 1, "episodes_per_task", "must be >= 1")
-        self.check(self.trials >= 1, "trials", "must be >= 1")
+        self.check(1 <= self.episodes_per_task <= COLLECTION_STRIDE, "episodes_per_task",
+                   f"must lie in 1..{COLLECTION_STRIDE} (each task's collection worlds span {COLLECTION_STRIDE} seeds)")
+        self.check(1 <= self.trials <= 1000, "trials", "must lie in 1..1000 (trial worlds of seed s: 100000 + 1000 s + i)")
         self.check(self.continual_rounds >= 0, "continual_rounds", "must be >= 0")
         self.check(self.continual_iterations >= 1, "continual_iterations", "must be >= 1")
         self.check(all(a in AGENTS for a in self.agents) and "swim" in self.agents, "agents",
@@ -116,6 +117,18 @@ class RunConfig(Config):
         """The fine-tuning job: the pre-trained model's architecture with the fine-tuning schedule."""
         train = self.finetune if iterations is None else self.finetune.with_overrides({"iterations": str(iterations)})
         return WorldModelJobConfig(model=self.pretrain.model, train=train)
+
+
+#: collection worlds of task k (in ``task_names()`` order) start at ``k * COLLECTION_STRIDE + seed``, so the tasks
+#: that share a scene (the play kitchen's three) collect in different worlds; all stay below DEPLOY_SEED
+COLLECTION_STRIDE = 1000
+
+
+def collection_seed(task: str, seed: int) -> int:
+    """World seed of episode 0 of ``task``'s collection in a run of ``seed`` (episode i: this + i)."""
+    from swim.sim.tasks.base import task_names
+
+    return task_names().index(task) * COLLECTION_STRIDE + seed
 
 
 def robots_of(tasks: tuple[str, ...]) -> dict[str, list[str]]:
@@ -227,9 +240,11 @@ class Pipeline:
                 from swim.agents.policy import AffordancePolicy, collect_episodes
 
                 g = g or load(self.p("affordance"))
-                return collect_episodes(task, AffordancePolicy(g), c.episodes_per_task, folder, seed=c.seed, image_size=c.image_size)
+                return collect_episodes(task, AffordancePolicy(g), c.episodes_per_task, folder, seed=collection_seed(task, c.seed),
+                                        image_size=c.image_size)
 
-            out[task] = self.stage(f"collect-{task}", {"episodes": c.episodes_per_task, "image_size": c.image_size}, fn)
+            out[task] = self.stage(f"collect-{task}", {"episodes": c.episodes_per_task, "image_size": c.image_size,
+                                                       "seed0": collection_seed(task, c.seed)}, fn)
         return out
 
     def labels(self, roots: list[Path]) -> list[Path]:
@@ -380,7 +395,7 @@ class Pipeline:
             "continual": continual,
             "collection": collected,
             "settings": self.spec.to_dict(),
-            "seeds": {"run": c.seed, "collection": f"{c.seed} + i", "deployment": "100000 + 1000 * seed + i",
+            "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": "100000 + 1000 * seed + i",
                       "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
                                    "finetune": c.finetune.seed}},
             "timings": {**self.cache.timings, "total_this_invocation": seconds},

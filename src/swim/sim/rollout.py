@@ -123,20 +123,22 @@ def policy_rng(seed: int, policy: str) -> np.random.Generator:
 def run_episode(env: SwimEnv, policy: Policy, seed: int) -> Episode:
     """Reset ``env`` with ``seed``, plan with ``policy``, execute open loop; the recorded :class:`Episode`.
 
-    ``info`` holds ``target_moved``, ``holding``, ``final`` (the privileged state at the end, as
-    lists) and ``image_size``: nothing that varies between runs, so a seed's episode is reproducible
-    bit for bit.
+    ``info`` holds ``target_moved``, ``holding``, ``contact`` (the gripper held the task's object at some
+    step), ``final`` (the privileged state at the end, as lists) and ``image_size``: nothing that varies
+    between runs, so a seed's episode is reproducible bit for bit.
     """
     obs, info = env.reset(seed=seed)
     actions = np.asarray(policy.plan(env, obs, policy_rng(seed, policy.name)), dtype=np.float32)
     if actions.ndim != 2 or actions.shape[1] != A.DIM or len(actions) == 0:
         raise A.ActionError(f"policy {policy.name!r} planned actions of shape {actions.shape}; expected (T >= 1, {A.DIM})")
     rgb, depth, outcomes = [obs["rgb"]], [obs["depth"]], []
+    targets, contact = set(env.task.targets()), False
     for a in actions:
         obs, _, _, _, info = env.step(a)
         rgb.append(obs["rgb"])
         depth.append(obs["depth"])
         outcomes.append(info["outcome"])
+        contact |= info["holding"] in targets
     w = env.world
     return Episode(
         rgb=np.stack(rgb),
@@ -153,6 +155,7 @@ def run_episode(env: SwimEnv, policy: Policy, seed: int) -> Episode:
         info={
             "target_moved": bool(info["target_moved"]),
             "holding": info["holding"],
+            "contact": contact,
             "final": {k: np.asarray(v).tolist() for k, v in info["privileged"].items()},
             "image_size": w.image_size,
         },

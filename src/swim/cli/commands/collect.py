@@ -109,9 +109,13 @@ def run(args: argparse.Namespace) -> int:
                     bar.update(job, advance=1, status=f"success {successes}/{i + 1 - done}")
         finally:
             env.close()
-    summary = {"out": str(out), "task": args.task, "policy": args.policy, "episodes": len(writer), "new": args.episodes - done if done < args.episodes else 0, "new_successes": successes}
+    from swim.data.episodes import EpisodeDataset
+
+    summary = {"out": str(out), "task": args.task, "policy": args.policy, "new": args.episodes - done if done < args.episodes else 0,
+               "new_successes": successes, **EpisodeDataset(out).outcomes()}
     if args.json:
         print_json(summary)
     else:
-        print(f"{out}: {summary['episodes']} episodes ({summary['new']} new, {successes} of them successful)")
+        print(f"{out}: {summary['episodes']} episodes ({summary['new']} new, {successes} of them successful; "
+              f"{summary['successes']} successful in all)")
     return 0
