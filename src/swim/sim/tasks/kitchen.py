@@ -47,10 +47,11 @@ VEGGIES = {
     "eggplant": (0.028, 0.035, (0.42, 0.16, 0.5, 1.0), (0.25, 0.55, 0.2, 1.0)),
 }
 VEGGIE_REGION = ((0.36, 0.54), (-0.42, -0.14))  # x, y ranges of their centres
-# behind the robot's left shoulder, high: sees the door's face, the block, the vegetables and the arm
-CAMERA_EYE = np.array([-0.45, -0.95, 1.1])
-CAMERA_TARGET = np.array([0.5, 0.05, 0.05])
-CAMERA_FOVY = 45.0
+# beside the robot's left shoulder, about 1 m from the counter's middle: the door's face, the block and the
+# vegetables fill the view (the paper's cameras were close to the workspace), the arm enters it when it works
+CAMERA_EYE = np.array([0.0, -0.70, 0.80])
+CAMERA_TARGET = np.array([0.56, -0.03, 0.08])
+CAMERA_FOVY = 50.0
 
 WOODS = ((0.74, 0.56, 0.38), (0.62, 0.45, 0.3), (0.8, 0.66, 0.48))
 PASTELS = ((0.85, 0.9, 0.95), (0.95, 0.9, 0.8), (0.88, 0.95, 0.86), (0.93, 0.86, 0.9))
