@@ -173,8 +173,10 @@ def test_proposals_are_valid_hybrid_actions(spec) -> None:
     pix = acts[..., 3:5]
     assert (pix >= 0).all() and (pix < 1).all()
     cols = np.floor(acts[:, 0, 3] * 32)
-    assert np.allclose(acts[:, 0, 5], 0.5 + (cols + 0.5) / 32, atol=1e-5), "grasp depth is read from the depth image"
+    assert np.allclose(acts[:, 0, 5], 0.5 + (cols + 0.5) / 32 + spec.grasp_depth_offset, atol=1e-5), \
+        "grasp depth is read from the depth image at the pixel, plus the robot's grasp offset behind the surface"
     assert (acts[:, 1:, 5] - acts[:, :1, 5]).mean() < -0.02, "post-grasp depth is biased towards the camera"
+    assert (np.diff(acts[..., 5], axis=1) <= 1e-6).all(), "post-grasp depths follow a path that keeps pulling"
     assert np.unique(acts[:, 0, 3:5], axis=0).shape[0] > 100, "proposals are stochastic"
     if spec is actions.STRETCH:
         assert (acts[..., 2] == 0).all()
@@ -187,6 +189,20 @@ def test_proposals_are_valid_hybrid_actions(spec) -> None:
     # top proposal, which has no noise
     exact = propose(m, rgb, depth, spec, 200, np.random.default_rng(0), config=cfg.with_overrides({"trajectory_per_proposal": "true"}), greedy_first=True)
     assert np.allclose(exact[0], acts[0], atol=1e-5) and np.array_equal(exact[:, 0], acts[:, 0])
+
+
+def test_depth_at_reads_the_pixel_not_the_surface_behind_a_thin_bar() -> None:
+    from swim.affordance.sample import depth_at
+
+    depth = np.full((9, 9), 1.0, np.float32)
+    depth[:, 4] = 0.6  # a one-pixel-wide bar in front of a wall
+    depth[2, 2] = 0.0  # a hole
+    px = np.array([[4.5 / 9, 4.5 / 9], [2.5 / 9, 2.5 / 9]])
+    got = depth_at(depth, px, window=2)
+    assert got[0] == pytest.approx(0.6)  # a 5x5 median would have given the wall's 1.0
+    assert got[1] == pytest.approx(1.0)  # the hole takes its nearest valid neighbour
+    with pytest.raises(ValueError, match="no valid depth"):
+        depth_at(np.zeros((9, 9), np.float32), px, window=1)
 
 
 def test_proposals_in_a_crop_box_and_bf16() -> None:

@@ -158,9 +158,10 @@ def test_random_policy_follows_the_paper_structure(env: SwimEnv) -> None:
     assert 3 <= n0 <= 4 and np.all(modes[:n0] == 0) and np.all(modes[n0:] == 1)
     assert 6 <= len(modes) - n0 <= 10
     assert ep.rgb.shape == (len(modes) + 1, 64, 64, 3) and ep.depth.shape == (len(modes) + 1, 64, 64)
-    # the grasp's depth is the depth image's value at its pixel
+    # the grasp's depth is the depth image's value at its pixel, plus the robot's grasp offset behind the surface
     row, col = int(ep.actions[0, 4] * 64), int(ep.actions[0, 3] * 64)
-    assert ep.actions[0, 5] == pytest.approx(float(np.clip(ep.depth[0, row, col], 0.05, 3.0)), abs=1e-5)
+    want = ep.depth[0, row, col] + env.robot_spec.grasp_depth_offset
+    assert ep.actions[0, 5] == pytest.approx(float(np.clip(want, 0.05, 3.0)), abs=1e-5)
     assert set(ep.step_outcomes) <= {"ok", "unreachable", "blocked", "grasp_failed"}
 
 

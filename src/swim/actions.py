@@ -60,6 +60,9 @@ class RobotActionSpec:
     rotation_axes: tuple[str, ...]  # ("roll", "pitch") for the Franka, ("roll",) for the Stretch
     depth_range: tuple[float, float] = (0.05, 3.0)  # metres
     max_delta: float = 0.25  # metres per Cartesian action, per axis
+    #: how far behind the visible surface a grasp read from a depth image aims (m): a parallel gripper closes
+    #: around what it sees the front of, suction cups seal on the surface itself
+    grasp_depth_offset: float = 0.0
 
     @property
     def rotation_mask(self) -> np.ndarray:
@@ -67,7 +70,7 @@ class RobotActionSpec:
         return np.array([axis in self.rotation_axes for axis in ("roll", "pitch")])
 
 
-FRANKA = RobotActionSpec("franka", ("roll", "pitch"))
+FRANKA = RobotActionSpec("franka", ("roll", "pitch"), grasp_depth_offset=0.01)
 STRETCH = RobotActionSpec("stretch", ("roll",))
 #: human clips: rotation is sampled at random as for the Franka (both axes), as the paper does
 HUMAN = RobotActionSpec("human", ("roll", "pitch"))

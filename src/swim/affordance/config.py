@@ -109,9 +109,11 @@ class SampleConfig(Config):
     pixel_noise: float = 0.02  # std of the noise on grasp pixels (fraction of the image side)
     waypoint_noise: float = 0.03  # std of the noise on post-grasp pixels
     waypoints: int = 1  # post-grasp mode-0 actions per proposal (the paper's 3-4 mode-0 actions: 2-3)
-    depth_bias: float = 0.05  # mean of the post-grasp depth offset towards the camera (m): away from the surface
-    depth_std: float = 0.05  # std of the post-grasp depth offset (m)
-    depth_window: int = 2  # half-size (pixels) of the window searched for a valid depth at the grasp pixel
+    # post-grasp depths follow a path that keeps moving towards the camera (away from the surface): waypoint k is
+    # the grasp depth minus the sum of k steps |N(depth_bias, depth_std)| (m)
+    depth_bias: float = 0.05
+    depth_std: float = 0.05
+    depth_window: int = 2  # half-size (pixels) of the window searched for the nearest valid depth where the grasp pixel has none
     # False: the trajectory head runs once per keypoint and each proposal's trajectory is shifted by its grasp
     # noise (K sequences instead of N; the head predicts offsets from the grasp, so this is its first-order
     # behaviour). True: the head runs on every noisy grasp.

@@ -15,7 +15,7 @@ import numpy as np
 from swim import actions
 from swim.affordance.config import AffordanceConfig
 from swim.affordance.model import AffordanceModel
-from swim.affordance.sample import depth_at, propose
+from swim.affordance.sample import depth_at, propose, proposal_depths
 from swim.camera import Extrinsics, Intrinsics, project
 
 
@@ -34,9 +34,8 @@ def random_proposal(
     """(1 + waypoints, 9): the "Pix" baseline with the same structure and depth model as G's proposals."""
     s = config.sample
     pixels = actions.sample_pixel(rng, 1 + s.waypoints, box)
-    lo, hi = spec.depth_range
-    d0 = float(np.clip(depth_at(obs["depth"], pixels[:1], s.depth_window)[0], lo, hi))
-    depths = np.clip(np.concatenate([[d0], d0 + rng.normal(-s.depth_bias, s.depth_std, s.waypoints)]), lo, hi)
+    d0 = depth_at(obs["depth"], pixels[:1], s.depth_window) + spec.grasp_depth_offset
+    depths = proposal_depths(d0, s.waypoints, rng, s, spec)[0]
     rotation = np.repeat(actions.sample_rotation(rng, 1, spec), 1 + s.waypoints, axis=0)
     return actions.validate(actions.affordance(pixels, depths.astype(np.float32), rotation), spec)
 

@@ -1,9 +1,10 @@
 """Proposals from G for a robot's RGB-D view: hybrid action sequences (eq. 1), what data collection and planning call.
 
 A proposal is a grasp (mode 0: pixel from a mixture over G's keypoints plus noise, as VRB samples; depth
-read from the depth image there; rotation from the robot's set) followed by ``waypoints`` post-grasp
-mode-0 actions (pixels along G's trajectory for that grasp plus noise; depth around the grasp depth with a
-bias towards the camera, i.e. away from the surface, as the paper's appendix "Data Collection" says).
+read from the depth image at that pixel, plus the robot's ``grasp_depth_offset`` behind the surface;
+rotation from the robot's set) followed by ``waypoints`` post-grasp mode-0 actions (pixels along G's
+trajectory for that grasp plus noise; depths on a path from the grasp depth that keeps moving towards the
+camera, i.e. away from the surface, as the paper's appendix "Data Collection" says).
 All N proposals share one encoder pass; the trajectory head runs on the K keypoints (or, with
 ``SampleConfig.trajectory_per_proposal``, on all N noisy grasps as one batch).
 """
@@ -94,7 +95,9 @@ def predict(model: AffordanceModel, rgb: np.ndarray, *, box: Box | None = None, 
 
 
 def depth_at(depth: np.ndarray, pixels: np.ndarray, window: int) -> np.ndarray:
-    """(N,) depth at normalised ``pixels`` (N, 2): median of the valid (finite, > 0) depths in a (2w+1)^2 window.
+    """(N,) depth at normalised ``pixels`` (N, 2): the pixel's own reading when valid (finite, > 0), else the
+    nearest valid reading within ``window`` pixels (a median over a window would put a grasp on the surface
+    behind a thin handle or bar).
 
     Raises ValueError when a window holds no valid depth (a hole in the depth image).
     """
@@ -105,15 +108,30 @@ def depth_at(depth: np.ndarray, pixels: np.ndarray, window: int) -> np.ndarray:
     rr = np.clip(rows[:, None, None] + off[None, :, None], 0, H - 1)
     cc = np.clip(cols[:, None, None] + off[None, None, :], 0, W - 1)
     patch = depth[rr, cc].reshape(len(pixels), -1).astype(np.float64)
-    patch[~(np.isfinite(patch) & (patch > 0))] = np.nan
-    bad = np.all(np.isnan(patch), axis=1)
+    valid = np.isfinite(patch) & (patch > 0)
+    bad = ~valid.any(axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(
             f"depth image has no valid depth (finite, > 0) within {window} px of pixel (col {cols[i]}, row {rows[i]}); "
             "fill depth holes or raise SampleConfig.depth_window"
         )
-    return np.nanmedian(patch, axis=1)
+    # distance of each window cell from the centre (Chebyshev, ties broken towards the row-major first)
+    ring = np.maximum(np.abs(off)[:, None], np.abs(off)[None, :]).reshape(-1).astype(np.float64)
+    nearest = np.argmin(np.where(valid, ring[None], np.inf), axis=1)
+    return patch[np.arange(len(pixels)), nearest]
+
+
+def proposal_depths(d_grasp: np.ndarray, m: int, rng: np.random.Generator, config: SampleConfig, spec: RobotActionSpec,
+                    exact_first: bool = False) -> np.ndarray:
+    """(n, 1 + m) depths of a grasp at ``d_grasp`` (n,) and its ``m`` post-grasp waypoints: a path that keeps
+    moving towards the camera by |N(depth_bias, depth_std)| per waypoint, clipped to the robot's range.
+    ``exact_first``: proposal 0 moves by exactly ``depth_bias`` per waypoint."""
+    steps = np.abs(rng.normal(config.depth_bias, config.depth_std, (len(d_grasp), m)))
+    if exact_first and m > 0:
+        steps[0] = config.depth_bias
+    path = np.concatenate([np.zeros((len(d_grasp), 1)), -np.cumsum(steps, axis=1)], axis=1)
+    return np.clip(np.asarray(d_grasp, np.float64)[:, None] + path, *spec.depth_range)
 
 
 def propose(
@@ -171,12 +189,8 @@ def propose(
     pixels_c = np.concatenate([grasp[:, None], way], axis=1)  # (n, 1 + m, 2)
     # a pixel exactly on the right / bottom border would index past the image: keep it just inside
     pixels = np.clip(_to_full(np.clip(pixels_c, 0.0, 1.0), box), 0.0, np.nextafter(np.float32(1.0), np.float32(0.0)))
-    lo, hi = spec.depth_range
-    d_grasp = np.clip(depth_at(depth, pixels[:, 0], config.depth_window), lo, hi)
-    offsets = rng.normal(-config.depth_bias, config.depth_std, (n, m))  # negative: towards the camera
-    if greedy_first and m > 0:
-        offsets[0] = -config.depth_bias
-    depths = np.clip(np.concatenate([d_grasp[:, None], d_grasp[:, None] + offsets], axis=1), lo, hi)
+    d_grasp = depth_at(depth, pixels[:, 0], config.depth_window) + spec.grasp_depth_offset
+    depths = proposal_depths(d_grasp, m, rng, config, spec, exact_first=greedy_first)
     rotation = actions.sample_rotation(rng, n, spec)
     if greedy_first:
         rotation[0] = 0.0

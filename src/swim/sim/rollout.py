@@ -72,6 +72,7 @@ class RandomPolicy:
         uv = A.sample_pixel(rng, n0, self.pixel_box)
         rows, cols = pixel_index(uv, intr)
         depth = obs["depth"][rows, cols].astype(np.float64)
+        depth[0] += spec.grasp_depth_offset
         depth[1:] -= np.abs(rng.normal(0.0, self.lift_std, n0 - 1))
         lo, hi = spec.depth_range
         depth = np.clip(depth, lo, hi)
