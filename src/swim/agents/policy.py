@@ -1,8 +1,10 @@
 """Reward-free robot data collection with the affordance model G (paper, appendix "Data Collection").
 
 An episode is 3-4 mode-0 actions from one G proposal on the first observation (the grasp and its
-post-grasp waypoints, :func:`swim.affordance.sample.propose`), then 6-10 mode-1 actions with
-dy ~ N(0, 0.05). No reward and no goal is used. Registered as the ``affordance`` policy of
+post-grasp waypoints, :func:`swim.affordance.sample.propose`), G looking at the task's region
+(:mod:`swim.agents.region`: the detector's box, or where the task's goal image differs from the view),
+then 6-10 mode-1 actions with dy ~ N(0, 0.05). No reward is used; the goal image, with
+``region.source = goal``, only says where to look. Registered as the ``affordance`` policy of
 :mod:`swim.sim.rollout`, so ``swim collect --policy affordance --affordance DIR`` runs it.
 """
 
@@ -15,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from swim import actions as A
+from swim.agents.region import RegionConfig, task_region
 from swim.sim.rollout import N_AFFORDANCE, N_CARTESIAN, register_policy
 
 
@@ -23,7 +26,8 @@ class AffordancePolicy:
 
     name = "affordance"
 
-    def __init__(self, affordance: str | Path | Any, delta_std: float = A.DELTA_STD, precision: str = "fp32") -> None:
+    def __init__(self, affordance: str | Path | Any, delta_std: float = A.DELTA_STD, precision: str = "fp32",
+                 region: RegionConfig | str | None = None) -> None:
         from swim.affordance import load
 
         if isinstance(affordance, (str, Path)):
@@ -35,6 +39,12 @@ class AffordancePolicy:
             self.model, self.config = affordance
         self.delta_std = float(delta_std)
         self.precision = precision
+        # a string is a region source (``swim collect --policy-arg region=detector``)
+        self.region = RegionConfig(source=region) if isinstance(region, str) else region if region is not None else RegionConfig()
+
+    @property
+    def needs_detector(self) -> bool:
+        return self.region.source == "detector"
 
     def plan(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
         from swim.affordance import propose
@@ -43,7 +53,8 @@ class AffordancePolicy:
         n0 = int(rng.integers(N_AFFORDANCE[0], N_AFFORDANCE[1] + 1))
         n1 = int(rng.integers(N_CARTESIAN[0], N_CARTESIAN[1] + 1))
         sample = dataclasses.replace(self.config.sample, waypoints=n0 - 1)
-        first = propose(self.model, obs["rgb"], obs["depth"], spec, 1, rng, config=sample, precision=self.precision)[0]
+        box = task_region(obs, env.goal_image() if self.region.source == "goal" else None, self.region)
+        first = propose(self.model, obs["rgb"], obs["depth"], spec, 1, rng, config=sample, precision=self.precision, box=box)[0]
         rest = A.sample_cartesian(rng, n1, self.delta_std, spec)
         return np.concatenate([first, rest]).astype(np.float32)
 
@@ -69,7 +80,7 @@ def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, 
             raise ValueError(f"{out}: holds episodes of another run (task {meta.get('task')!r}, policy {meta.get('policy')!r}, "
                              f"last seed {meta.get('seed')}); use another folder")
     if done < episodes:
-        env = SwimEnv(task, image_size=image_size)
+        env = SwimEnv(task, image_size=image_size, detector=getattr(policy, "needs_detector", False))
         try:
             for i in range(done, episodes):
                 writer.append(run_episode(env, policy, seed + i))

@@ -1,7 +1,9 @@
 """Gymnasium-compatible environments, one per task: ``SwimEnv("cabinet")`` or ``gymnasium.make("swim/Cabinet-v0")``.
 
 Observations (a dict): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres along the optical
-axis, ``intrinsics`` (6,) float64 [fx, fy, cx, cy, W, H], ``extrinsics`` (4, 4) float64 ``T_base_cam``.
+axis, ``intrinsics`` (6,) float64 [fx, fy, cx, cy, W, H], ``extrinsics`` (4, 4) float64 ``T_base_cam``;
+with ``detector=True`` also ``detection`` (4,): the task object's box in the first frame from the
+detector stand-in (:mod:`swim.sim.detector`, privileged simulator state).
 Actions: one 9-d hybrid action (:mod:`swim.actions`), executed by :class:`~swim.sim.executor.Executor`.
 Rewards are 0: swim's tasks are specified by goal images (:meth:`SwimEnv.goal_image`), success is
 reported in ``info["success"]``. Episodes never terminate early (the data collection and planning
@@ -26,8 +28,11 @@ class SwimEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"]}
 
-    def __init__(self, task: str | Task, image_size: int = 64, max_steps: int = 14, render_mode: str | None = None) -> None:
+    def __init__(self, task: str | Task, image_size: int = 64, max_steps: int = 14, render_mode: str | None = None,
+                 detector: bool = False) -> None:
         self.task = get_task(task) if isinstance(task, str) else task
+        self.detector = bool(detector)
+        self._detection: np.ndarray | None = None
         self.world = World(self.task, image_size)
         self.executor = Executor(self.world)
         self.max_steps = int(max_steps)
@@ -41,6 +46,8 @@ class SwimEnv(gym.Env):
                 "extrinsics": gym.spaces.Box(-np.inf, np.inf, (4, 4), np.float64),
             }
         )
+        if self.detector:
+            self.observation_space["detection"] = gym.spaces.Box(0.0, 1.0, (4,), np.float64)
         self.action_space = gym.spaces.Box(-np.inf, np.inf, (A.DIM,), np.float32)
         self.steps = 0
         self._obs: dict[str, np.ndarray] | None = None
@@ -56,7 +63,11 @@ class SwimEnv(gym.Env):
             seed = int(self.np_random.integers(0, 2**31 - 1))
         self.world.reset(int(seed))
         self.steps = 0
-        self._obs = self.world.observe()
+        if self.detector:
+            from swim.sim.detector import detect
+
+            self._detection = np.asarray(detect(self.world, np.random.default_rng([int(seed), 0xDE7EC7])), np.float64)
+        self._obs = self._observe()
         return self._obs, self._info(None)
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
@@ -64,8 +75,14 @@ class SwimEnv(gym.Env):
             raise RuntimeError("SwimEnv.step called before reset(seed=...)")
         result = self.executor.execute(action)
         self.steps += 1
-        self._obs = self.world.observe()
+        self._obs = self._observe()
         return self._obs, 0.0, False, self.steps >= self.max_steps, self._info(result)
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        obs = self.world.observe()
+        if self._detection is not None:
+            obs["detection"] = self._detection.copy()
+        return obs
 
     def _info(self, result: StepResult | None) -> dict[str, Any]:
         w = self.world

@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     writer = EpisodeWriter(out)
     successes = 0
     if done < args.episodes:
-        env = SwimEnv(args.task, image_size=args.image_size)
+        env = SwimEnv(args.task, image_size=args.image_size, detector=getattr(policy, "needs_detector", False))
         try:
             with progress_bar() as bar:
                 job = bar.add_task(f"{args.task}/{args.policy}", total=args.episodes, completed=done, status="")

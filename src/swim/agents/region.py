@@ -1,0 +1,94 @@
+"""Where in the image G should look: the task's region, as a crop box for :func:`swim.affordance.propose`.
+
+The paper (after VRB) runs G on a crop around the object a detector finds. Sources of the region:
+
+* ``goal``: where the goal image differs from the current image (no simulator state: what a robot given
+  a goal image can compute itself);
+* ``detector``: the box of a detector, ``obs["detection"]``; in the simulator a privileged stand-in
+  (:mod:`swim.sim.detector`, ``SwimEnv(detector=True)``), named as such in results;
+* ``none``: the whole image (G without a detector).
+
+The box is grown to a square crop with context around it (G was trained on whole kitchen scenes, not on
+tight object boxes) and kept inside the image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from swim.config import Config
+
+Box = tuple[float, float, float, float]
+SOURCES = ("goal", "detector", "none")
+
+
+class RegionError(ValueError):
+    """A region that cannot be computed (a detector region without detections)."""
+
+
+@dataclass(frozen=True)
+class RegionConfig(Config):
+    """How G's crop is chosen."""
+
+    source: Literal["goal", "detector", "none"] = "goal"
+    context: float = 1.5  # crop side = context x the region's longer side
+    min_size: float = 0.3  # smallest crop side (fraction of the image side)
+    threshold: int = 24  # goal: a pixel differs when a colour channel differs by more than this (of 255)
+
+    PRESETS = {"debug": {}, "quick": {}, "paper": {}}
+
+    def validate(self) -> None:
+        self.check(self.source in SOURCES, "source", f"choose one of {', '.join(SOURCES)}")
+        self.check(self.context >= 1.0, "context", "must be >= 1 (the crop holds the whole region)")
+        self.check(0.0 < self.min_size <= 1.0, "min_size", "must lie in (0, 1]")
+        self.check(0 <= self.threshold < 255, "threshold", "must lie in 0..254")
+
+    @property
+    def privileged(self) -> bool:
+        """Whether the region reads simulator state (the detector stand-in)."""
+        return self.source == "detector"
+
+
+def goal_region(rgb: np.ndarray, goal: np.ndarray, threshold: int) -> Box | None:
+    """(u0, v0, u1, v1) bounding the pixels where ``goal`` (H, W, 3) differs from ``rgb`` by more than
+    ``threshold`` in a channel, isolated pixels ignored; None when nothing differs."""
+    diff = np.abs(goal.astype(np.int16) - rgb.astype(np.int16)).max(-1) > threshold
+    # a pixel counts when a 4-neighbour differs too: single-pixel flicker (aliasing, noise) is not a change
+    p = np.pad(diff, 1)
+    diff &= p[:-2, 1:-1] | p[2:, 1:-1] | p[1:-1, :-2] | p[1:-1, 2:]
+    rows, cols = np.nonzero(diff)
+    if len(rows) == 0:
+        return None
+    H, W = diff.shape
+    return (cols.min() / W, rows.min() / H, (cols.max() + 1) / W, (rows.max() + 1) / H)
+
+
+def square_crop(box: Box, context: float, min_size: float) -> Box:
+    """A square (in normalised units of a square image) of side max(context x longer side, min_size),
+    centred on ``box`` and shifted to lie inside the image."""
+    u0, v0, u1, v1 = box
+    side = min(1.0, max(min_size, context * max(u1 - u0, v1 - v0)))
+    cu = float(np.clip((u0 + u1) / 2, side / 2, 1 - side / 2))
+    cv = float(np.clip((v0 + v1) / 2, side / 2, 1 - side / 2))
+    return (cu - side / 2, cv - side / 2, cu + side / 2, cv + side / 2)
+
+
+def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: RegionConfig) -> Box | None:
+    """G's crop for the view ``obs`` (``rgb``, and ``detection`` for the detector) towards ``goal``; None = whole image."""
+    if config.source == "none":
+        return None
+    if config.source == "detector":
+        if "detection" not in obs:
+            raise RegionError("region.source = detector but the observation has no 'detection' box; in the simulator "
+                              "use SwimEnv(task, detector=True), or choose region.source = goal")
+        box = tuple(float(x) for x in np.asarray(obs["detection"]).reshape(4))
+    else:
+        if goal is None:
+            raise RegionError("region.source = goal needs the goal image; give one, or choose region.source = detector or none")
+        box = goal_region(obs["rgb"], goal, config.threshold)
+        if box is None:  # the goal looks like the current view: nothing to localise
+            return None
+    return square_crop(box, config.context, config.min_size)  # type: ignore[arg-type]
