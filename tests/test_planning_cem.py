@@ -161,3 +161,54 @@ def test_proposal_picture_marks_grasps_and_the_plan():
     assert tuple(pic[16, 16]) == GMM_COLOUR and tuple(pic[16, 48]) == AFFORDANCE_COLOUR
     assert tuple(pic[48, 32]) == PLAN_COLOUR and tuple(pic[48, 16]) == PLAN_COLOUR
     assert tuple(pic[2, 2]) == (0, 0, 0)
+
+
+def test_per_source_refit_samples_a_mixture_not_hybrids():
+    """Two proposal sets in two basins of equal height: a joint refit averages them into sequences in
+    between; a per-source refit keeps each sample near its own parent's set."""
+    def proposals(u: float, n: int, seed: int) -> torch.Tensor:
+        p = random_seqs(n, seed)
+        p[:, 0, 3] = torch.from_numpy(np.random.default_rng(seed).normal(u, 0.01, n)).float()
+        return p
+
+    def objective(seqs: torch.Tensor) -> torch.Tensor:
+        u = seqs[:, 0, 3]
+        return torch.exp(-((u - 0.2) / 0.05) ** 2) + torch.exp(-((u - 0.8) / 0.05) ** 2)
+
+    props = torch.cat([proposals(0.2, 100, 1), proposals(0.8, 100, 2)])
+    groups = torch.cat([torch.zeros(100), torch.ones(100)]).long()
+    seen = {}
+
+    def recording(seqs: torch.Tensor) -> torch.Tensor:
+        seen.setdefault("u", []).append(seqs[:, 0, 3].clone())
+        return objective(seqs)
+
+    for refit in ("joint", "per_source"):
+        seen.clear()
+        cem(recording, props, BOUNDS, iterations=2, num_elites=40, groups=groups if refit == "per_source" else None,
+            generator=torch.Generator().manual_seed(0))
+        u = seen["u"][1]  # the refitted population
+        between = ((u > 0.35) & (u < 0.65)).float().mean().item()
+        if refit == "joint":
+            assert between > 0.2  # one Gaussian over both sets: many samples in the valley
+        else:
+            assert between < 0.02
+    with pytest.raises(PlanningError, match="groups"):
+        cem(objective, props, BOUNDS, groups=groups[:5])
+
+
+def test_rotations_are_inherited_and_explored():
+    props = random_seqs(60, 3)
+    props[:, :N_AFF, 1:3] = 0.0  # every proposal grasps at rotation (0, 0)
+    seen = []
+
+    def objective(seqs: torch.Tensor) -> torch.Tensor:
+        seen.append(seqs.clone())
+        return -seqs[:, 0, 3]
+
+    cem(objective, props, BOUNDS, iterations=2, num_elites=20, generator=torch.Generator().manual_seed(0))
+    assert torch.all(seen[1][:, :N_AFF, 1:3] == 0)  # inherited: no Gaussian over discrete values
+    seen.clear()
+    cem(objective, props, BOUNDS, iterations=2, num_elites=20, rotation_explore=0.5, generator=torch.Generator().manual_seed(0))
+    changed = (seen[1][:, :N_AFF, 1:3] != 0).float().mean().item()
+    assert 0.2 < changed < 0.45  # half redrawn, two thirds of those to another value

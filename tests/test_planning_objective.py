@@ -164,9 +164,45 @@ def test_gmm_proposals_sample_valid_sequences_like_the_top_trajectories():
     assert u.min() >= top_u.min() - 0.05 and u.max() <= top_u.max() + 0.05  # near the top trajectories' grasps
     patterns = {tuple(fit_length(acts[int(i)], 12)[:, 0]) for i in out.top}
     seen = {tuple(p) for p in out.seqs[..., 0].tolist()}
-    assert seen <= patterns | {tuple(np.round(np.mean(list(patterns), 0)))}
+    assert seen <= patterns  # one mixture per mode pattern: patterns are never averaged
     again = gmm_proposals(goal, feats, acts, n=1400, length=12, bounds=BOUNDS, top=2, rank_by="last", seed=3)
     torch.testing.assert_close(out.seqs, again.seqs, rtol=0, atol=0)
+
+
+def test_gmm_in_the_base_frame_transfers_between_cameras_and_follows_anchors():
+    from swim.camera import Extrinsics, Intrinsics, deproject, project
+    from swim.planning.proposals import TrajectoryGMM, View
+
+    intr = Intrinsics.from_fovy(50.0, 64, 64)
+
+    def cam(x: float, yaw: float) -> View:  # a camera at (x, -1, 0.5) looking along +y, turned by yaw
+        c, s = np.cos(yaw), np.sin(yaw)
+        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]])
+        return View(intr, Extrinsics.from_rt(R, np.array([x, -1.0, 0.5])))
+
+    grasp, lift = np.array([0.1, 0.2, 0.4]), np.array([0.1, 0.1, 0.55])
+    views = [cam(0.05 * k, -0.02 * k) for k in range(4)]  # four episodes, each with its own camera
+    seqs = []
+    for v in views:
+        uv, d = project(np.stack([grasp, lift]), v.intrinsics, v.extrinsics)
+        seqs.append(np.concatenate([A.affordance(uv, d, np.zeros((2, 2))), A.cartesian(np.full((3, 3), 0.01, np.float32))]))
+    seqs = np.stack(seqs).astype(np.float32)
+    assert np.ptp(seqs[:, 0, 3]) > 0.02  # the same point is a different pixel in each camera
+    now = cam(-0.05, -0.03)
+    gmm = TrajectoryGMM(seed=0).fit(seqs, views)
+    out = gmm.sample(50, np.random.default_rng(0), BOUNDS, now).numpy()
+    points = deproject(out[:, :2, 3:5], out[:, :2, 5], now.intrinsics, now.extrinsics)
+    np.testing.assert_allclose(points[:, 0], np.broadcast_to(grasp, (50, 3)), atol=5e-3)  # the same place, in a new camera (GMM spread: reg_covar)
+    pixel = TrajectoryGMM(seed=0).fit(seqs).sample(50, np.random.default_rng(0), BOUNDS).numpy()
+    assert np.abs(deproject(pixel[:, 0, 3:5], pixel[:, 0, 5], now.intrinsics, now.extrinsics) - grasp).max() > 0.01
+    target = np.array([[0.2, 0.25, 0.35]])
+    moved = gmm.sample(5, np.random.default_rng(1), BOUNDS, now, anchors=np.repeat(target, 2, 0)).numpy()
+    p = deproject(moved[:, :2, 3:5], moved[:, :2, 5], now.intrinsics, now.extrinsics)
+    np.testing.assert_allclose(p[:2, 0], np.repeat(target, 2, 0), atol=5e-3)  # anchored grasps sit on the anchors
+    np.testing.assert_allclose(p[:2, 1] - p[:2, 0], np.repeat([lift - grasp], 2, 0), atol=5e-3)  # the motion follows
+    np.testing.assert_allclose(p[2:, 0], np.repeat([grasp], 3, 0), atol=5e-3)  # the rest are not moved
+    with pytest.raises(PlanningError, match="current camera"):
+        gmm.sample(2, np.random.default_rng(0), BOUNDS)
 
 
 def test_fit_length_pads_with_still_cartesian_actions():
@@ -216,7 +252,7 @@ def test_plan_to_goal_combines_gmm_and_affordance_proposals():
     model = PointWorld()
     eps = point_episodes(model)
     goal_point = eps[3].rgb[-1, 0, 0] / 255.0  # where episode 3 ended
-    cfg = PlanningConfig.preset("debug").with_overrides({"reward_head_weight": "0", "iterations": "4"})
+    cfg = PlanningConfig.preset("debug").with_overrides({"reward_head_weight": "0", "iterations": "4", "gmm_frame": "pixel"})
     g_props = proposals(cfg.affordance_proposals, 3, length=2)
     out = plan_to_goal(model, image_of((0.5, 0.5, 0.5)), image_of(goal_point.tolist()), eps, g_props, cfg,
                        BOUNDS, length=6)

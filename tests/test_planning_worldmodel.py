@@ -25,7 +25,7 @@ def test_plan_to_goal_through_the_world_model():
     s, rng = cfg.image_size, np.random.default_rng(0)
     image, goal = (torch.from_numpy(rng.integers(0, 256, (s, s, 3), dtype=np.uint8)) for _ in range(2))
     episodes = [Ep(rng, s) for _ in range(6)]
-    pc = PlanningConfig.preset("debug")
+    pc = PlanningConfig.preset("debug").with_overrides({"gmm_frame": "pixel"})  # the fake episodes have no cameras
     g = torch.from_numpy(A.affordance(rng.uniform(0, 1, (pc.affordance_proposals, 2, 2)),
                                       rng.uniform(0.3, 1.0, (pc.affordance_proposals, 2))))
     bounds = ActionBounds.for_robot("franka")

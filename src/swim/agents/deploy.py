@@ -93,7 +93,7 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
     if trials < 1:
         raise ValueError(f"trials = {trials}: run at least one trial")
     res = TrialResults(task=task, agent=agent.name)
-    env = SwimEnv(task, image_size=image_size)
+    env = SwimEnv(task, image_size=image_size, detector=getattr(agent, "needs_detector", False))
     try:
         for i in range(trials):
             if closed_loop:

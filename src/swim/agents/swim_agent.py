@@ -25,10 +25,12 @@ import torch
 from torch import Tensor
 
 from swim import actions as A
+from swim.agents.region import RegionConfig, task_region
+from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.config import Config
 from swim.data.episodes import Episode
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, initial_proposals, plan
-from swim.planning.proposals import GMMProposer, complete_with_cartesian, fit_length, rank_trajectories
+from swim.planning.proposals import TrajectoryGMM, View, complete_with_cartesian, fit_length, rank_trajectories
 
 
 class DeployError(ValueError):
@@ -40,6 +42,7 @@ class AgentConfig(Config):
     """How the agents plan: the planner's sizes plus the plan length and closed-loop option."""
 
     planning: PlanningConfig = PlanningConfig()
+    region: RegionConfig = RegionConfig()  # where G looks (collection and deployment)
     plan_length: int = 10  # actions per plan (the oracles use 9-10; collection 9-14)
     closed_loop: bool = False  # replan after every executed step (the paper plans once)
 
@@ -74,12 +77,17 @@ def check_goal(goal: np.ndarray, rgb: np.ndarray) -> None:
         )
 
 
-def episode_arrays(episodes: Sequence[Episode]) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """(frames (T_i+1, H, W, 3), actions (T_i, 9)) of each episode of R_D; raises for an empty R_D."""
+def episode_arrays(episodes: Sequence[Episode]) -> tuple[list[np.ndarray], list[np.ndarray], list[View]]:
+    """(frames (T_i+1, H, W, 3), actions (T_i, 9), camera) of each episode of R_D; raises for an empty R_D."""
     eps = list(episodes)
     if not eps:
         raise DeployError("R_D is empty: no robot episodes to rank; collect some with `swim collect --policy affordance`")
-    return [e.rgb for e in eps], [np.asarray(e.actions, np.float32) for e in eps]
+    return [e.rgb for e in eps], [np.asarray(e.actions, np.float32) for e in eps], [View(e.intrinsics, e.extrinsics) for e in eps]
+
+
+def obs_view(obs: dict[str, np.ndarray]) -> View:
+    """The camera of an observation (its ``intrinsics`` and ``extrinsics``)."""
+    return View(Intrinsics.from_array(obs["intrinsics"]), Extrinsics(np.asarray(obs["extrinsics"])))
 
 
 class SwimAgent:
@@ -89,23 +97,28 @@ class SwimAgent:
 
     def __init__(self, view: Any, episodes: Sequence[Episode], config: AgentConfig, affordance: tuple[Any, Any] | None = None,
                  name: str = "swim") -> None:
-        frames, self.actions = episode_arrays(episodes)
+        frames, self.actions, self.views = episode_arrays(episodes)
         self.view, self.config, self.affordance, self.name = view, config, affordance, name
         start = time.perf_counter()
         with torch.inference_mode():
             self.frame_features = [view.features(f).float() for f in frames]
         self.prepare_seconds = time.perf_counter() - start
 
-    def proposals(self, obs: dict[str, np.ndarray], goal_features: Tensor, spec: A.RobotActionSpec, length: int,
-                  seed: int) -> tuple[Tensor, int]:
-        """(P, length, 9) initial proposals: M from the GMM first, then N from G; returns them and M."""
+    def proposals(self, obs: dict[str, np.ndarray], goal: np.ndarray, goal_features: Tensor, spec: A.RobotActionSpec,
+                  length: int, seed: int) -> tuple[Tensor, int]:
+        """(P, length, 9) initial proposals: M from the GMM first (the first ``num_anchored`` of them on G's grasp
+        points), then N from G, G looking at the task's region (:mod:`swim.agents.region`); returns them and M."""
         cfg = self.config.planning
         if self.affordance is None:  # GMM only: the whole population from R_D
-            cfg = replace(cfg, gmm_proposals=cfg.population, affordance_proposals=0)
-        g_seqs = (affordance_proposals(self.affordance, obs, spec, cfg.affordance_proposals, length, seed)
+            cfg = replace(cfg, gmm_proposals=cfg.population, affordance_proposals=0, anchor_fraction=0.0)
+        view = obs_view(obs)
+        box = task_region(obs, goal, self.config.region) if self.affordance is not None else None
+        g_seqs = (affordance_proposals(self.affordance, obs, spec, cfg.affordance_proposals, length, seed, box)
                   if cfg.affordance_proposals > 0 else None)
+        anchors = (affordance_grasps(self.affordance, obs, spec, cfg.num_anchored, seed, box, view)
+                   if cfg.num_anchored > 0 else None)
         props, _ = initial_proposals(goal_features, self.frame_features, self.actions, g_seqs, cfg,
-                                     ActionBounds.for_robot(spec), length, seed)
+                                     ActionBounds.for_robot(spec), length, seed, views=self.views, view=view, anchors=anchors)
         return props, cfg.gmm_proposals
 
     def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,
@@ -124,10 +137,11 @@ class SwimAgent:
         with torch.inference_mode():
             goal_f = self.view.features(goal[None])[0]
             state = self.view.observe(np.stack(frames)[None], torch.from_numpy(np.asarray(done, np.float32).reshape(1, len(done), A.DIM)))
-        full, m = self.proposals(obs, goal_f, spec, self.config.plan_length, seed)
+        full, m = self.proposals(obs, goal, goal_f, spec, self.config.plan_length, seed)
         props = full[:, len(done):]
         objective = GoalObjective.from_config(self.view, state, goal_f, cfg)
-        result = plan(objective, props, ActionBounds.for_robot(spec), replace(cfg, seed=cfg.seed + seed))
+        groups = (torch.arange(props.shape[0]) >= m).long()  # 0: from R_D's GMM, 1: from G
+        result = plan(objective, props, ActionBounds.for_robot(spec), replace(cfg, seed=cfg.seed + seed), groups)
         seconds = time.perf_counter() - start
         with torch.inference_mode():
             scores = objective(props[: cfg.population]) if self._keep_pictures else None
@@ -135,6 +149,11 @@ class SwimAgent:
                     source="gmm" if result.origin < m else "affordance", diagnostics=result.diagnostics(),
                     proposals=props.numpy() if self._keep_pictures else None,
                     scores=None if scores is None else scores.numpy())
+
+    @property
+    def needs_detector(self) -> bool:
+        """Whether the observations must carry a detector's box (``SwimEnv(detector=True)``)."""
+        return self.affordance is not None and self.config.region.source == "detector"
 
     _keep_pictures = False
 
@@ -145,9 +164,9 @@ class SwimAgent:
 
 
 def affordance_proposals(affordance: tuple[Any, Any], obs: dict[str, np.ndarray], spec: A.RobotActionSpec, n: int,
-                         length: int, seed: int) -> Tensor:
-    """``n`` sequences (n, length, 9) from G on the view: half with 3, half with 4 mode-0 actions (grasp +
-    2 or 3 waypoints), each completed with Cartesian deltas dy ~ N(0, 0.05) to ``length``."""
+                         length: int, seed: int, box: tuple[float, float, float, float] | None = None) -> Tensor:
+    """``n`` sequences (n, length, 9) from G on the view (G sees only ``box`` when given): half with 3, half with
+    4 mode-0 actions (grasp + 2 or 3 waypoints), each completed with Cartesian deltas dy ~ N(0, 0.05) to ``length``."""
     from swim.affordance import propose
 
     model, gcfg = affordance
@@ -159,17 +178,30 @@ def affordance_proposals(affordance: tuple[Any, Any], obs: dict[str, np.ndarray]
         if count == 0:
             continue
         sample = replace(gcfg.sample, waypoints=k)
-        seqs = torch.from_numpy(propose(model, obs["rgb"], obs["depth"], spec, count, rng, config=sample))
+        seqs = torch.from_numpy(propose(model, obs["rgb"], obs["depth"], spec, count, rng, config=sample, box=box))
         out.append(complete_with_cartesian(seqs, length, gen, bounds=bounds))
     return torch.cat(out)
+
+
+def affordance_grasps(affordance: tuple[Any, Any], obs: dict[str, np.ndarray], spec: A.RobotActionSpec, n: int, seed: int,
+                      box: tuple[float, float, float, float] | None, view: View) -> np.ndarray:
+    """(n, 3) base-frame points of ``n`` grasps G proposes on the view (in ``box``), deprojected with ``view``."""
+    from swim.affordance import propose
+
+    model, gcfg = affordance
+    grasps = propose(model, obs["rgb"], obs["depth"], spec, n, np.random.default_rng([seed, 13]),
+                     config=replace(gcfg.sample, waypoints=0), box=box)[:, 0]
+    return deproject(grasps[:, 3:5], grasps[:, 5], view.intrinsics, view.extrinsics)
 
 
 class BCAffordanceAgent:
     """Filtered BC (BC-Affordance): rank R_D by a pretrained feature distance to the goal, fit a 2-component GMM
     to the top trajectories' actions, execute one sample. ``backend``: a :mod:`swim.features` backend."""
 
+    needs_detector = False
+
     def __init__(self, backend: Any, episodes: Sequence[Episode], config: AgentConfig, name: str = "bc_affordance") -> None:
-        frames, self.actions = episode_arrays(episodes)
+        frames, self.actions, self.views = episode_arrays(episodes)
         self.backend, self.config, self.name = backend, config, name
         start = time.perf_counter()
         self.frame_features = [backend.encode(f) for f in frames]
@@ -181,10 +213,12 @@ class BCAffordanceAgent:
         start = time.perf_counter()
         cfg = self.config.planning
         goal_f = self.backend.encode(goal)[0]
-        order, dist = rank_trajectories(goal_f, self.frame_features, cfg.rank_by)
+        length = self.config.plan_length
+        order, dist = rank_trajectories(goal_f, self.frame_features, cfg.rank_by, horizon=length)
         top = order[: cfg.top_trajectories]
-        seqs = np.stack([fit_length(self.actions[int(i)], self.config.plan_length) for i in top])
-        gmm = GMMProposer(components=cfg.gmm_components, seed=seed).fit(seqs)
-        actions = gmm.sample(1, np.random.default_rng([seed, 11]), ActionBounds.for_robot(spec))[0]
+        seqs = np.stack([fit_length(self.actions[int(i)], length) for i in top])
+        base = cfg.gmm_frame == "base"
+        gmm = TrajectoryGMM(components=cfg.gmm_components, seed=seed).fit(seqs, [self.views[int(i)] for i in top] if base else None)
+        actions = gmm.sample(1, np.random.default_rng([seed, 11]), ActionBounds.for_robot(spec), obs_view(obs) if base else None)[0]
         return Plan(actions=actions.numpy().astype(np.float32), seconds=time.perf_counter() - start, source="bc",
                     diagnostics={"bc/top_distance": float(dist[0])})

@@ -240,11 +240,11 @@ class Pipeline:
                 from swim.agents.policy import AffordancePolicy, collect_episodes
 
                 g = g or load(self.p("affordance"))
-                return collect_episodes(task, AffordancePolicy(g), c.episodes_per_task, folder, seed=collection_seed(task, c.seed),
-                                        image_size=c.image_size)
+                return collect_episodes(task, AffordancePolicy(g, region=c.agent.region), c.episodes_per_task, folder,
+                                        seed=collection_seed(task, c.seed), image_size=c.image_size)
 
             out[task] = self.stage(f"collect-{task}", {"episodes": c.episodes_per_task, "image_size": c.image_size,
-                                                       "seed0": collection_seed(task, c.seed)}, fn)
+                                                       "seed0": collection_seed(task, c.seed), "region": c.agent.region.to_dict()}, fn)
         return out
 
     def labels(self, roots: list[Path]) -> list[Path]:

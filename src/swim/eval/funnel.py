@@ -122,7 +122,7 @@ def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: in
     spec = env.robot_spec
     first = next(iter(agents.values()))
     length = first.config.plan_length
-    props, m = first.proposals(obs, first.view.features(goal[None])[0], spec, length, seed)
+    props, m = first.proposals(obs, goal, first.view.features(goal[None])[0], spec, length, seed)
     P = props.shape[0]
     rng = np.random.default_rng([config.seed, seed])
     picks = {"gmm": rng.choice(m, min(config.random, m), replace=False) if m else np.zeros(0, int),
@@ -214,7 +214,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
         agent_cfg = cfg.agent.with_overrides(dict(over))
         agents[name] = SwimAgent(view, episodes, agent_cfg, affordance=g, name=f"swim-{name}")
     replay = Replayer(task, cfg.image_size)
-    env = SwimEnv(task, image_size=cfg.image_size)
+    env = SwimEnv(task, image_size=cfg.image_size, detector=any(a.needs_detector for a in agents.values()))
     try:
         collection = collection_funnel(episodes, replay)
         log(f"[funnel] {run.name} {task}: collection success {collection['success']:.2f}, contact {collection['contact']:.2f}")

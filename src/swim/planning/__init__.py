@@ -13,12 +13,13 @@ from swim.planning.cem import ActionBounds, CEMResult, PlanningError, cem, plan,
 from swim.planning.config import PlanningConfig
 from swim.planning.goal import GoalPlan, initial_proposals, plan_to_goal
 from swim.planning.objective import GoalObjective, WorldModelAPI
-from swim.planning.proposals import GMMProposer, gmm_proposals, rank_trajectories
+from swim.planning.proposals import TrajectoryGMM, View, gmm_proposals, rank_trajectories
 
 __all__ = [
     "ActionBounds",
     "CEMResult",
-    "GMMProposer",
+    "TrajectoryGMM",
+    "View",
     "GoalObjective",
     "GoalPlan",
     "PlanningConfig",

@@ -5,10 +5,15 @@ proposals (the paper: 1400 from a GMM, 600 from the affordance model). Each iter
 ``num_elites`` sequences seen so far (previous elites compete with the new samples, so the best score never
 drops) and samples a new population from Gaussians refitted to the elites:
 
-* the discrete mode entry is never sampled: every new sequence copies the mode pattern (mode per step)
-  of an elite chosen uniformly, so sequences stay well-formed (3-4 affordance steps then Cartesian ones);
-* for each step t and mode m, one Gaussian per action entry is fitted to the elites whose step t has
-  mode m, over the entries that mode uses (mode 0: rotation, pixel, depth; mode 1: the delta);
+* the discrete entries are never averaged: every new sequence copies the mode pattern (mode per step)
+  of an elite chosen uniformly (its *parent*), so sequences stay well-formed (3-4 affordance steps then
+  Cartesian ones), and its rotations, each redrawn uniformly from the robot's set with probability
+  ``rotation_explore``;
+* for each step t and mode m, one Gaussian per continuous entry is fitted to the elites whose step t has
+  mode m, over the entries that mode uses (mode 0: pixel, depth; mode 1: the delta); with ``groups``
+  (e.g. which proposal set each initial proposal came from) one set of Gaussians per group, fitted to
+  that group's elites, and a sample uses its parent's group: a mixture instead of one Gaussian that
+  averages sequences of different origins into hybrids;
 * samples are projected onto valid actions: pixels clipped to 0..1, depth to the robot's range,
   deltas to its per-axis limit, rotations snapped to the robot's set {0, -pi/4, -pi/2}, unused entries 0.
 
@@ -35,7 +40,7 @@ Objective = Callable[[Tensor], Tensor]
 _MODE0_COLS = (1, 2, 3, 4, 5)
 _MODE1_COLS = (6, 7, 8)
 _ROT_COLS = (1, 2)
-# continuous entries whose refitted std gets the floor ``min_std``; rotations are discrete and get none
+# continuous entries whose refitted std gets the floor ``min_std``; rotations are discrete and inherited
 _FLOOR_COLS = (3, 4, 5, 6, 7, 8)
 
 
@@ -144,6 +149,7 @@ def refit(elites: Tensor, bounds: ActionBounds, min_std: float) -> tuple[Tensor,
 
     Entry (m, t, d) is fitted to the elites whose step t has mode m; it is 0 where no elite has that mode
     (no sample is drawn there, as samples copy an elite's mode pattern) and for entries mode m does not use.
+    Rotation entries are fitted too (for diagnostics) but samples inherit them from their parent.
     """
     modes = elites[..., 0].round()
     means, stds = [], []
@@ -162,18 +168,40 @@ def refit(elites: Tensor, bounds: ActionBounds, min_std: float) -> tuple[Tensor,
     return torch.stack(means), torch.stack(stds)
 
 
+def refit_groups(elites: Tensor, groups: Tensor, num_groups: int, bounds: ActionBounds, min_std: float) -> tuple[Tensor, Tensor]:
+    """:func:`refit` per group: mean and std (G, 2, L, 9), group g fitted to the elites with ``groups == g``
+    (zeros for a group without elites: no parent, no sample)."""
+    out = [refit(elites[groups == g], bounds, min_std) if bool((groups == g).any())
+           else (torch.zeros(2, *elites.shape[1:], dtype=elites.dtype, device=elites.device),) * 2 for g in range(num_groups)]
+    return torch.stack([m for m, _ in out]), torch.stack([s for _, s in out])
+
+
 def sample(
-    elites: Tensor, mean: Tensor, std: Tensor, n: int, bounds: ActionBounds, generator: torch.Generator
+    elites: Tensor, mean: Tensor, std: Tensor, n: int, bounds: ActionBounds, generator: torch.Generator,
+    elite_groups: Tensor | None = None, rotation_explore: float = 0.0,
 ) -> tuple[Tensor, Tensor]:
-    """``n`` new sequences (n, L, 9) and the elite each copies its mode pattern from (n,) int64."""
+    """``n`` new sequences (n, L, 9) and the elite each descends from (n,) int64.
+
+    ``mean``/``std`` are (2, L, 9), or (G, 2, L, 9) per group with ``elite_groups`` (K,) giving each elite's."""
     k, L, _ = elites.shape
     parents = torch.randint(k, (n,), generator=generator, device=elites.device)
     modes = elites[parents, :, 0].round().long()  # (n, L)
     steps = torch.arange(L, device=elites.device).expand(n, L)
-    mu, sigma = mean[modes, steps], std[modes, steps]  # (n, L, 9)
+    if mean.ndim == 4:
+        g = elite_groups[parents][:, None].expand(n, L)
+        mu, sigma = mean[g, modes, steps], std[g, modes, steps]  # (n, L, 9)
+    else:
+        mu, sigma = mean[modes, steps], std[modes, steps]
     noise = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
     seqs = mu + sigma * noise
     seqs[..., 0] = modes.to(seqs.dtype)
+    rot = elites[parents][..., 1:3].clone()
+    if rotation_explore > 0:
+        values = torch.tensor(bounds.rotation_values, dtype=rot.dtype, device=rot.device)
+        redraw = torch.rand(rot.shape, generator=generator, device=rot.device) < rotation_explore
+        pick = values[torch.randint(len(values), rot.shape, generator=generator, device=rot.device)]
+        rot = torch.where(redraw, pick, rot)
+    seqs[..., 1:3] = rot
     return project(seqs, bounds), parents
 
 
@@ -189,11 +217,14 @@ def cem(
     momentum: float = 0.0,
     chunk: int = 0,
     generator: torch.Generator | None = None,
+    groups: Tensor | None = None,
+    rotation_explore: float = 0.0,
 ) -> CEMResult:
     """Maximise ``objective`` over action sequences, starting from ``proposals`` (P, L, 9).
 
     Iteration 0 scores the (projected) proposals; each further iteration scores ``population`` (default P)
     sequences sampled from the refitted elites, so ``iterations`` x P objective evaluations in all.
+    ``groups`` (P,) int64: a group per proposal (refits per group, see the module docstring); None = one.
     """
     if proposals.ndim != 3 or proposals.shape[-1] != A.DIM or proposals.shape[0] < 1 or proposals.shape[1] < 1:
         raise PlanningError(
@@ -207,19 +238,27 @@ def cem(
     start = time.perf_counter()
     result = CEMResult(plan=proposals[0], score=float("-inf"), origin=0, elites=proposals[:0], elite_scores=torch.empty(0),
                        elite_origins=torch.empty(0, dtype=torch.long))
+    if groups is not None and tuple(groups.shape) != (proposals.shape[0],):
+        raise PlanningError(f"groups have shape {tuple(groups.shape)}; expected ({proposals.shape[0]},), one per proposal")
     with torch.inference_mode():
         seqs = project(proposals.float(), bounds)
         origins = torch.arange(seqs.shape[0], device=seqs.device)
+        group_of = None if groups is None else groups.to(seqs.device, torch.long)
+        num_groups = 0 if group_of is None else int(group_of.max()) + 1
         elites, elite_scores, elite_origins = seqs[:0], torch.empty(0, device=seqs.device), origins[:0]
         mean = std = None
         for it in range(iterations):
             if it > 0:
-                new_mean, new_std = refit(elites, bounds, min_std)
+                elite_groups = None if group_of is None else group_of[elite_origins]
+                if elite_groups is None:
+                    new_mean, new_std = refit(elites, bounds, min_std)
+                else:
+                    new_mean, new_std = refit_groups(elites, elite_groups, num_groups, bounds, min_std)
                 if mean is not None and momentum > 0:
                     new_mean = momentum * mean + (1 - momentum) * new_mean
                     new_std = momentum * std + (1 - momentum) * new_std
                 mean, std = new_mean, new_std
-                seqs, parents = sample(elites, mean, std, population, bounds, generator)
+                seqs, parents = sample(elites, mean, std, population, bounds, generator, elite_groups, rotation_explore)
                 origins = elite_origins[parents]
             scores = evaluate(objective, seqs, chunk).to(seqs.device)
             result.evaluations += seqs.shape[0]
@@ -237,8 +276,10 @@ def cem(
     return result
 
 
-def plan(objective: Objective, proposals: Tensor, bounds: ActionBounds, config: PlanningConfig) -> CEMResult:
-    """:func:`cem` with the iterations, elites, std floor, momentum, chunking, threads and seed of ``config``."""
+def plan(objective: Objective, proposals: Tensor, bounds: ActionBounds, config: PlanningConfig,
+         groups: Tensor | None = None) -> CEMResult:
+    """:func:`cem` with the iterations, elites, std floor, momentum, chunking, threads, seed and rotation
+    exploration of ``config``; ``groups`` are used when ``config.refit`` is ``per_source``."""
     generator = torch.Generator(device=proposals.device).manual_seed(config.seed)
     with torch_threads(config.threads):
         return cem(
@@ -252,6 +293,8 @@ def plan(objective: Objective, proposals: Tensor, bounds: ActionBounds, config: 
             momentum=config.momentum,
             chunk=config.chunk,
             generator=generator,
+            groups=groups if config.refit == "per_source" else None,
+            rotation_explore=config.rotation_explore,
         )
 
 

@@ -28,9 +28,20 @@ class PlanningConfig(Config):
     min_std: float = 1e-3
     #: weight of the previous iteration's mean/std in the refit (0 = plain CEM)
     momentum: float = 0.0
+    #: ``per_source``: one set of Gaussians per proposal source (GMM, G), a sample follows its parent's source;
+    #: ``joint``: one set fitted to all elites (hybrids of G's and R_D's sequences)
+    refit: Literal["joint", "per_source"] = "joint"
+    #: probability that a refitted sample's rotation entry is redrawn uniformly instead of inherited
+    rotation_explore: float = 0.0
     #: how many trajectories of R_D (ranked by goal distance) the GMM is fitted to
     top_trajectories: int = 10
     gmm_components: int = 2
+    #: where R_D's affordance actions are fitted: ``base`` (deprojected with each episode's camera into the robot's
+    #: base frame, sampled into the current camera) or ``pixel`` (the raw (u, v, depth) numbers)
+    gmm_frame: Literal["base", "pixel"] = "base"
+    #: fraction of the GMM's proposals whose grasp is moved onto one of G's grasp points in the current view
+    #: (their later waypoints follow): R_D's rotation and motion, G's contact point (needs G)
+    anchor_fraction: float = 0.0
     #: how a trajectory's frames are ranked against the goal: the best frame or the last frame
     rank_by: Literal["best", "last"] = "best"
     #: per-step rewards combined over the horizon: ``sum`` (dense: reach the goal early and stay) or ``last``
@@ -66,7 +77,11 @@ class PlanningConfig(Config):
         self.check(0.0 < self.elite_fraction <= 1.0, "elite_fraction", "must lie in (0, 1]")
         self.check(self.min_std >= 0.0, "min_std", "must be >= 0")
         self.check(0.0 <= self.momentum < 1.0, "momentum", "must lie in [0, 1)")
+        self.check(self.refit in ("joint", "per_source"), "refit", "choose joint or per_source")
+        self.check(0.0 <= self.rotation_explore <= 1.0, "rotation_explore", "must lie in [0, 1]")
         self.check(self.top_trajectories >= 1, "top_trajectories", "must be >= 1")
+        self.check(self.gmm_frame in ("base", "pixel"), "gmm_frame", "choose base or pixel")
+        self.check(0.0 <= self.anchor_fraction <= 1.0, "anchor_fraction", "must lie in [0, 1]")
         self.check(self.gmm_components >= 1, "gmm_components", "must be >= 1")
         self.check(self.chunk >= 0, "chunk", "must be >= 0 (0 = no chunking)")
         self.check(self.threads >= 0, "threads", "must be >= 0 (0 = torch's setting)")
@@ -75,6 +90,11 @@ class PlanningConfig(Config):
     def population(self) -> int:
         """Sequences evaluated per CEM iteration (M + N; 2000 in the paper)."""
         return self.gmm_proposals + self.affordance_proposals
+
+    @property
+    def num_anchored(self) -> int:
+        """GMM proposals re-anchored on G's grasp points."""
+        return round(self.anchor_fraction * self.gmm_proposals)
 
     @property
     def num_elites(self) -> int:

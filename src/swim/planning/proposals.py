@@ -1,11 +1,22 @@
 """Initial CEM proposals: a GMM fitted to the robot data's best trajectories for the goal (paper Alg. 2, line 4).
 
 Trajectories of R_D are ranked by the cosine distance of their frames' features to the goal image's
-features (the best frame by default, or the last); the action sequences of the top ones, cut or padded to
-the plan length, are flattened to (L * 9,) vectors and a Gaussian mixture (2 components, diagonal
-covariances: there are far fewer trajectories than dimensions) is fitted to them. Samples are projected
-onto valid actions (:func:`swim.planning.cem.project`): modes rounded, rotations snapped, pixels, depth
-and deltas clipped.
+features (the best frame the cut plan reaches by default, or its last); the action sequences of the top
+ones, cut or padded to the plan length, are flattened to (L * 9,) vectors and Gaussian mixtures (2
+components, diagonal covariances: there are far fewer trajectories than dimensions) are fitted to them,
+one per pattern of modes (a sequence of 3 affordance steps and one of 4 are never averaged entry by
+entry). Samples are projected onto valid actions (:func:`swim.planning.cem.project`): modes rounded,
+rotations snapped, pixels, depth and deltas clipped.
+
+**Frame** (``frame="base"``, the default when cameras are known): a mode-0 action's pixel and depth
+mean a 3-D point only in the camera it was recorded with, and every world moves the camera a little, so
+the (u, v, depth) of each trajectory are deprojected with its episode's own intrinsics and extrinsics into
+the robot's base frame, the mixture is fitted there, and samples are projected into the current camera.
+``frame="pixel"`` fits the raw numbers (for data whose cameras are unknown).
+
+**Anchors**: a sample can be re-anchored on a given grasp point (e.g. one of G's on the current image):
+its grasp moves there and its later mode-0 waypoints move with it, so what R_D knows about rotation and
+motion after the grasp is kept while the grasp follows the object in the current view.
 
 Sequences shorter than the plan length are padded with zero-delta Cartesian actions (the robot stays
 put), so a padded plan does what the recorded one did.
@@ -22,13 +33,16 @@ from sklearn.mixture import GaussianMixture
 from torch import Tensor
 
 from swim import actions as A
+from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.features.base import cosine_distance
 from swim.planning.cem import ActionBounds, PlanningError, project
 
 
-def trajectory_goal_distances(goal: Tensor, frame_features: Sequence[Tensor], rank_by: str = "best") -> Tensor:
+def trajectory_goal_distances(goal: Tensor, frame_features: Sequence[Tensor], rank_by: str = "best",
+                              horizon: int | None = None) -> Tensor:
     """Goal distance (E,) of each trajectory: the min (``best``) or the last (``last``) cosine distance of its
-    frames' features (T_i + 1, F) to the goal features (F,)."""
+    frames' features (T_i + 1, F) to the goal features (F,); with ``horizon`` only the frames that the first
+    ``horizon`` actions reach count (those a plan cut to that length replays)."""
     if rank_by not in ("best", "last"):
         raise PlanningError(f"rank_by = {rank_by!r}; choose 'best' or 'last'")
     if not frame_features:
@@ -37,14 +51,17 @@ def trajectory_goal_distances(goal: Tensor, frame_features: Sequence[Tensor], ra
     for i, feats in enumerate(frame_features):
         if feats.ndim != 2 or feats.shape[0] < 1 or feats.shape[1] != goal.shape[-1]:
             raise PlanningError(f"trajectory {i}: frame features of shape {tuple(feats.shape)}, expected (T, {goal.shape[-1]})")
+        if horizon is not None:
+            feats = feats[: horizon + 1]
         d = cosine_distance(feats, goal.reshape(1, -1))
         out.append(d.min() if rank_by == "best" else d[-1])
     return torch.stack(out)
 
 
-def rank_trajectories(goal: Tensor, frame_features: Sequence[Tensor], rank_by: str = "best") -> tuple[Tensor, Tensor]:
+def rank_trajectories(goal: Tensor, frame_features: Sequence[Tensor], rank_by: str = "best",
+                      horizon: int | None = None) -> tuple[Tensor, Tensor]:
     """Trajectory indices, closest to the goal first (E,) int64, and their distances (E,)."""
-    d = trajectory_goal_distances(goal, frame_features, rank_by)
+    d = trajectory_goal_distances(goal, frame_features, rank_by, horizon)
     order = torch.argsort(d, stable=True)
     return order, d[order]
 
@@ -60,40 +77,108 @@ def fit_length(actions: np.ndarray, length: int) -> np.ndarray:
     return np.concatenate([actions, pad], axis=0)
 
 
+@dataclass(frozen=True)
+class View:
+    """The camera a trajectory was recorded with, or the one a plan is made for."""
+
+    intrinsics: Intrinsics
+    extrinsics: Extrinsics
+
+
+def to_base_frame(seqs: np.ndarray, views: Sequence[View]) -> np.ndarray:
+    """(K, L, 9) actions with each mode-0 action's (u, v, depth) replaced by its base-frame point (x, y, z),
+    deprojected with sequence k's view ``views[k]``."""
+    out = np.array(seqs, dtype=np.float64)
+    for k, view in enumerate(views):
+        m0 = out[k, :, 0] == A.MODE_AFFORDANCE
+        out[k, m0, 3:6] = deproject(out[k, m0, 3:5], out[k, m0, 5], view.intrinsics, view.extrinsics)
+    return out
+
+
+def to_view(seqs: np.ndarray, view: View, depth_range: tuple[float, float]) -> np.ndarray:
+    """Inverse of :func:`to_base_frame` for one camera: mode-0 base-frame points (x, y, z) -> (u, v, depth),
+    points off the image moved onto its border and depths into ``depth_range`` (valid actions)."""
+    out = np.array(seqs, dtype=np.float64)
+    m0 = out[..., 0].round() == A.MODE_AFFORDANCE
+    T = view.extrinsics.T_cam_base
+    cam = out[m0, 3:6] @ T[:3, :3].T + T[:3, 3]
+    z = np.clip(cam[:, 2], *depth_range)
+    intr = view.intrinsics
+    u = (cam[:, 0] / z * intr.fx + intr.cx) / intr.width
+    v = (cam[:, 1] / z * intr.fy + intr.cy) / intr.height
+    edge = np.nextafter(1.0, 0.0)  # a pixel exactly on the right / bottom border would index past the image
+    out[m0, 3:6] = np.stack([np.clip(u, 0.0, edge), np.clip(v, 0.0, edge), z], -1)
+    return out
+
+
+def anchor(seqs: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Base-frame sequences (n, L, 9) (:func:`to_base_frame`) moved so that each one's first mode-0 action (its
+    grasp) is at ``points[i]`` (n, 3); its later mode-0 waypoints move by the same offset, deltas stay."""
+    out = np.array(seqs, dtype=np.float64)
+    for seq, point in zip(out, np.asarray(points, np.float64)):
+        m0 = np.flatnonzero(seq[:, 0] == A.MODE_AFFORDANCE)
+        if len(m0):
+            seq[m0, 3:6] += point - seq[m0[0], 3:6]
+    return out
+
+
 @dataclass
-class GMMProposer:
-    """A Gaussian mixture over flattened (L, 9) action sequences; :meth:`sample` returns valid sequences."""
+class TrajectoryGMM:
+    """Gaussian mixtures over flattened (L, 9) action sequences, one per pattern of modes, weighted by how
+    many sequences have the pattern; in the base frame when views are given (module docstring)."""
 
     components: int = 2
     reg_covar: float = 1e-6
     seed: int = 0
 
-    def fit(self, seqs: np.ndarray) -> "GMMProposer":
-        """Fit to ``seqs`` (K, L, 9); uses min(components, K) components."""
+    def fit(self, seqs: np.ndarray, views: Sequence[View] | None = None) -> "TrajectoryGMM":
+        """Fit to ``seqs`` (K, L, 9), recorded with ``views`` (K) (None: in raw pixel coordinates)."""
         seqs = np.asarray(seqs, dtype=np.float64)
         if seqs.ndim != 3 or seqs.shape[-1] != A.DIM or seqs.shape[0] < 1:
             raise PlanningError(f"GMM: sequences of shape {seqs.shape}; expected (K >= 1, L, {A.DIM})")
-        self.length = seqs.shape[1]
-        k = min(self.components, seqs.shape[0])
-        if seqs.shape[0] == 1:  # sklearn needs 2 samples: one sequence is a single component at it
-            flat = seqs.reshape(1, -1)
-            self.weights, self.means, self.stds = np.ones(1), flat, np.full_like(flat, np.sqrt(self.reg_covar))
-            return self
-        gmm = GaussianMixture(k, covariance_type="diag", reg_covar=self.reg_covar, random_state=self.seed)
-        gmm.fit(seqs.reshape(seqs.shape[0], -1))
-        self.weights = gmm.weights_
-        self.means = gmm.means_
-        self.stds = np.sqrt(gmm.covariances_)
+        if views is not None and len(views) != len(seqs):
+            raise PlanningError(f"GMM: {len(views)} views for {len(seqs)} sequences")
+        self.length, self.in_base = seqs.shape[1], views is not None
+        data = to_base_frame(seqs, views) if views is not None else seqs
+        patterns = seqs[..., 0].round().astype(np.int64)
+        self.groups = []  # (count, weights (c,), means (c, L*9), stds (c, L*9))
+        for pattern in np.unique(patterns, axis=0):
+            members = data[(patterns == pattern).all(1)].reshape(-1, self.length * A.DIM)
+            self.groups.append((len(members), *self._fit_group(members)))
         return self
 
-    def sample(self, n: int, rng: np.random.Generator, bounds: ActionBounds) -> Tensor:
-        """``n`` valid sequences (n, L, 9) float32."""
-        if not hasattr(self, "means"):
-            raise PlanningError("GMMProposer.sample before fit")
-        comp = rng.choice(len(self.weights), size=n, p=self.weights / self.weights.sum())
-        flat = self.means[comp] + self.stds[comp] * rng.standard_normal((n, self.means.shape[1]))
-        seqs = torch.from_numpy(flat.astype(np.float32)).reshape(n, self.length, A.DIM)
-        return project(seqs, bounds)
+    def _fit_group(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if len(flat) == 1:  # sklearn needs 2 samples: one sequence is a single component at it
+            return np.ones(1), flat, np.full_like(flat, np.sqrt(self.reg_covar))
+        gmm = GaussianMixture(min(self.components, len(flat)), covariance_type="diag", reg_covar=self.reg_covar,
+                              random_state=self.seed).fit(flat)
+        return gmm.weights_, gmm.means_, np.sqrt(gmm.covariances_)
+
+    def sample(self, n: int, rng: np.random.Generator, bounds: ActionBounds, view: View | None = None,
+               anchors: np.ndarray | None = None) -> Tensor:
+        """``n`` valid sequences (n, L, 9) float32, in ``view``'s camera (needed when fitted in the base frame);
+        the first ``len(anchors)`` are re-anchored on those base-frame grasp points (:func:`anchor`)."""
+        if not hasattr(self, "groups"):
+            raise PlanningError("TrajectoryGMM.sample before fit")
+        if self.in_base and view is None:
+            raise PlanningError("the GMM was fitted in the robot's base frame: give the current camera's view to sample")
+        counts = np.array([g[0] for g in self.groups], dtype=np.float64)
+        group = rng.choice(len(self.groups), size=n, p=counts / counts.sum())
+        flat = np.zeros((n, self.length * A.DIM))
+        for g, (_, weights, means, stds) in enumerate(self.groups):
+            rows = np.flatnonzero(group == g)
+            comp = rng.choice(len(weights), size=len(rows), p=weights / weights.sum())
+            flat[rows] = means[comp] + stds[comp] * rng.standard_normal((len(rows), means.shape[1]))
+        seqs = flat.reshape(n, self.length, A.DIM)
+        seqs[..., 0] = seqs[..., 0].round()
+        if anchors is not None and len(anchors):
+            if not self.in_base:
+                raise PlanningError("anchoring a GMM sample on a grasp point needs the base frame: fit with views")
+            k = min(len(anchors), n)
+            seqs[:k] = anchor(seqs[:k], np.asarray(anchors)[:k])
+        if self.in_base:
+            seqs = to_view(seqs, view, bounds.depth_range)
+        return project(torch.from_numpy(seqs.astype(np.float32)), bounds)
 
 
 @dataclass
@@ -118,19 +203,24 @@ def gmm_proposals(
     components: int = 2,
     rank_by: str = "best",
     seed: int = 0,
+    views: Sequence[View] | None = None,
+    view: View | None = None,
+    anchors: np.ndarray | None = None,
 ) -> GMMProposals:
-    """Rank trajectories by goal distance, fit a GMM to the ``top`` best ones' actions, draw ``n`` sequences.
+    """Rank trajectories by goal distance (over the frames the first ``length`` actions reach), fit the GMM to
+    the ``top`` best ones' actions, draw ``n`` sequences.
 
     ``frame_features[i]`` (T_i + 1, F) are trajectory i's frame features in the space of ``goal`` (F,),
-    ``trajectory_actions[i]`` (T_i, 9) its actions.
+    ``trajectory_actions[i]`` (T_i, 9) its actions, ``views[i]`` its camera (None: fit in pixel space);
+    ``view`` is the current camera, ``anchors`` (A, 3) base-frame grasp points for the first A samples.
     """
     if len(frame_features) != len(trajectory_actions):
         raise PlanningError(f"{len(frame_features)} feature arrays for {len(trajectory_actions)} action arrays")
-    ranked, dist = rank_trajectories(goal, frame_features, rank_by)
+    ranked, dist = rank_trajectories(goal, frame_features, rank_by, horizon=length)
     chosen = ranked[: min(top, len(ranked))]
     seqs = np.stack([fit_length(trajectory_actions[int(i)], length) for i in chosen])
-    proposer = GMMProposer(components=components, seed=seed).fit(seqs)
-    out = proposer.sample(n, np.random.default_rng(seed), bounds) if n > 0 else torch.zeros(0, length, A.DIM)
+    fitted = TrajectoryGMM(components=components, seed=seed).fit(seqs, None if views is None else [views[int(i)] for i in chosen])
+    out = fitted.sample(n, np.random.default_rng(seed), bounds, view, anchors) if n > 0 else torch.zeros(0, length, A.DIM)
     return GMMProposals(seqs=out, ranked=ranked, distances=dist, top=chosen)
 
 
