@@ -274,3 +274,30 @@ def test_replanning_starts_from_the_last_observed_frame():
     torch.testing.assert_close(obj.state, torch.tensor([[0.3, 0.4, 0.6]]), atol=3e-3, rtol=0)
     with pytest.raises(PlanningError, match="executed actions have shape"):
         GoalObjective.from_images(model, frames, image_of((0.5, 0.5, 0.5)), cfg, executed=executed[:0])
+
+
+def test_goal_feature_stoch_compares_only_the_named_part():
+    """A feature [h, z] whose h dominates the cosine but says nothing about the goal: the full cosine ranks by h,
+    goal_feature = stoch ranks by z alone."""
+
+    class TwoPart(PointWorld):
+        def imagine(self, state, seqs):  # h: large, favours sequences with a small first u; z: the point
+            z = super().imagine(state, seqs)[..., :3]
+            h = torch.stack([10.0 * (1 - seqs[:, :1, 3]).expand(-1, seqs.shape[1]), torch.ones(seqs.shape[:2])], -1)
+            return torch.cat([h, z], -1)
+
+        def feature_part(self, name):
+            return {"deter": slice(0, 2), "stoch": slice(2, 5)}[name]
+
+    model = TwoPart()
+    goal = torch.tensor([10.0, 1.0, 0.8, 0.5, 0.5])  # h: the same constant for every goal image; z: the point (0.8, .5, .5)
+    seqs = proposals(2, 1, length=1)
+    seqs[0, 0, 3:6] = torch.tensor([0.8, 0.5, 0.5])  # reaches the goal point
+    seqs[1, 0, 3:6] = torch.tensor([0.1, 0.5, 0.5])  # far from it, but h prefers it
+    base = PlanningConfig.preset("debug").with_overrides({"reward_head_weight": "0"})
+    state = torch.tensor([[0.5, 0.5, 0.5]])
+    full = GoalObjective.from_config(model, state, goal, base)(seqs)
+    stoch = GoalObjective.from_config(model, state, goal, base.with_overrides({"goal_feature": "stoch"}))(seqs)
+    assert full[1] > full[0] and stoch[0] > stoch[1]
+    with pytest.raises(PlanningError, match="feature_part"):
+        GoalObjective.from_config(PointWorld(), state, goal[:4], base.with_overrides({"goal_feature": "stoch"}))

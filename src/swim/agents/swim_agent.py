@@ -30,6 +30,7 @@ from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.config import Config
 from swim.data.episodes import Episode
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, initial_proposals, plan
+from swim.planning.objective import feature_part
 from swim.planning.proposals import TrajectoryGMM, View, complete_with_cartesian, fit_length, rank_trajectories
 
 
@@ -122,7 +123,8 @@ class SwimAgent:
                   if cfg.affordance_proposals > 0 else None)
         anchors = (affordance_grasps(self.affordance, obs, spec, cfg.num_anchored, seed, box, view)
                    if cfg.num_anchored > 0 else None)
-        props, _ = initial_proposals(goal_features, self.frame_features, self.actions, g_seqs, cfg,
+        part = feature_part(self.view, cfg.goal_feature) or slice(None)  # R_D is ranked in the objective's goal space
+        props, _ = initial_proposals(goal_features[part], [f[:, part] for f in self.frame_features], self.actions, g_seqs, cfg,
                                      ActionBounds.for_robot(spec), length, seed, views=self.views, view=view, anchors=anchors)
         return props, cfg.gmm_proposals
 

@@ -45,5 +45,13 @@ class WorldModelView:
         x = self._images(images)
         return torch.cat([self.model.features(x[i:i + 256]) for i in range(0, x.shape[0], 256)])
 
+    def feature_part(self, name: str) -> slice:
+        """Entries of a feature [deter, stoch]: ``deter`` (the GRU state h) or ``stoch`` (the latent z)."""
+        D = self.model.cfg.deter
+        parts = {"deter": slice(0, D), "stoch": slice(D, self.model.cfg.feature_size)}
+        if name not in parts:
+            raise ValueError(f"feature part {name!r}: choose deter or stoch")
+        return parts[name]
+
     def reward(self, features: Tensor) -> Tensor:
         return self.model.reward(features)

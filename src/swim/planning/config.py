@@ -45,6 +45,9 @@ class PlanningConfig(Config):
     anchor_fraction: float = 0.0
     #: how a trajectory's frames are ranked against the goal: the best frame or the last frame
     rank_by: Literal["best", "last"] = "best"
+    #: what the goal term's cosine compares: the ``full`` feature [h, z] (the paper), or its ``stoch`` part z only
+    #: (the goal image's h is the initial state's, the same for every goal)
+    goal_feature: Literal["full", "stoch"] = "full"
     #: per-step rewards combined over the horizon: ``sum`` (dense: reach the goal early and stay) or ``last``
     aggregate: Literal["sum", "last"] = "sum"
     #: weight of the reward head's term next to the cosine term (0 = the paper's "world-model features only" ablation)
@@ -81,6 +84,7 @@ class PlanningConfig(Config):
         self.check(self.min_std >= 0.0, "min_std", "must be >= 0")
         self.check(0.0 <= self.momentum < 1.0, "momentum", "must lie in [0, 1)")
         self.check(self.refit in ("joint", "per_source"), "refit", "choose joint or per_source")
+        self.check(self.goal_feature in ("full", "stoch"), "goal_feature", "choose full or stoch")
         self.check(0.0 <= self.rotation_explore <= 1.0, "rotation_explore", "must lie in [0, 1]")
         self.check(self.top_trajectories >= 1, "top_trajectories", "must be >= 1")
         self.check(self.gmm_frame in ("base", "pixel"), "gmm_frame", "choose base or pixel")

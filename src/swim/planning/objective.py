@@ -57,6 +57,18 @@ def cosine_similarity(goal: Tensor, features: Tensor) -> Tensor:
     return dots / (torch.linalg.vector_norm(features, dim=-1).clamp_min(1e-8) * goal.norm().clamp_min(1e-8))
 
 
+def feature_part(model: Any, name: str) -> slice | None:
+    """The feature entries the goal term compares: None for ``full``; a part the model names otherwise
+    (``model.feature_part(name)``, e.g. the stochastic half of an RSSM feature)."""
+    if name == "full":
+        return None
+    get = getattr(model, "feature_part", None)
+    if get is None:
+        raise PlanningError(f"planning.goal_feature = {name}: the world model does not name its feature parts "
+                            "(no feature_part method); use goal_feature = full")
+    return get(name)
+
+
 class GoalObjective:
     """``objective(action_seqs (N, L, 9)) -> scores (N,)`` for :func:`swim.planning.cem.cem`."""
 
@@ -70,6 +82,7 @@ class GoalObjective:
         reward_head_weight: float = 1.0,
         reward_head_is_distance: bool = True,
         precision: str = "auto",
+        goal_part: slice | None = None,
     ) -> None:
         if aggregate not in ("sum", "last"):
             raise PlanningError(f"aggregate = {aggregate!r}; choose 'sum' or 'last'")
@@ -81,6 +94,7 @@ class GoalObjective:
         self.weight = float(reward_head_weight)
         self.sign = -1.0 if reward_head_is_distance else 1.0
         self.precision = canonical(precision, "GoalObjective precision")
+        self.part = goal_part if goal_part is not None else slice(None)  # the feature entries the cosine compares
 
     @classmethod
     def from_images(cls, model: WorldModelAPI, image: Tensor, goal_image: Tensor, config: PlanningConfig,
@@ -111,11 +125,12 @@ class GoalObjective:
     def from_config(cls, model: WorldModelAPI, state: Any, goal_features: Tensor, config: PlanningConfig) -> "GoalObjective":
         """Objective from a start ``state`` and goal features (F,), with the objective settings of ``config``."""
         return cls(model, state, goal_features, aggregate=config.aggregate, reward_head_weight=config.reward_head_weight,
-                   reward_head_is_distance=config.reward_head_is_distance, precision=config.precision)
+                   reward_head_is_distance=config.reward_head_is_distance, precision=config.precision,
+                   goal_part=feature_part(model, config.goal_feature))
 
     def step_rewards(self, features: Tensor) -> Tensor:
         """r_t (N, L) float32 from predicted features (N, L, F)."""
-        r = cosine_similarity(self.goal.to(features.device), features)
+        r = cosine_similarity(self.goal[self.part].to(features.device), features[..., self.part])
         if self.weight != 0.0:
             with autocast(self.precision, features.device):
                 head = self.model.reward(features)
