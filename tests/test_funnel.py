@@ -70,6 +70,7 @@ def test_funnel_agrees_with_deployment(run, one_torch_thread):
     assert len(f["trials"]) == 2 and set(f["trials"][0]["variants"]) == {"default", "no_head"}
     for t in f["trials"]:
         assert t["gmm"]["n"] == 4 and t["affordance"]["n"] == 4
+        assert set(t["real"]) == {"w_features", "label_space"}
         assert t["executed"] <= 4 + 4 + 2 * 3  # random picks and top-k overlap, each executed once
         assert t["population"] == cfg.agent.planning.population
         for v in t["variants"].values():

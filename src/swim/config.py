@@ -35,6 +35,8 @@ class Config:
 
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
     ALIASES: ClassVar[Mapping[str, Mapping[str, str]]] = {}
+    #: presets of this config alone, each a base preset plus overrides: name -> (base, {"key": "value"})
+    DERIVED_PRESETS: ClassVar[Mapping[str, tuple[str, Mapping[str, str]]]] = {}
 
     def __post_init__(self) -> None:
         for name in self.ALIASES:
@@ -57,10 +59,18 @@ class Config:
             raise ConfigError(f"{type(self).__name__}.{field} = {value!r}: {message}")
 
     @classmethod
+    def preset_names(cls) -> tuple[str, ...]:
+        """The presets this config offers: the shared ones, then its own derived ones."""
+        return PRESET_NAMES + tuple(cls.DERIVED_PRESETS)
+
+    @classmethod
     def preset(cls, name: str) -> Self:
-        """The config of preset ``name``; nested configs take the same preset."""
+        """The config of preset ``name``; nested configs take the same preset (a derived preset: its base's)."""
+        if name in cls.DERIVED_PRESETS:
+            base, overrides = cls.DERIVED_PRESETS[name]
+            return cls.preset(base).with_overrides(dict(overrides))
         if name not in PRESET_NAMES:
-            raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(PRESET_NAMES)}")
+            raise ConfigError(f"unknown preset {name!r}; choose one of {', '.join(cls.preset_names())}")
         kwargs: dict[str, Any] = {}
         hints = typing.get_type_hints(cls)
         for f in dataclasses.fields(cls):

@@ -12,9 +12,9 @@ from swim.config import PRESET_NAMES, Config, parse_overrides
 C = TypeVar("C", bound=Config)
 
 
-def add_config_args(parser: argparse.ArgumentParser, default_preset: str = "quick") -> None:
-    """``--preset``, ``--config FILE`` and repeatable ``--set key=value``."""
-    parser.add_argument("--preset", choices=PRESET_NAMES, default=default_preset, help=f"config preset (default {default_preset})")
+def add_config_args(parser: argparse.ArgumentParser, default_preset: str = "quick", presets: tuple[str, ...] = PRESET_NAMES) -> None:
+    """``--preset`` (one of ``presets``), ``--config FILE`` and repeatable ``--set key=value``."""
+    parser.add_argument("--preset", choices=presets, default=default_preset, help=f"config preset (default {default_preset})")
     parser.add_argument("--config", help="a saved config.json to start from instead of a preset")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a config field, e.g. --set train.lr=1e-4 (repeatable)"

@@ -85,8 +85,16 @@ class RunConfig(Config):
         "paper": {"finetune.seq_len": "10", "finetune.iterations": "300", "finetune.batch_size": "24"},
     }
 
+    #: ``medium``: quick's parts trained longer, for success in about 30 minutes on 2 cores (docs/run.md)
+    DERIVED_PRESETS: ClassVar = {
+        "medium": ("quick", {"human_clips": "200", "episodes_per_task": "40", "affordance.train.steps": "600",
+                             "pretrain.train.iterations": "24", "finetune.iterations": "20", "continual_iterations": "4"}),
+    }
+
     @classmethod
     def preset(cls, name: str) -> "RunConfig":
+        if name in cls.DERIVED_PRESETS:
+            return super().preset(name)
         return super().preset(name).with_overrides(dict(cls.NESTED.get(name, {})))
 
     def validate(self) -> None:
@@ -419,7 +427,7 @@ class Pipeline:
         return {part: (self.cache.done(stage) or {}).get("summary", {}).get("precision") for part, stage in parts.items()}
 
     def _preset_name(self) -> str:
-        for name in ("debug", "quick", "paper"):
+        for name in RunConfig.preset_names():
             if RunConfig.preset(name) == self.spec:
                 return name
         return "custom"

@@ -11,7 +11,11 @@ from the same initial state, without rendering), which tells what no learned sco
 * per scoring variant (``default``: the agent's objective; ``no_head``: reward head off; more can be
   given as config overrides): success of W's top-1 and of its ``top`` best-scored proposals, the AUC
   of its score against success over the random proposals (0.5 = chance), its Spearman correlation with
-  progress, and the success of the plan the agent actually executes after CEM.
+  progress, and the success of the plan the agent actually executes after CEM;
+* ``real``: the same AUC when the score sees the *true* final frame of each random proposal instead of
+  W's imagination: W's goal cosine of that frame (``w_features``) and the goal distance in the pretrained
+  feature space of the reward labels (``label_space``). They separate what the goal space can tell apart
+  from what W's imagination loses.
 
 Before that, the task's collected episodes R_D are replayed to measure collection's contact and
 success rates. Everything uses the run's own stages (G, the fine-tuned W of the task's robot, R_D) and
@@ -58,6 +62,7 @@ class Outcome:
     success: bool
     progress: float
     contact: bool
+    frame: np.ndarray | None = None  # (H, W, 3) uint8 final view, when asked for
 
 
 class Replayer:
@@ -73,13 +78,14 @@ class Replayer:
         self.executor = Executor(self.world)
         self.targets = set(self.task.targets())
 
-    def __call__(self, seed: int, actions: np.ndarray) -> Outcome:
-        """Reset to world ``seed`` and execute ``actions`` (T, 9)."""
+    def __call__(self, seed: int, actions: np.ndarray, render: bool = False) -> Outcome:
+        """Reset to world ``seed`` and execute ``actions`` (T, 9); ``render``: keep the final camera image."""
         self.world.reset(int(seed))
         contact = False
         for a in np.asarray(actions, np.float32):
             contact |= self.executor.execute(a).holding in self.targets
-        return Outcome(bool(self.task.success(self.world)), float(self.task.progress(self.world)), contact)
+        frame = self.world.observe()["rgb"] if render else None
+        return Outcome(bool(self.task.success(self.world)), float(self.task.progress(self.world)), contact, frame)
 
     def close(self) -> None:
         self.world.close()
@@ -113,8 +119,10 @@ def collection_funnel(episodes: Sequence[Any], replay: Replayer) -> dict[str, An
             "replay_mismatches": sum(o.success != bool(e.success) for o, e in zip(out, episodes))}
 
 
-def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: int, config: FunnelConfig) -> dict[str, Any]:
-    """The funnel of one deployment world ``seed``; ``agents``: variant name -> SWIM agent (first = default)."""
+def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: int, config: FunnelConfig,
+                 backend: Any = None) -> dict[str, Any]:
+    """The funnel of one deployment world ``seed``; ``agents``: variant name -> SWIM agent (first = default);
+    ``backend``: the reward labels' feature space (:mod:`swim.features`), for the ``real`` AUCs."""
     from swim.planning import GoalObjective
 
     obs, _ = env.reset(seed=seed)
@@ -138,14 +146,14 @@ def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: in
         plans[name] = agent.plan(obs, goal, spec, seed=seed)
     executed: dict[int, Outcome] = {}
 
-    def run(i: int) -> Outcome:
-        if i not in executed:
-            executed[i] = replay(seed, props[i].numpy())
+    def run(i: int, render: bool = False) -> Outcome:
+        if i not in executed or (render and executed[i].frame is None):
+            executed[i] = replay(seed, props[i].numpy(), render)
         return executed[i]
 
     out: dict[str, Any] = {"seed": seed, "population": P, "gmm_proposals": m}
     for src, idx in picks.items():
-        res = [run(int(i)) for i in idx]
+        res = [run(int(i), render=True) for i in idx]
         out[src] = {"n": len(res), "success": _mean([r.success for r in res]), "contact": _mean([r.contact for r in res]),
                     "progress_mean": _mean([r.progress for r in res])}
     rand = np.concatenate(list(picks.values())).astype(int)
@@ -160,6 +168,12 @@ def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: in
                           "top1_source": "gmm" if order[0] < m else "affordance",
                           "auc": auc(s[rand], rand_success), "spearman_progress": spearman(s[rand], rand_progress),
                           "plan": plan_out.success, "plan_progress": plan_out.progress, "plan_source": plans[name].source}
+    frames = np.stack([executed[int(i)].frame for i in rand])
+    with torch.inference_mode():
+        w_goal = first.view.features(goal[None])[0]
+        w_real = torch.nn.functional.cosine_similarity(first.view.features(frames), w_goal[None], dim=-1).numpy()
+    out["real"] = {"w_features": auc(w_real, rand_success),
+                   "label_space": None if backend is None else auc(-backend.goal_distance(goal, frames).numpy(), rand_success)}
     out["any"] = any(o.success for o in executed.values())
     out["executed"] = len(executed)
     out["variants"] = variants
@@ -172,6 +186,7 @@ def summarise(trials: list[dict[str, Any]]) -> dict[str, Any]:
     for src in ("gmm", "affordance"):
         vals = [t[src] for t in trials if t[src]["n"]]
         s[src] = {k: _mean([v[k] for v in vals]) for k in ("success", "contact", "progress_mean")} if vals else None
+    s["real"] = {k: _mean([t["real"][k] for t in trials if t["real"][k] is not None]) for k in ("w_features", "label_space")}
     s["variants"] = {}
     for name in trials[0]["variants"]:
         vs = [t["variants"][name] for t in trials]
@@ -213,6 +228,9 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     for name, over in variants.items():
         agent_cfg = cfg.agent.with_overrides(dict(over))
         agents[name] = SwimAgent(view, episodes, agent_cfg, affordance=g, name=f"swim-{name}")
+    from swim.features import make_backend
+
+    backend = make_backend(cfg.features, cfg.r3m_weights or None, input_size=cfg.feature_input_size)
     replay = Replayer(task, cfg.image_size)
     env = SwimEnv(task, image_size=cfg.image_size, detector=any(a.needs_detector for a in agents.values()))
     try:
@@ -221,7 +239,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
         trials = []
         for i in range(config.trials):
             seed = DEPLOY_SEED + 1000 * cfg.seed + i
-            trials.append(trial_funnel(agents, replay, env, seed, config))
+            trials.append(trial_funnel(agents, replay, env, seed, config, backend))
             t = trials[-1]
             log(f"[funnel] {task} trial {i} (seed {seed}): any {t['any']}, random G {t['affordance']['success']}, "
                 f"random GMM {t['gmm']['success']}, plan {t['variants']['default']['plan'] if 'default' in t['variants'] else '-'}")
@@ -243,7 +261,7 @@ def pool(funnels: list[dict[str, Any]]) -> dict[str, Any]:
 def table(rows: Mapping[str, Mapping[str, Any]], variant_names: Sequence[str]) -> str:
     """Markdown: one row per task of pooled funnels (``pool`` or a task funnel's fields)."""
     head = ["task", "collection success", "collection contact", "random G success (contact)", "random GMM success (contact)",
-            "trials with any success"]
+            "trials with any success", "AUC, W features of the real outcome", "AUC, label space of the real outcome"]
     for v in variant_names:
         head += [f"{v}: top-1", f"{v}: top-k", f"{v}: AUC", f"{v}: plan"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -251,7 +269,8 @@ def table(rows: Mapping[str, Mapping[str, Any]], variant_names: Sequence[str]) -
         s = f["summary"]
         n = s["trials"]
         c = f["collection"]
-        cells = [task, _fmt(c["success"]), _fmt(c["contact"]), _src(s["affordance"]), _src(s["gmm"]), f"{s['any']} of {n}"]
+        cells = [task, _fmt(c["success"]), _fmt(c["contact"]), _src(s["affordance"]), _src(s["gmm"]), f"{s['any']} of {n}",
+                 _fmt(s["real"]["w_features"]), _fmt(s["real"]["label_space"])]
         for v in variant_names:
             vs = s["variants"][v]
             cells += [f"{vs['top1']} of {n}", _fmt(vs["top"]), _fmt(vs["auc"]), f"{vs['plan']} of {n}"]

@@ -13,7 +13,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", metavar="S,S,...",
                    help="run once per seed in OUT/seed-S and report their pooled success and spread in OUT/report, "
                         "e.g. --seeds 0,1,2 (instead of --set seed=S)")
-    add_config_args(p, default_preset="quick")
+    from swim.eval.benchmark import RunConfig
+
+    add_config_args(p, default_preset="quick", presets=RunConfig.preset_names())
     p.set_defaults(func=_run)
 
 
