@@ -33,7 +33,7 @@ class RegionError(ValueError):
 class RegionConfig(Config):
     """How G's crop is chosen."""
 
-    source: Literal["goal", "detector", "none"] = "goal"
+    source: Literal["goal", "detector", "none"] = "detector"
     context: float = 1.5  # crop side = context x the region's longer side
     min_size: float = 0.3  # smallest crop side (fraction of the image side)
     threshold: int = 24  # goal: a pixel differs when a colour channel differs by more than this (of 255)

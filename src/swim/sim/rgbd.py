@@ -72,6 +72,27 @@ class RGBDRenderer:
         z = np.flipud(self._depth).astype(np.float64)
         return rgb, self._metric_depth(z)
 
+    def segment(self, data: mujoco.MjData, camera_id: int) -> np.ndarray:
+        """(H, W) int64: the geom id seen at each pixel, -1 where no geom is (one segmentation render pass)."""
+        self._gl.make_current()
+        self._cam.fixedcamid = int(camera_id)
+        mujoco.mjv_updateScene(self.model, data, self._option, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        flags = (mujoco.mjtRndFlag.mjRND_SEGMENT, mujoco.mjtRndFlag.mjRND_IDCOLOR)
+        for f in flags:
+            self._scene.flags[f] = 1
+        try:
+            mujoco.mjr_render(self._rect, self._scene, self._ctx)
+            seg = np.zeros((self.height, self.width, 3), dtype=np.uint8)
+            mujoco.mjr_readPixels(seg, None, self._rect, self._ctx)
+        finally:
+            for f in flags:
+                self._scene.flags[f] = 0
+        ids = np.flipud(seg).astype(np.int64)
+        index = ids[..., 0] + ids[..., 1] * 256 + ids[..., 2] * 65536 - 1  # scene geom index, -1 = background
+        geom_of = np.array([g.objid if g.objtype == mujoco.mjtObj.mjOBJ_GEOM else -1
+                            for g in self._scene.geoms[: self._scene.ngeom]] + [-1], dtype=np.int64)
+        return geom_of[np.where((index >= 0) & (index < self._scene.ngeom), index, -1)]
+
     def _metric_depth(self, z: np.ndarray) -> np.ndarray:
         """Reversed-Z window depth (H, W) -> metres, inverting MuJoCo's perspective projection."""
         extent = self.model.stat.extent

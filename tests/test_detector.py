@@ -1,0 +1,53 @@
+"""The detector stand-in and G's regions: boxes of visible objects, goal-difference regions, square crops."""
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from swim.agents.region import RegionConfig, RegionError, goal_region, square_crop, task_region  # noqa: E402
+from swim.camera import project  # noqa: E402
+from swim.sim.env import SwimEnv  # noqa: E402
+
+
+@pytest.mark.parametrize("task", ["knife", "drawer", "veggies"])
+def test_detection_boxes_the_visible_target(task):
+    env = SwimEnv(task, image_size=64, detector=True)
+    try:
+        obs, info = env.reset(seed=100001)
+        again, _ = env.reset(seed=100001)
+        seg = env.world.renderer.segment(env.world.data, env.world.camera_id)
+    finally:
+        env.close()
+    u0, v0, u1, v1 = obs["detection"]
+    assert np.array_equal(obs["detection"], again["detection"])  # one box per world seed
+    assert 0 <= u0 < u1 <= 1 and 0 <= v0 < v1 <= 1 and (u1 - u0) * (v1 - v0) < 0.25
+    m = env.world.model
+    ids = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name in env.task.targets()]
+    rows, cols = np.nonzero(np.isin(seg, ids))
+    assert len(rows) > 0  # the target is visible in the segmentation
+    inside = (cols + 0.5) / 64 >= u0 - 0.1, (cols + 0.5) / 64 <= u1 + 0.1
+    assert np.mean(inside[0] & inside[1]) > 0.3  # the (noisy) box covers the target's pixels
+    if task != "veggies":  # the one target's point projects into the box, up to the detector's noise
+        uv, _ = project(info["privileged"]["target_pos"], env.world.intrinsics(), env.world.extrinsics())
+        assert u0 - 0.1 <= uv[0] <= u1 + 0.1 and v0 - 0.1 <= uv[1] <= v1 + 0.1
+
+
+def test_goal_region_and_square_crops():
+    rgb = np.zeros((32, 32, 3), np.uint8)
+    goal = rgb.copy()
+    goal[10:14, 20:26] = 200  # what the goal changes
+    goal[2, 2] = 255  # a single flickering pixel is no change
+    assert goal_region(rgb, goal, 24) == (20 / 32, 10 / 32, 26 / 32, 14 / 32)
+    assert goal_region(rgb, rgb, 24) is None
+    crop = square_crop((0.9, 0.9, 1.0, 1.0), 1.5, 0.3)
+    assert crop[2] == pytest.approx(1.0) and crop[2] - crop[0] == pytest.approx(0.3)  # shifted inside the image
+    box = task_region({"rgb": rgb}, goal, RegionConfig(source="goal"))
+    assert box[2] - box[0] == pytest.approx(box[3] - box[1]) and box[0] <= 20 / 32 and box[2] >= 26 / 32
+    assert task_region({"rgb": rgb}, goal, RegionConfig(source="none")) is None
+    with pytest.raises(RegionError, match="detector=True"):
+        task_region({"rgb": rgb}, goal, RegionConfig(source="detector"))
+    with pytest.raises(RegionError, match="goal image"):
+        task_region({"rgb": rgb}, None, RegionConfig(source="goal"))
