@@ -106,8 +106,10 @@ def test_diagnose_cli(run, tmp_path, capsys):
     assert "not among the run's tasks" in capsys.readouterr().err
     out = tmp_path / "f.json"
     code = main(["diagnose", "--run", str(root), "--trials", "1", "--top", "2", "--random", "2", "--out", str(out),
-                 "--variant", "one_iter:planning.iterations=1"])
+                 "--variant", "one_iter:planning.iterations=1", "--base", "planning.anchor_fraction=0.5"])
     assert code == 0
     res = json.loads(out.read_text())
     assert set(res["pooled"]["cabinet"]["summary"]["variants"]) == {"default", "no_head", "one_iter"}
+    trial = res["per_seed"]["cabinet"][0]["trials"][0]
+    assert trial["anchored"]["n"] == 2 and trial["gmm"]["n"] == 2  # half of the GMM's proposals on G's grasps
     assert "| cabinet |" in capsys.readouterr().out

@@ -33,6 +33,8 @@ import torch
 
 from swim.config import Config
 
+#: proposal sources: R_D's GMM, GMM samples re-anchored on G's grasps, G's own proposals
+SOURCES = ("gmm", "anchored", "affordance")
 #: scoring variants measured by default: name -> overrides of the run's AgentConfig
 DEFAULT_VARIANTS: dict[str, dict[str, str]] = {"default": {}, "no_head": {"planning.reward_head_weight": "0"}}
 
@@ -132,9 +134,13 @@ def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: in
     length = first.config.plan_length
     props, m = first.proposals(obs, goal, first.view.features(goal[None])[0], spec, length, seed)
     P = props.shape[0]
+    k = first.config.planning.num_anchored if first.affordance is not None else 0  # the GMM's first k: on G's grasps
     rng = np.random.default_rng([config.seed, seed])
-    picks = {"gmm": rng.choice(m, min(config.random, m), replace=False) if m else np.zeros(0, int),
-             "affordance": m + rng.choice(P - m, min(config.random, P - m), replace=False) if P > m else np.zeros(0, int)}
+
+    def draw(lo: int, hi: int) -> np.ndarray:
+        return lo + rng.choice(hi - lo, min(config.random, hi - lo), replace=False) if hi > lo else np.zeros(0, int)
+
+    picks = {"gmm": draw(k, m), "anchored": draw(0, k), "affordance": draw(m, P)}
     scores: dict[str, np.ndarray] = {}
     plans: dict[str, Any] = {}
     for name, agent in agents.items():
@@ -154,6 +160,9 @@ def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: in
     out: dict[str, Any] = {"seed": seed, "population": P, "gmm_proposals": m}
     for src, idx in picks.items():
         res = [run(int(i), render=True) for i in idx]
+        if not res:
+            out[src] = {"n": 0, "success": None, "contact": None, "progress_mean": None}
+            continue
         out[src] = {"n": len(res), "success": _mean([r.success for r in res]), "contact": _mean([r.contact for r in res]),
                     "progress_mean": _mean([r.progress for r in res])}
     rand = np.concatenate(list(picks.values())).astype(int)
@@ -183,8 +192,8 @@ def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: in
 def summarise(trials: list[dict[str, Any]]) -> dict[str, Any]:
     """Per-task means over the trials' funnels (AUC and Spearman over the trials where they are defined)."""
     s: dict[str, Any] = {"trials": len(trials), "any": sum(t["any"] for t in trials)}
-    for src in ("gmm", "affordance"):
-        vals = [t[src] for t in trials if t[src]["n"]]
+    for src in SOURCES:
+        vals = [t[src] for t in trials if src in t and t[src]["n"]]
         s[src] = {k: _mean([v[k] for v in vals]) for k in ("success", "contact", "progress_mean")} if vals else None
     s["real"] = {k: _mean([t["real"][k] for t in trials if t["real"][k] is not None]) for k in ("w_features", "label_space")}
     s["variants"] = {}
@@ -200,8 +209,9 @@ def summarise(trials: list[dict[str, Any]]) -> dict[str, Any]:
 
 def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(),
                 variants: Mapping[str, Mapping[str, str]] = DEFAULT_VARIANTS,
-                log: Callable[[str], None] = print) -> dict[str, Any]:
-    """The funnel of ``task`` for the finished ``swim run`` folder ``run`` (one seed's folder)."""
+                log: Callable[[str], None] = print, base: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """The funnel of ``task`` for the finished ``swim run`` folder ``run`` (one seed's folder); ``base``:
+    overrides of the run's agent config under every variant (e.g. another proposal mix to measure)."""
     from swim.affordance import load
     from swim.agents.deploy import DEPLOY_SEED, task_episodes
     from swim.agents.view import WorldModelView
@@ -226,7 +236,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     view = WorldModelView(load_model(stages / f"finetune-{robot}"), cfg.agent.planning.precision, compile=cfg.agent.planning.compile)
     agents = {}  # the agent `swim run` deploys, once per scoring variant, all over one view of W
     for name, over in variants.items():
-        agent_cfg = cfg.agent.with_overrides(dict(over))
+        agent_cfg = cfg.agent.with_overrides(dict(base or {})).with_overrides(dict(over))
         agents[name] = SwimAgent(view, episodes, agent_cfg, affordance=g, name=f"swim-{name}")
     from swim.features import make_backend
 
@@ -246,7 +256,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     finally:
         env.close()
         replay.close()
-    return {"run": str(run), "task": task, "robot": robot, "seed": cfg.seed, "config": config.to_dict(),
+    return {"run": str(run), "task": task, "robot": robot, "seed": cfg.seed, "config": config.to_dict(), "base": dict(base or {}),
             "variants": {k: dict(v) for k, v in variants.items()}, "collection": collection,
             "trials": trials, "summary": summarise(trials)}
 
@@ -261,6 +271,7 @@ def pool(funnels: list[dict[str, Any]]) -> dict[str, Any]:
 def table(rows: Mapping[str, Mapping[str, Any]], variant_names: Sequence[str]) -> str:
     """Markdown: one row per task of pooled funnels (``pool`` or a task funnel's fields)."""
     head = ["task", "collection success", "collection contact", "random G success (contact)", "random GMM success (contact)",
+            "random anchored GMM success (contact)",
             "trials with any success", "AUC, W features of the real outcome", "AUC, label space of the real outcome"]
     for v in variant_names:
         head += [f"{v}: top-1", f"{v}: top-k", f"{v}: AUC", f"{v}: plan"]
@@ -269,7 +280,8 @@ def table(rows: Mapping[str, Mapping[str, Any]], variant_names: Sequence[str]) -
         s = f["summary"]
         n = s["trials"]
         c = f["collection"]
-        cells = [task, _fmt(c["success"]), _fmt(c["contact"]), _src(s["affordance"]), _src(s["gmm"]), f"{s['any']} of {n}",
+        cells = [task, _fmt(c["success"]), _fmt(c["contact"]), _src(s["affordance"]), _src(s["gmm"]), _src(s["anchored"]),
+                 f"{s['any']} of {n}",
                  _fmt(s["real"]["w_features"]), _fmt(s["real"]["label_space"])]
         for v in variant_names:
             vs = s["variants"][v]

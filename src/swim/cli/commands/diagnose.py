@@ -15,6 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--variant", action="append", default=[], metavar="NAME:KEY=VALUE[,KEY=VALUE]",
                    help="an extra scoring variant: overrides of the run's agent config, e.g. "
                         "'no_gmm:planning.gmm_proposals=0' (repeatable; default and no_head are always measured)")
+    p.add_argument("--base", action="append", default=[], metavar="KEY=VALUE",
+                   help="override the run's agent config under every variant, e.g. planning.anchor_fraction=0.5 (repeatable)")
     p.add_argument("--out", help="write the funnels as JSON here (default RUN/report/funnel.json)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the table")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -42,6 +44,7 @@ def _diagnose(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from swim.cli.common import print_json
+    from swim.config import parse_overrides
     from swim.data.atomic import atomic_write_text
     from swim.eval.benchmark import RunConfig
     from swim.eval.funnel import FunnelConfig, pool, seed_folders, table, task_funnel
@@ -54,9 +57,10 @@ def _diagnose(args: argparse.Namespace) -> int:
     unknown = [t for t in tasks if t not in run_tasks]
     if unknown:
         raise ValueError(f"--task {args.task}: {', '.join(unknown)} not among the run's tasks ({', '.join(run_tasks)})")
-    funnels = {t: [task_funnel(f, t, config, variants) for f in folders] for t in tasks}
+    base = parse_overrides(args.base)
+    funnels = {t: [task_funnel(f, t, config, variants, base=base) for f in folders] for t in tasks}
     pooled = {t: pool(fs) for t, fs in funnels.items()}
-    result = {"run": str(args.run), "seeds": [f.name for f in folders], "variants": variants, "config": config.to_dict(),
+    result = {"run": str(args.run), "seeds": [f.name for f in folders], "variants": variants, "config": config.to_dict(), "base": base,
               "pooled": pooled, "per_seed": funnels, "table": table(pooled, list(variants))}
     out = Path(args.out) if args.out else Path(args.run) / "report" / "funnel.json"
     out.parent.mkdir(parents=True, exist_ok=True)
