@@ -35,7 +35,7 @@ def batch(B: int = 3, T: int = 4, S: int = 16, seed: int = 0) -> dict[str, torch
     }
 
 
-@pytest.mark.parametrize("over", [{}, {"encoder": "nvae"}, {"stoch_kind": "discrete", "classes": "4"}])
+@pytest.mark.parametrize("over", [{}, {"encoder": "nvae"}, {"stoch_kind": "discrete", "classes": "4"}, {"action_fourier": "3"}])
 def test_shapes(over: dict[str, str]) -> None:
     m = make(**over)
     F = m.cfg.feature_size
@@ -57,6 +57,29 @@ def test_shapes(over: dict[str, str]) -> None:
     assert m.decode(feats).shape == (7, 5, 3, 16, 16)
     loss, metrics = m(b, m.rssm.draw_noise((3, 4)), TRAIN)
     assert loss.ndim == 0 and {"loss/image", "loss/kl", "loss/reward", "loss/total"} <= set(metrics)
+
+
+def test_action_fourier_features_of_grasp_pixels_only() -> None:
+    m = make(action_fourier="4")
+    a = torch.zeros(3, 9)
+    a[0, 3:6] = torch.tensor([0.30, 0.5, 0.7])  # a grasp
+    a[1, 3:6] = torch.tensor([0.30 + 1 / 64, 0.5, 0.7])  # one pixel of a 64 x 64 image beside it
+    a[2, 0], a[2, 6] = 1.0, 0.02  # a Cartesian step
+    x = m.normalise_actions(a)
+    assert x.shape == (3, 9 + 16) and m.cfg.action_features == 25
+    torch.testing.assert_close(x[:, :9], make().normalise_actions(a))  # the 9 entries as before
+    assert torch.all(x[2, 9:] == 0)  # no pixel, no Fourier features
+    assert (x[0, 9:] - x[1, 9:]).abs().max() > 5 * (x[0, 3] - x[1, 3]).abs()  # a pixel apart is far apart
+    with torch.no_grad():  # and the imagination runs on them (prior steps == the fast path)
+        start = m.rssm.initial(())
+        seqs = a[None, :2].expand(4, 2, 9).clone()
+        proj = m.rssm.in_action(m.normalise_actions(seqs))
+        state = start.map(lambda t: t[None].expand(4, -1))
+        ref = []
+        for t in range(2):
+            state = m.rssm.prior_step(state, proj[:, t])
+            ref.append(state.feature)
+    torch.testing.assert_close(m.imagine(start, seqs, precision="float32"), torch.stack(ref, 1), atol=1e-5, rtol=1e-5)
 
 
 def test_paper_feature_is_650() -> None:

@@ -41,6 +41,10 @@ class WorldModelConfig(Config):
     # depth (m) is centred near a table distance, Cartesian deltas are scaled by their collection std.
     action_offset: tuple[float, ...] = (0.0, 0.0, 0.0, 0.5, 0.5, 0.8, 0.0, 0.0, 0.0)
     action_scale: tuple[float, ...] = (1.0, 1.0, 1.0, 0.5, 0.5, 0.5, 0.05, 0.05, 0.05)
+    # Fourier features of an affordance action's pixel, sin/cos(2^k pi u) and of v for k < action_fourier, appended
+    # to the action the RSSM sees (0 = none, the paper): a linear action layer cannot place a grasp finer than
+    # the image's coarse structure from two raw numbers
+    action_fourier: int = 0
 
     def validate(self) -> None:
         self.check(self.image_size >= 8 and self.image_size & (self.image_size - 1) == 0, "image_size",
@@ -58,6 +62,7 @@ class WorldModelConfig(Config):
         self.check(len(self.action_offset) == 9, "action_offset", "give 9 values, one per action entry")
         self.check(len(self.action_scale) == 9 and all(s > 0 for s in self.action_scale), "action_scale",
                    "give 9 positive values, one per action entry")
+        self.check(0 <= self.action_fourier <= 12, "action_fourier", "must lie in 0..12 (frequencies per pixel axis)")
 
     @property
     def stoch_size(self) -> int:
@@ -68,6 +73,11 @@ class WorldModelConfig(Config):
     def feature_size(self) -> int:
         """Width of f = [deter, stoch] (650 for the paper)."""
         return self.deter + self.stoch_size
+
+    @property
+    def action_features(self) -> int:
+        """Width of the action vector the RSSM sees: the 9 entries plus the pixel's Fourier features."""
+        return 9 + 4 * self.action_fourier
 
     @property
     def conv_layers(self) -> int:

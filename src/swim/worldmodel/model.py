@@ -12,6 +12,8 @@ No method changes its inputs.
 
 from __future__ import annotations
 
+import math
+
 from typing import Any, Iterator
 
 import torch
@@ -95,7 +97,7 @@ class WorldModel(nn.Module):
         else:
             self.encoder = NVAEEncoder(cfg)
             self.decoder = NVAEDecoder(cfg)
-        self.rssm = RSSM(cfg, self.encoder.out_size, A.DIM)
+        self.rssm = RSSM(cfg, self.encoder.out_size, cfg.action_features)
         layers: list[nn.Module] = []
         width = cfg.feature_size
         for _ in range(cfg.reward_layers):
@@ -134,14 +136,22 @@ class WorldModel(nn.Module):
         return images.to(self.device, torch.float32) - 0.5
 
     def normalise_actions(self, actions: Tensor, name: str = "actions") -> Tensor:
-        """Raw (..., 9) actions -> the normalised vectors the RSSM sees."""
+        """Raw (..., 9) actions -> the normalised vectors (..., cfg.action_features) the RSSM sees: the 9
+        entries affinely normalised, then (``action_fourier``) the Fourier features of mode-0 pixels."""
         if not isinstance(actions, Tensor) or actions.shape[-1:] != (A.DIM,):
             shape = tuple(actions.shape) if isinstance(actions, Tensor) else type(actions).__name__
             raise WorldModelInputError(f"{name}: shape {shape}, expected (..., {A.DIM}) hybrid actions (swim.actions)")
         actions = actions.to(self.device, torch.float32)
         if not torch.isfinite(actions).all():
             raise WorldModelInputError(f"{name}: holds NaN or inf")
-        return (actions - self.action_offset) / self.action_scale
+        out = (actions - self.action_offset) / self.action_scale
+        k = self.cfg.action_fourier
+        if k == 0:
+            return out
+        freq = math.pi * 2.0 ** torch.arange(k, device=actions.device, dtype=torch.float32)
+        angles = actions[..., 3:5, None] * freq  # (..., 2, k): u and v
+        pixel = (actions[..., :1] == A.MODE_AFFORDANCE).float()  # Cartesian actions have no pixel
+        return torch.cat([out, torch.cat([angles.sin(), angles.cos()], -1).flatten(-2) * pixel], -1)
 
     def _check_sequence(self, images: Tensor, actions: Tensor, mask: Tensor | None) -> Tensor:
         if images.ndim != 5:
