@@ -40,13 +40,14 @@ def test_presets():
 
 
 def test_collection_and_deployment_worlds_are_disjoint():
-    from swim.agents.deploy import DEPLOY_SEED
-    from swim.eval.benchmark import collection_seed
+    from swim.eval.benchmark import collection_seed, trial_seed
 
     for seed in (0, 1, 7):
-        cfg = RunConfig.preset("quick").with_overrides({"seed": str(seed)})
+        cfg = RunConfig.preset("quick").with_overrides({"seed": str(seed), "continual_rounds": "2"})
         worlds = {t: set(range(collection_seed(t, seed), collection_seed(t, seed) + cfg.episodes_per_task)) for t in cfg.tasks}
-        trials = set(range(DEPLOY_SEED + 1000 * seed, DEPLOY_SEED + 1000 * seed + cfg.trials))
+        rounds = [set(range(trial_seed(seed, k, cfg.trials), trial_seed(seed, k, cfg.trials) + cfg.trials)) for k in range(3)]
+        assert all(not rounds[a] & rounds[b] for a in range(3) for b in range(a))  # each round in fresh worlds
+        trials = set().union(*rounds)
         for t, w in worlds.items():
             assert not w & trials  # no trial replays a collection world
             assert all(not w & v for u, v in worlds.items() if u != t)  # the kitchen's tasks collect in different worlds

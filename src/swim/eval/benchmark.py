@@ -105,7 +105,8 @@ class RunConfig(Config):
         self.check(self.human_clips >= 1, "human_clips", "must be >= 1")
         self.check(1 <= self.episodes_per_task <= COLLECTION_STRIDE, "episodes_per_task",
                    f"must lie in 1..{COLLECTION_STRIDE} (each task's collection worlds span {COLLECTION_STRIDE} seeds)")
-        self.check(1 <= self.trials <= 1000, "trials", "must lie in 1..1000 (trial worlds of seed s: 100000 + 1000 s + i)")
+        self.check(1 <= self.trials and (self.continual_rounds + 1) * self.trials <= 1000, "trials",
+                   "(continual_rounds + 1) x trials must be <= 1000 (each round's trials in fresh worlds 100000 + 1000 s + ...)")
         self.check(self.continual_rounds >= 0, "continual_rounds", "must be >= 0")
         self.check(self.continual_iterations >= 1, "continual_iterations", "must be >= 1")
         self.check(all(a in AGENTS for a in self.agents) and "swim" in self.agents, "agents",
@@ -133,6 +134,14 @@ class RunConfig(Config):
 #: collection worlds of task k (in ``task_names()`` order) start at ``k * COLLECTION_STRIDE + seed``, so the tasks
 #: that share a scene (the play kitchen's three) collect in different worlds; all stay below DEPLOY_SEED
 COLLECTION_STRIDE = 1000
+
+
+def trial_seed(seed: int, round_: int, trials: int) -> int:
+    """World seed of trial 0 of continual round ``round_`` (0: the first evaluation) in a run of ``seed``: each
+    round evaluates in fresh worlds, never in those whose trials joined R_D in an earlier round."""
+    from swim.agents.deploy import DEPLOY_SEED
+
+    return DEPLOY_SEED + 1000 * seed + round_ * trials
 
 
 def collection_seed(task: str, seed: int) -> int:
@@ -297,9 +306,11 @@ class Pipeline:
                             affordance=g, features=self.backend() if kind == "bc_affordance" else None)
         return agent.keep_pictures() if kind != "bc_affordance" else agent
 
-    def deploy(self, name: str, kind: str, task: str, model_dir: Path | None, rd: list[Path], g) -> dict:
+    def deploy(self, name: str, kind: str, task: str, model_dir: Path | None, rd: list[Path], g, round_: int = 0) -> dict:
+        seed0 = trial_seed(self.cfg.seed, round_, self.cfg.trials)
+
         def fn(folder: Path) -> dict:
-            from swim.agents.deploy import DEPLOY_SEED, run_trials
+            from swim.agents.deploy import run_trials
             from swim.data.episodes import EpisodeDataset, EpisodeWriter
 
             import shutil
@@ -308,7 +319,7 @@ class Pipeline:
             shutil.rmtree(folder / "episodes", ignore_errors=True)  # trials of an interrupted attempt are redone
             agent = self.make_agent(kind, model_dir, episodes, g)
             writer = EpisodeWriter(folder / "episodes")
-            res = run_trials(agent, task, self.cfg.trials, seed=DEPLOY_SEED + self.cfg.seed * 1000, image_size=self.cfg.image_size,
+            res = run_trials(agent, task, self.cfg.trials, seed=seed0, image_size=self.cfg.image_size,
                              closed_loop=self.cfg.agent.closed_loop, on_trial=lambda i, ep: writer.append(ep))
             s = res.summary()
             s["prepare_seconds"] = agent.prepare_seconds
@@ -319,7 +330,7 @@ class Pipeline:
             return s
 
         key = {"kind": kind, "task": task, "model": str(model_dir), "rd": [str(r) for r in rd], "trials": self.cfg.trials,
-               "agent": self.cfg.agent.to_dict()}
+               "agent": self.cfg.agent.to_dict(), "seed0": seed0}
         return self.stage(name, key, fn)
 
     # --- the whole run -----------------------------------------------------------------------------
@@ -360,7 +371,7 @@ class Pipeline:
                 models["swim"][robot] = self.finetune(f"round{k}-finetune-{robot}", roots, models["swim"][robot],
                                                       c.continual_iterations)
                 for t in tasks:
-                    round_results[t] = {"robot": robot, **self.deploy(f"round{k}-deploy-swim-{t}", "swim", t, models["swim"][robot], rd[t], g)}
+                    round_results[t] = {"robot": robot, **self.deploy(f"round{k}-deploy-swim-{t}", "swim", t, models["swim"][robot], rd[t], g, k)}
             continual.append(self._round_summary(k, {t: round_results[t] for t in c.tasks}))
         return self.report(results, continual, collected, models, time.perf_counter() - start)
 
@@ -407,7 +418,7 @@ class Pipeline:
             "collection": collected,
             "settings": {**self.spec.to_dict(), "versions": package_versions()},
             "precision": self._precisions(),
-            "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": "100000 + 1000 * seed + i",
+            "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": f"100000 + 1000 * seed + round * {c.trials} + i",
                       "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
                                    "finetune": c.finetune.seed}},
             "timings": {**self.cache.timings, "total_this_invocation": seconds},

@@ -213,10 +213,10 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     """The funnel of ``task`` for the finished ``swim run`` folder ``run`` (one seed's folder); ``base``:
     overrides of the run's agent config under every variant (e.g. another proposal mix to measure)."""
     from swim.affordance import load
-    from swim.agents.deploy import DEPLOY_SEED, task_episodes
+    from swim.agents.deploy import task_episodes
     from swim.agents.view import WorldModelView
     from swim.agents.swim_agent import SwimAgent
-    from swim.eval.benchmark import RunConfig, robots_of
+    from swim.eval.benchmark import RunConfig, robots_of, trial_seed
     from swim.sim.env import SwimEnv
     from swim.worldmodel.trainer import load_model
 
@@ -248,7 +248,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
         log(f"[funnel] {run.name} {task}: collection success {collection['success']:.2f}, contact {collection['contact']:.2f}")
         trials = []
         for i in range(config.trials):
-            seed = DEPLOY_SEED + 1000 * cfg.seed + i
+            seed = trial_seed(cfg.seed, 0, cfg.trials) + i
             trials.append(trial_funnel(agents, replay, env, seed, config, backend))
             t = trials[-1]
             log(f"[funnel] {task} trial {i} (seed {seed}): any {t['any']}, random G {t['affordance']['success']}, "
