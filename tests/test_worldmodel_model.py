@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import torch
 
+from swim import actions as A
+
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
 from swim.worldmodel.model import WorldModel, WorldModelInputError
 from swim.worldmodel.rssm import RSSMState
@@ -226,6 +228,34 @@ def test_a_few_steps_lower_the_loss(precision: str) -> None:
         opt.step()
         first = first if first is not None else met["loss/image"].item()
     assert met["loss/image"].item() < 0.5 * first
+
+
+def test_open_loop_terms_train_the_imagined_rollout() -> None:
+    """With open_loop_scale, the prior rolled open-loop from the first frame is trained towards the later
+    posteriors and the reward labels: its KL falls faster than without the terms."""
+    b = batch(B=4, T=5)
+    b["mask"][:] = True
+    b["reward_mask"][:] = True
+    rng = np.random.default_rng(1)
+    points = rng.uniform(0.2, 0.8, (4, 5, 2))  # a dot that each action sends to its pixel
+    b["images"] = torch.from_numpy(np.array([[render(q, 0.8, 16, np.array([250, 200, 10]), np.array([10, 40, 90]))
+                                              for q in seq] for seq in points])).permute(0, 1, 4, 2, 3).contiguous()
+    b["actions"] = torch.from_numpy(A.affordance(points[:, 1:], np.full((4, 4), 0.8)))
+    b["reward"] = torch.from_numpy(points[..., 0]).float()  # the dot's column
+    noise = make().rssm.draw_noise((4, 5), torch.Generator().manual_seed(0))
+    open_kl, open_reward = {}, {}
+    for scale in (0.0, 1.0):
+        m = make()
+        opt = torch.optim.Adam(m.parameters(), lr=3e-3, eps=1e-5)
+        train = TRAIN.with_overrides({"open_loop_scale": str(scale), "free_nats": "0"})
+        for _ in range(120):
+            loss, met = m(b, noise, train)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        _, met = m(b, None, TRAIN.with_overrides({"open_loop_scale": "1", "free_nats": "0"}))
+        open_kl[scale], open_reward[scale] = met["loss/open_kl"].item(), met["loss/open_reward"].item()
+    assert open_kl[1.0] < 0.9 * open_kl[0.0] and open_reward[1.0] < 0.8 * open_reward[0.0]
 
 
 def test_state_indexing_and_stack() -> None:

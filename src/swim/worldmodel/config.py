@@ -105,6 +105,10 @@ class TrainConfig(Config):
     kl_scale: float = 1.0
     image_scale: float = 1.0
     reward_scale: float = 1.0
+    # open-loop terms: the prior rolled from the first frame's posterior through all the sequence's actions,
+    # as the planner imagines, is held to the later posteriors (KL, the later frames' side only) and to the
+    # reward labels (PlaNet's latent overshooting, from the first frame); 0 = off (the paper's ELBO)
+    open_loop_scale: float = 0.0
     batch_size: int = 16  # global batch (split across DDP ranks)
     seq_len: int = 10  # frames per sequence; longer episodes are cut in random windows
     iterations: int = 100
@@ -123,6 +127,7 @@ class TrainConfig(Config):
             self.check(getattr(self, name) > 0, name, "must be positive")
         self.check(0.0 <= self.kl_balance <= 1.0, "kl_balance", "must lie in 0..1")
         self.check(self.free_nats >= 0, "free_nats", "must be >= 0")
+        self.check(self.open_loop_scale >= 0, "open_loop_scale", "must be >= 0")
         self.check(self.seq_len >= 2, "seq_len", "must be >= 2 frames")
         self.check(self.precision in PRECISIONS, "precision", CHOOSE)
         lo, hi = self.clip_depth_range

@@ -374,9 +374,41 @@ class WorldModel(nn.Module):
             terms["reward"] = reward_pred.sum() * 0.0  # keeps every parameter in the graph (DDP)
         total = (train.image_scale * terms["image"] + train.kl_scale * terms["kl"]
                  + train.reward_scale * terms["reward"])
+        if train.open_loop_scale > 0:
+            open_terms = self._open_loop_terms(post, a, mask, batch, train)
+            terms.update(open_terms)
+            total = total + train.open_loop_scale * sum(open_terms.values())
         metrics.update({f"loss/{k}": v.detach() for k, v in terms.items()})
         metrics["loss/total"] = total.detach()
         return total, metrics
+
+    def _open_loop_terms(self, post: RSSMState, actions: Tensor, mask: Tensor, batch: dict[str, Tensor],
+                         train: TrainConfig) -> dict[str, Tensor]:
+        """``open_kl``: KL(posterior_t || prior_t) for t >= 1 with the prior rolled open-loop (means) from the
+        first frame's posterior, the posterior held fixed; ``open_reward``: the reward head on those imagined
+        features against the labels (what the planner scores)."""
+        B, T = mask.shape
+        if T < 2:
+            zero = post.deter.sum() * 0.0
+            return {"open_kl": zero, "open_reward": zero}
+        proj = self.rssm.in_action(actions)
+        state = post[:, 0]
+        stats, feats = [], []
+        for t in range(1, T):
+            state = self.rssm.prior_step(state, proj[:, t - 1], None)
+            stats.append(state.stats)
+            feats.append(state.feature)
+        stats, feats = torch.stack(stats, 1), torch.stack(feats, 1)
+        later = mask[:, 1:]
+        kl = self.rssm._kl(post.stats[:, 1:].detach().float(), stats.float())
+        terms = {"open_kl": L.masked_mean(L.free_kl(kl, train.free_nats), later)}
+        if "reward" in batch:
+            rmask = later & batch["reward_mask"][:, 1:].to(self.device, torch.bool)
+            rew = L.reward_nll(self.reward_head(feats).squeeze(-1), batch["reward"][:, 1:].to(self.device))
+            terms["open_reward"] = train.reward_scale * L.masked_mean(rew, rmask)
+        else:
+            terms["open_reward"] = feats.sum() * 0.0
+        return terms
 
     def parameter_groups(self) -> Iterator[tuple[str, nn.Module]]:
         yield from (("encoder", self.encoder), ("decoder", self.decoder), ("rssm", self.rssm), ("reward", self.reward_head))
