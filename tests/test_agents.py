@@ -31,7 +31,7 @@ def test_affordance_policy_structure():
     from swim.sim.env import SwimEnv
 
     policy = AffordancePolicy(tiny_g())
-    env = SwimEnv("cabinet")
+    env = SwimEnv("cabinet", detector=policy.needs_detector)  # G looks at the detector's box by default
     try:
         for seed in range(3):
             obs, _ = env.reset(seed=seed)
@@ -41,11 +41,10 @@ def test_affordance_policy_structure():
             assert 3 <= n0 <= 4 and 6 <= len(acts) - n0 <= 10
             assert np.all(modes[:n0] == 0) and np.all(modes[n0:] == 1)  # affordance first, then Cartesian
             A.validate(acts, env.robot_spec)
-            # the grasp depth is read from the depth image at the grasp pixel
+            # the grasp depth is read from the depth image at the grasp pixel, plus the gripper's offset behind it
             H, W = obs["depth"].shape
             r, c = int(acts[0, 4] * H), int(acts[0, 3] * W)
-            window = obs["depth"][max(0, r - 2):r + 3, max(0, c - 2):c + 3]
-            assert window.min() - 1e-4 <= acts[0, 5] <= window.max() + 1e-4
+            assert acts[0, 5] == pytest.approx(obs["depth"][r, c] + env.robot_spec.grasp_depth_offset, abs=1e-4)
     finally:
         env.close()
 
@@ -61,6 +60,7 @@ class _KillAt:
 
     def __init__(self, inner, at):
         self.inner, self.at, self.calls = inner, at, 0
+        self.needs_detector = inner.needs_detector
 
     def plan(self, env, obs, rng):
         if self.calls == self.at:

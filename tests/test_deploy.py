@@ -56,7 +56,7 @@ def test_swim_plan_composition(setup):
 
     agent = _agent(setup)
     cfg = agent.config
-    env = SwimEnv("cabinet")
+    env = SwimEnv("cabinet", detector=agent.needs_detector)
     try:
         obs, _ = env.reset(seed=7)
         p = agent.plan(obs, env.goal_image(), env.robot_spec, seed=7)
@@ -97,7 +97,7 @@ def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_
     fake_cpu(native=True, float32_s=1.0, bfloat16_s=2.0)  # the probe says bf16 is slower here
     auto, f32 = _agent(setup, **{"planning.precision": "auto"}), _agent(setup, **{"planning.precision": "float32"})
     assert auto.precision["requested"] == "auto" and auto.precision["resolved"] == "float32"
-    env = SwimEnv("cabinet")
+    env = SwimEnv("cabinet", detector=auto.needs_detector)
     try:
         obs, _ = env.reset(seed=7)
         a, b = (agent.plan(obs, env.goal_image(), env.robot_spec, seed=7) for agent in (auto, f32))

@@ -21,8 +21,10 @@ def test_detection_boxes_the_visible_target(task):
         seg = env.world.renderer.segment(env.world.data, env.world.camera_id)
     finally:
         env.close()
-    u0, v0, u1, v1 = obs["detection"]
-    assert np.array_equal(obs["detection"], again["detection"])  # one box per world seed
+    boxes = obs["detection"]
+    assert boxes.shape == (2 if task == "veggies" else 1, 4)  # one box per visible object
+    u0, v0, u1, v1 = boxes[0]
+    assert np.array_equal(obs["detection"], again["detection"])  # the same boxes for a world seed
     assert 0 <= u0 < u1 <= 1 and 0 <= v0 < v1 <= 1 and (u1 - u0) * (v1 - v0) < 0.25
     m = env.world.model
     ids = [g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name in env.task.targets()]
@@ -30,7 +32,17 @@ def test_detection_boxes_the_visible_target(task):
     assert len(rows) > 0  # the target is visible in the segmentation
     inside = (cols + 0.5) / 64 >= u0 - 0.1, (cols + 0.5) / 64 <= u1 + 0.1
     assert np.mean(inside[0] & inside[1]) > 0.3  # the (noisy) box covers the target's pixels
-    if task != "veggies":  # the one target's point projects into the box, up to the detector's noise
+    if task == "veggies":  # the goal picks the detection of the vegetable it shows lifted
+        env = SwimEnv(task, image_size=64, detector=True)
+        try:
+            obs, info = env.reset(seed=100001)
+            box = task_region(obs, env.goal_image(), RegionConfig(source="detector"))
+            lifted = env.task.target_name(env.world)  # the vegetable the goal (the oracle) lifts
+        finally:
+            env.close()
+        uv, _ = project(info["privileged"][f"{lifted}_pos"], env.world.intrinsics(), env.world.extrinsics())
+        assert box[0] <= uv[0] <= box[2] and box[1] <= uv[1] <= box[3]
+    else:  # the one target's point projects into the box, up to the detector's noise
         uv, _ = project(info["privileged"]["target_pos"], env.world.intrinsics(), env.world.extrinsics())
         assert u0 - 0.1 <= uv[0] <= u1 + 0.1 and v0 - 0.1 <= uv[1] <= v1 + 0.1
 

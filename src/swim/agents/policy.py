@@ -54,7 +54,10 @@ class AffordancePolicy:
         n0 = int(rng.integers(N_AFFORDANCE[0], N_AFFORDANCE[1] + 1))
         n1 = int(rng.integers(N_CARTESIAN[0], N_CARTESIAN[1] + 1))
         sample = dataclasses.replace(self.config.sample, waypoints=n0 - 1)
-        box = task_region(obs, env.goal_image() if self.region.source == "goal" else None, self.region)
+        # the goal image only says where to look: the goal region, or which of several detections is the task's
+        several = self.region.source == "detector" and len(np.asarray(obs.get("detection", np.zeros((1, 4)))).reshape(-1, 4)) > 1
+        goal = env.goal_image() if self.region.source == "goal" or several else None
+        box = task_region(obs, goal, self.region)
         first = propose(self.model, obs["rgb"], obs["depth"], spec, 1, rng, config=sample, precision=self.precision, box=box)[0]
         rest = A.sample_cartesian(rng, n1, self.delta_std, spec)
         return np.concatenate([first, rest]).astype(np.float32)

@@ -4,8 +4,10 @@ The paper (after VRB) runs G on a crop around the object a detector finds. Sourc
 
 * ``goal``: where the goal image differs from the current image (no simulator state: what a robot given
   a goal image can compute itself);
-* ``detector``: the box of a detector, ``obs["detection"]``; in the simulator a privileged stand-in
-  (:mod:`swim.sim.detector`, ``SwimEnv(detector=True)``), named as such in results;
+* ``detector``: a detector's boxes, ``obs["detection"]`` (K, 4), the one where the goal image differs most
+  when a goal is given (the task's object among several: which vegetable the goal shows lifted), else the
+  first; in the simulator a privileged stand-in (:mod:`swim.sim.detector`, ``SwimEnv(detector=True)``),
+  named as such in results;
 * ``none``: the whole image (G without a detector).
 
 The box is grown to a square crop with context around it (G was trained on whole kitchen scenes, not on
@@ -52,13 +54,17 @@ class RegionConfig(Config):
         return self.source == "detector"
 
 
-def goal_region(rgb: np.ndarray, goal: np.ndarray, threshold: int) -> Box | None:
-    """(u0, v0, u1, v1) bounding the pixels where ``goal`` (H, W, 3) differs from ``rgb`` by more than
-    ``threshold`` in a channel, isolated pixels ignored; None when nothing differs."""
+def goal_difference(rgb: np.ndarray, goal: np.ndarray, threshold: int) -> np.ndarray:
+    """(H, W) bool: where ``goal`` (H, W, 3) differs from ``rgb`` by more than ``threshold`` in a channel, isolated
+    pixels ignored (a pixel counts when a 4-neighbour differs too: single-pixel flicker is not a change)."""
     diff = np.abs(goal.astype(np.int16) - rgb.astype(np.int16)).max(-1) > threshold
-    # a pixel counts when a 4-neighbour differs too: single-pixel flicker (aliasing, noise) is not a change
     p = np.pad(diff, 1)
-    diff &= p[:-2, 1:-1] | p[2:, 1:-1] | p[1:-1, :-2] | p[1:-1, 2:]
+    return diff & (p[:-2, 1:-1] | p[2:, 1:-1] | p[1:-1, :-2] | p[1:-1, 2:])
+
+
+def goal_region(rgb: np.ndarray, goal: np.ndarray, threshold: int) -> Box | None:
+    """(u0, v0, u1, v1) bounding the pixels of :func:`goal_difference`; None when nothing differs."""
+    diff = goal_difference(rgb, goal, threshold)
     rows, cols = np.nonzero(diff)
     if len(rows) == 0:
         return None
@@ -84,7 +90,8 @@ def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: Reg
         if "detection" not in obs:
             raise RegionError("region.source = detector but the observation has no 'detection' box; in the simulator "
                               "use SwimEnv(task, detector=True), or choose region.source = goal")
-        box = tuple(float(x) for x in np.asarray(obs["detection"]).reshape(4))
+        boxes = np.asarray(obs["detection"], np.float64).reshape(-1, 4)
+        box = tuple(float(x) for x in boxes[_most_changed(boxes, obs["rgb"], goal, config.threshold)])
     else:
         if goal is None:
             raise RegionError("region.source = goal needs the goal image; give one, or choose region.source = detector or none")
@@ -92,3 +99,16 @@ def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: Reg
         if box is None:  # the goal looks like the current view: nothing to localise
             return None
     return square_crop(box, config.context, config.min_size)  # type: ignore[arg-type]
+
+
+def _most_changed(boxes: np.ndarray, rgb: np.ndarray, goal: np.ndarray | None, threshold: int) -> int:
+    """Index of the box (K, 4) holding the largest fraction of pixels where the goal differs (0 without a goal)."""
+    if goal is None or len(boxes) == 1:
+        return 0
+    diff = goal_difference(rgb, goal, threshold)
+    H, W = diff.shape
+    share = []
+    for u0, v0, u1, v1 in boxes:
+        part = diff[int(v0 * H):max(int(v0 * H) + 1, int(np.ceil(v1 * H))), int(u0 * W):max(int(u0 * W) + 1, int(np.ceil(u1 * W)))]
+        share.append(part.mean() if part.size else 0.0)
+    return int(np.argmax(share))

@@ -2,8 +2,8 @@
 
 Observations (a dict): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres along the optical
 axis, ``intrinsics`` (6,) float64 [fx, fy, cx, cy, W, H], ``extrinsics`` (4, 4) float64 ``T_base_cam``;
-with ``detector=True`` also ``detection`` (4,): the task object's box in the first frame from the
-detector stand-in (:mod:`swim.sim.detector`, privileged simulator state).
+with ``detector=True`` also ``detection`` (K, 4): the boxes of the task's K visible objects in the first
+frame from the detector stand-in (:mod:`swim.sim.detector`, privileged simulator state).
 Actions: one 9-d hybrid action (:mod:`swim.actions`), executed by :class:`~swim.sim.executor.Executor`.
 Rewards are 0: swim's tasks are specified by goal images (:meth:`SwimEnv.goal_image`), success is
 reported in ``info["success"]``. Episodes never terminate early (the data collection and planning
@@ -47,7 +47,7 @@ class SwimEnv(gym.Env):
             }
         )
         if self.detector:
-            self.observation_space["detection"] = gym.spaces.Box(0.0, 1.0, (4,), np.float64)
+            self.observation_space["detection"] = gym.spaces.Box(0.0, 1.0, (len(self.task.targets()), 4), np.float64)
         self.action_space = gym.spaces.Box(-np.inf, np.inf, (A.DIM,), np.float32)
         self.steps = 0
         self._obs: dict[str, np.ndarray] | None = None
