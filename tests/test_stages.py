@@ -26,3 +26,25 @@ def test_finished_stages_are_skipped_and_a_crash_resumes(tmp_path):
     assert calls == ["ok", "crash", "ok"]
     with pytest.raises(StageError, match="k: 1 -> 2"):
         cache2.run("a", {"k": 2}, ok)
+
+
+def test_settings_added_later_match_at_their_default(tmp_path):
+    """A stage recorded before a config field existed is reused when the field holds its default, and refused
+    (naming the setting) when it does not."""
+    import json
+
+    from swim.planning.config import PlanningConfig
+
+    cache = StageCache(tmp_path, log=lambda m: None)
+    calls = []
+    cache.run("plan", {"cfg": PlanningConfig(), "n": 1}, lambda f: calls.append(1) or {"ok": 1})
+    marker = tmp_path / "plan" / "stage.json"
+    stored = json.loads(marker.read_text())
+    del stored["key"]["cfg"]["anchor_fraction"]  # as written by a swim before the field was added
+    marker.write_text(json.dumps(stored))
+    assert cache.run("plan", {"cfg": PlanningConfig(), "n": 1}, lambda f: calls.append(2)) == {"ok": 1}
+    assert calls == [1]
+    with pytest.raises(StageError, match="other settings"):
+        cache.run("plan", {"cfg": PlanningConfig(anchor_fraction=0.5), "n": 1}, lambda f: None)
+    with pytest.raises(StageError, match="other settings"):
+        cache.run("plan", {"cfg": PlanningConfig(), "n": 2}, lambda f: None)

@@ -218,7 +218,7 @@ class Pipeline:
             s = generate(folder, c.human_clips, c.seed, c.humanvideo)
             return {k: s[k] for k in s if isinstance(s[k], (int, float, str))}
 
-        self.stage("humanvideo", {"clips": c.human_clips, "cfg": c.humanvideo.to_dict()}, gen)
+        self.stage("humanvideo", {"clips": c.human_clips, "cfg": c.humanvideo}, gen)
 
         def extract(folder: Path) -> dict:
             from swim.hands.pipeline import run_extraction
@@ -228,7 +228,7 @@ class Pipeline:
                 raise RuntimeError(f"extraction kept no clip of {s['clips']} ({s['rejected']}); generate more human video")
             return {"kept": s["kept"], "clips": s["clips"], "rejected": s["rejected"]}
 
-        self.stage("clips", {"cfg": c.extraction.to_dict()}, extract)
+        self.stage("clips", {"cfg": c.extraction}, extract)
 
     def train_affordance(self) -> None:
         def fn(folder: Path) -> dict:
@@ -236,7 +236,7 @@ class Pipeline:
 
             return train(self.p("clips"), folder, self.cfg.affordance, log=self.log)
 
-        self.stage("affordance", {"cfg": self.cfg.affordance.to_dict()}, fn)
+        self.stage("affordance", {"cfg": self.cfg.affordance}, fn)
 
     def pretrain(self) -> None:
         def fn(folder: Path) -> dict:
@@ -247,7 +247,7 @@ class Pipeline:
             r = train(job, ClipSequences(str(self.p("clips")), job.model.image_size, job.train.clip_depth_range), folder)
             return {"step": r.step, **r.metrics, "precision": r.precision}
 
-        self.stage("pretrain", {"cfg": self.cfg.pretrain.to_dict()}, fn)
+        self.stage("pretrain", {"cfg": self.cfg.pretrain}, fn)
 
     def collect(self) -> dict[str, dict]:
         from swim.affordance import load
@@ -264,7 +264,7 @@ class Pipeline:
                                         seed=collection_seed(task, c.seed), image_size=c.image_size)
 
             out[task] = self.stage(f"collect-{task}", {"episodes": c.episodes_per_task, "image_size": c.image_size,
-                                                       "seed0": collection_seed(task, c.seed), "region": c.agent.region.to_dict()}, fn)
+                                                       "seed0": collection_seed(task, c.seed), "region": c.agent.region}, fn)
         return out
 
     def labels(self, roots: list[Path]) -> list[Path]:
@@ -296,7 +296,7 @@ class Pipeline:
             return {"step": r.step, **r.metrics, "precision": r.precision}
 
         job = self.cfg.finetune_job(iterations)
-        self.stage(name, {"cfg": job.to_dict(), "roots": [str(r) for r in roots], "init": str(init)}, fn)
+        self.stage(name, {"cfg": job, "roots": [str(r) for r in roots], "init": str(init)}, fn)
         return self.p(name)
 
     def make_agent(self, kind: str, model_dir: Path | None, episodes: list, g):
@@ -330,7 +330,7 @@ class Pipeline:
             return s
 
         key = {"kind": kind, "task": task, "model": str(model_dir), "rd": [str(r) for r in rd], "trials": self.cfg.trials,
-               "agent": self.cfg.agent.to_dict(), "seed0": seed0}
+               "agent": self.cfg.agent, "seed0": seed0}
         return self.stage(name, key, fn)
 
     # --- the whole run -----------------------------------------------------------------------------

@@ -3,7 +3,9 @@
 Each stage writes into its own folder ``ROOT/<name>/``; when it returns, ``ROOT/<name>/stage.json``
 (its key, summary and time) is written atomically. A stage whose ``stage.json`` holds the same key is
 not run again; a stage whose key changed (other settings) is refused rather than silently mixed, and
-the message says which folder to remove. Stages should themselves resume inside their folder
+the message says which folder to remove. Configs in a key (:class:`swim.config.Config`) are stored as
+their dicts; a field the stored key lacks (a setting added to swim after the stage ran) matches when it
+holds its default now, so new settings whose defaults keep the old behaviour do not invalidate old runs. Stages should themselves resume inside their folder
 (checkpoints, episode-by-episode writes), so a crash loses at most the work in flight.
 """
 
@@ -40,10 +42,11 @@ class StageCache:
 
     def run(self, name: str, key: Mapping[str, Any], fn: Callable[[Path], Mapping[str, Any] | None]) -> dict[str, Any]:
         """Run ``fn(folder)`` unless stage ``name`` finished with the same ``key``; returns its summary."""
-        key = json.loads(json.dumps(key, sort_keys=True, default=str))
+        defaults = _plain(key, defaults=True)
+        key = _plain(key)
         prior = self.done(name)
         if prior is not None:
-            if prior["key"] != key:
+            if not _matches(prior["key"], key, defaults):
                 raise StageError(
                     f"stage {name!r} in {self.path(name)} was made with other settings "
                     f"({_diff(prior['key'], key)}); remove that folder to redo it, or use another --out"
@@ -65,6 +68,33 @@ class StageCache:
     def invalidate(self, name: str) -> None:
         """Forget stage ``name`` (its folder is removed)."""
         shutil.rmtree(self.path(name), ignore_errors=True)
+
+
+def _plain(key: Any, defaults: bool = False) -> Any:
+    """``key`` as JSON values, configs as their dicts (``defaults``: as their class's default instance's dict,
+    and everything else as None)."""
+    from swim.config import Config
+
+    def conv(x: Any) -> Any:
+        if isinstance(x, Config):
+            return (type(x)() if defaults else x).to_dict()
+        if isinstance(x, Mapping):
+            return {str(k): conv(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [conv(v) for v in x]
+        return None if defaults else x
+
+    return json.loads(json.dumps(conv(key), sort_keys=True, default=str))
+
+
+def _matches(prior: Any, key: Any, defaults: Any) -> bool:
+    """Whether a stored key equals ``key``, a field missing from the stored one counting as its default."""
+    if isinstance(prior, dict) and isinstance(key, dict):
+        if set(prior) - set(key):
+            return False
+        d = defaults if isinstance(defaults, dict) else {}
+        return all(_matches(prior[k], v, d.get(k)) if k in prior else (k in d and d[k] == v) for k, v in key.items())
+    return prior == key
 
 
 def _diff(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
