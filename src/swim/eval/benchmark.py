@@ -208,6 +208,15 @@ class Pipeline:
     def p(self, name: str) -> Path:
         return self.cache.path(name)
 
+    def rel(self, path: Path | None) -> str:
+        """A stage's input folder as the stage keys name it: relative to the run's stages (a run folder can move)."""
+        if path is None:
+            return "None"
+        try:
+            return str(Path(path).relative_to(self.cache.root))
+        except ValueError:
+            return str(path)
+
     # --- stages ----------------------------------------------------------------------------------
     def human_data(self) -> None:
         c = self.cfg
@@ -279,7 +288,7 @@ class Pipeline:
                 compute_labels([root], self.backend(), folder, self.goals(), self.log)
                 return {"episodes": len(list(root.glob("episode_*.npz")))}
 
-            self.stage(name, {"root": str(root), "features": self.cfg.features, "input": self.cfg.feature_input_size}, fn)
+            self.stage(name, {"root": self.rel(root), "features": self.cfg.features, "input": self.cfg.feature_input_size}, fn)
             out.append(self.p(name))
         return out
 
@@ -296,7 +305,7 @@ class Pipeline:
             return {"step": r.step, **r.metrics, "precision": r.precision}
 
         job = self.cfg.finetune_job(iterations)
-        self.stage(name, {"cfg": job, "roots": [str(r) for r in roots], "init": str(init)}, fn)
+        self.stage(name, {"cfg": job, "roots": [self.rel(r) for r in roots], "init": self.rel(init)}, fn)
         return self.p(name)
 
     def make_agent(self, kind: str, model_dir: Path | None, episodes: list, g):
@@ -329,7 +338,7 @@ class Pipeline:
                          frame=res.episodes[0].rgb[0], goal=self.goals()(task, res.episodes[0].seed, self.cfg.image_size))
             return s
 
-        key = {"kind": kind, "task": task, "model": str(model_dir), "rd": [str(r) for r in rd], "trials": self.cfg.trials,
+        key = {"kind": kind, "task": task, "model": self.rel(model_dir), "rd": [self.rel(r) for r in rd], "trials": self.cfg.trials,
                "agent": self.cfg.agent, "seed0": seed0}
         return self.stage(name, key, fn)
 
