@@ -84,12 +84,17 @@ def load_labels(path: str | Path, roots: Sequence[str | Path]) -> list[np.ndarra
     with np.load(path, allow_pickle=False) as z:
         paths = [str(p) for p in z["paths"]]
         labels = [z[f"r{i}"] for i in range(len(paths))]
-    if paths != [str(p) for p in data.paths]:
+    if [_tail(p) for p in paths] != [_tail(p) for p in data.paths]:  # by folder and file name: the run may have moved
         raise DataFormatError(
             f"{path}: labels were computed for {len(paths)} episodes that are not the {len(data)} under "
             f"{[str(r) for r in roots]}; recompute them for these episode directories"
         )
     return labels
+
+
+def _tail(path: str | Path) -> tuple[str, str]:
+    p = Path(path)
+    return p.parent.name, p.name
 
 
 def reward_fn(labels: Sequence[np.ndarray]):
