@@ -69,7 +69,10 @@ class PlanningConfig(Config):
     PRESETS = {
         "debug": {"gmm_proposals": 28, "affordance_proposals": 12, "iterations": 2, "top_trajectories": 4, "precision": "float32",
                   "compile": False},
-        "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 3, "top_trajectories": 6, "compile": False},
+        # one CEM iteration and half the GMM's grasps on G's points: with quick- and medium-sized W's, refitting to W's
+        # elites exploits its errors (plan successes over 60 trials: 3 iterations 17, 1 iteration 22, + anchoring 25; docs/run.md)
+        "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 1, "anchor_fraction": 0.5,
+                  "top_trajectories": 6, "compile": False},
         "paper": {},
     }
     ALIASES = {"precision": PRECISION_ALIASES}
