@@ -101,6 +101,9 @@ def test_swim_run_debug_end_to_end(tmp_path):
                                      "bc_features"}
     assert all(p["resolved"] == "float32" for p in res["precision"].values())
     assert res["precision"]["affordance_training"]["requested"] == "float32"
+    # the detector stand-in that gives G its crop is named, in the summary too
+    assert res["stand_ins"]["region"]["source"] == "detector" and res["stand_ins"]["region"]["privileged"] is True
+    assert "detector stand-in" in res["summary"]
     assert res["settings"]["versions"]["torch"] == torch.__version__ and res["settings"]["versions"]["mujoco"]
     for name in ("index.html", "success_per_task.png", "continual.png", "rollouts_franka.png", "proposals_cabinet.png"):
         assert (report / name).is_file(), name

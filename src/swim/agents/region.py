@@ -53,6 +53,14 @@ class RegionConfig(Config):
         """Whether the region reads simulator state (the detector stand-in)."""
         return self.source == "detector"
 
+    def describe(self) -> dict[str, object]:
+        """What results record about G's crop: the source, whether it is privileged, and in words."""
+        words = {"detector": "detector stand-in: boxes from the simulator's segmentation of the target (privileged, "
+                             "in place of a real object detector)",
+                 "goal": "where the goal image differs from the view (no simulator state)",
+                 "none": "the whole image (no detector)"}[self.source]
+        return {"source": self.source, "privileged": self.privileged, "what": words}
+
 
 def goal_difference(rgb: np.ndarray, goal: np.ndarray, threshold: int) -> np.ndarray:
     """(H, W) bool: where ``goal`` (H, W, 3) differs from ``rgb`` by more than ``threshold`` in a channel, isolated

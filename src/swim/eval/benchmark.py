@@ -420,13 +420,15 @@ class Pipeline:
             "title": f"swim run ({self._preset_name()}): SWIM on the simulated benchmark",
             "summary": (f"SWIM mean success over {len(swim)} tasks: {np.mean([r['success_rate'] for r in swim.values()]):.2f} "
                         f"({c.trials} trials each); baselines: " + ", ".join(
-                            f"{k} {np.mean([r['success_rate'] for r in v.values()]):.2f}" for k, v in results.items() if k != "swim")),
+                            f"{k} {np.mean([r['success_rate'] for r in v.values()]):.2f}" for k, v in results.items() if k != "swim")
+                        + f". G's crop: {c.agent.region.describe()['what']}."),
             "tasks": swim,
             "baselines": {k: v for k, v in results.items() if k != "swim"},
             "continual": continual,
             "collection": collected,
             "settings": {**self.spec.to_dict(), "versions": package_versions()},
             "precision": self._precisions(),
+            "stand_ins": {"region": c.agent.region.describe()},
             "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": f"100000 + 1000 * seed + round * {c.trials} + i",
                       "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
                                    "finetune": c.finetune.seed}},

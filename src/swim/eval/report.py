@@ -91,7 +91,8 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
 
     ``results`` holds at least ``tasks`` ({name: {robot, trials, successes, success_rate, ci95,
     plan_seconds_median}}); optional ``continual`` (list of {round, success_rate, per_task}),
-    ``settings``, ``precision``, ``seeds``, ``timings``, ``title``, ``summary``. ``pictures`` maps a file name to
+    ``settings``, ``precision``, ``stand_ins`` (simulator stand-ins for real components), ``seeds``, ``timings``, ``title``,
+    ``summary``. ``pictures`` maps a file name to
     (source PNG, caption); they are copied into ``out``.
     """
     out = Path(out)
@@ -130,7 +131,7 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
         rows=rows,
         seed_header="<th>per seed</th>" if per_seed else "",
         figures=figs,
-        settings=html.escape(json.dumps({k: results.get(k) for k in ("settings", "precision", "seeds", "timings") if k in results}, indent=2, default=float)),
+        settings=html.escape(json.dumps({k: results.get(k) for k in ("stand_ins", "settings", "precision", "seeds", "timings") if k in results}, indent=2, default=float)),
     )
     atomic_write_text(out / "index.html", page)
     return out / "index.html"

@@ -69,7 +69,8 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
         "summary": (f"Mean success over {len(pooled['swim'])} tasks and seeds {', '.join(map(str, seeds))} "
                     f"({runs[0]['tasks'][next(iter(runs[0]['tasks']))]['trials']} trials per task and seed): "
                     + "; ".join(line(n) for n in agents) + ". Intervals are pooled over the seeds' trials; "
-                    "the spread between seeds is in per_seed and seed_std."),
+                    "the spread between seeds is in per_seed and seed_std."
+                    + (f" G's crop: {runs[0]['stand_ins']['region']['what']}." if "stand_ins" in runs[0] else "")),
         "tasks": pooled["swim"],
         "baselines": {k: v for k, v in pooled.items() if k != "swim"},
         "mean_per_seed": means,
@@ -77,6 +78,7 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
         "seeds": {"runs": seeds, "folders": [folder_of(s) for s in seeds]},
         "settings": {k: v for k, v in runs[0].get("settings", {}).items() if k != "seed"},
         "precision": runs[0].get("precision"),
+        "stand_ins": runs[0].get("stand_ins"),
         "timings": {str(s): r.get("timings", {}).get("total_this_invocation") for s, r in zip(seeds, runs)},
     }
 
