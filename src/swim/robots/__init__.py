@@ -1,1 +1,1 @@
-"""Real-robot adapters. Every command passes the safety limits of :mod:`swim.robots.safety` before a driver sees it."""
+"""Old home of the safety layer; it lives in :mod:`swim.hardware.safety` now (this package re-exports it)."""
