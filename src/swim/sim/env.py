@@ -50,6 +50,7 @@ class SwimEnv(gym.Env):
             self.observation_space["detection"] = gym.spaces.Box(0.0, 1.0, (len(self.task.targets()), 4), np.float64)
         self.action_space = gym.spaces.Box(-np.inf, np.inf, (A.DIM,), np.float32)
         self.steps = 0
+        self.last_result: StepResult | None = None  # what the last step's action did
         self._obs: dict[str, np.ndarray] | None = None
         self._goal: tuple[int, np.ndarray] | None = None
 
@@ -63,6 +64,7 @@ class SwimEnv(gym.Env):
             seed = int(self.np_random.integers(0, 2**31 - 1))
         self.world.reset(int(seed))
         self.steps = 0
+        self.last_result = None
         if self.detector:
             from swim.sim.detector import detect
 
@@ -74,6 +76,7 @@ class SwimEnv(gym.Env):
         if self._obs is None:
             raise RuntimeError("SwimEnv.step called before reset(seed=...)")
         result = self.executor.execute(action)
+        self.last_result = result
         self.steps += 1
         self._obs = self._observe()
         return self._obs, 0.0, False, self.steps >= self.max_steps, self._info(result)

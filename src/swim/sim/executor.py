@@ -1,4 +1,7 @@
-"""The executor: hybrid actions (:mod:`swim.actions`) -> simulated robot motion, one action at a time.
+"""The executor: hybrid actions (:mod:`swim.actions`) -> robot motion, one action at a time.
+
+:class:`HybridExecutor` holds the semantics below over any :class:`Body`; :class:`Executor` runs it on a
+simulated world, :class:`swim.hardware.arm.ArmRobot` on a real arm behind :class:`swim.hardware.safety.SafeArm`.
 
 Semantics of one action ``a`` (9,), checked first with ``swim.actions.validate(a, robot.action_spec)``
 (a NaN, an off-image pixel, a bad mode or a wrong shape raises :class:`~swim.actions.ActionError`):
@@ -25,13 +28,13 @@ Outcomes (one string per step, recorded in episodes; never exceptions):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable, Protocol
 
 import mujoco
 import numpy as np
 
 from swim import actions as A
-from swim.camera import deproject
+from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.sim.world import World
 
 OUTCOMES = ("ok", "unreachable", "blocked", "grasp_failed")
@@ -58,24 +61,45 @@ class StepResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-class Executor:
-    """Executes hybrid actions on ``world``'s robot with the world's current camera."""
+class Body(Protocol):
+    """What :class:`HybridExecutor` moves: a simulated :class:`~swim.sim.robots.base.Robot`, or a real arm behind
+    the safety layer (:class:`swim.hardware.arm.SafeBody`). Poses are in the robot base frame."""
 
-    def __init__(self, world: World) -> None:
-        self.world = world
-        self.robot = world.robot
+    action_spec: A.RobotActionSpec
+    approach_distance: float
+
+    @property
+    def holding(self) -> str | None: ...
+
+    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def rotation_matrix(self, rotation: Any) -> np.ndarray: ...
+
+    def solve_ik(self, pos_base: np.ndarray, R_base: np.ndarray | None) -> Any: ...  # .reachable, .pos_error
+
+    def move_to(self, pos_base: np.ndarray, R_base: np.ndarray | None = None, segments: int = 1) -> Any: ...  # .outcome, .pos_error
+
+    def open_gripper(self) -> None: ...
+
+    def grasp(self) -> str | None: ...
+
+
+class HybridExecutor:
+    """Executes hybrid actions on ``robot`` (a :class:`Body`), deprojecting pixels with ``view() -> (intrinsics,
+    extrinsics)``: the one executor of the simulator and of the real robots (:mod:`swim.hardware.arm`)."""
+
+    def __init__(self, robot: Body, view: Callable[[], tuple[Intrinsics, Extrinsics]]) -> None:
+        self.robot = robot
+        self.view = view
 
     def target_point(self, action: np.ndarray) -> np.ndarray:
         """(3,) base-frame point of a mode-0 action's pixel and depth."""
         a = A.decode(np.asarray(action, dtype=np.float64))
-        return deproject(a.pixel, a.depth, self.world.intrinsics(), self.world.extrinsics())
+        return deproject(a.pixel, a.depth, *self.view())
 
     def execute(self, action: Any) -> StepResult:
-        """Validate and run one action (9,); returns its :class:`StepResult`. Afterwards the world's
-        derived quantities (body poses, contacts) match its state, for observing and judging it."""
-        result = self._execute(action)
-        mujoco.mj_forward(self.world.model, self.world.data)
-        return result
+        """Validate and run one action (9,); returns its :class:`StepResult`."""
+        return self._execute(action)
 
     def _execute(self, action: Any) -> StepResult:
         arr = np.asarray(action, dtype=np.float32)
@@ -117,3 +141,18 @@ class Executor:
         if held is None:
             return StepResult("grasp_failed", 0, target, None, info)
         return StepResult("ok", 0, target, held, info)
+
+
+class Executor(HybridExecutor):
+    """Executes hybrid actions on ``world``'s robot with the world's current camera."""
+
+    def __init__(self, world: World) -> None:
+        super().__init__(world.robot, lambda: (world.intrinsics(), world.extrinsics()))
+        self.world = world
+
+    def execute(self, action: Any) -> StepResult:
+        """Validate and run one action (9,); returns its :class:`StepResult`. Afterwards the world's
+        derived quantities (body poses, contacts) match its state, for observing and judging it."""
+        result = self._execute(action)
+        mujoco.mj_forward(self.world.model, self.world.data)
+        return result

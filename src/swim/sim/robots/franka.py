@@ -70,6 +70,17 @@ GRIPPER_COLLISION = {"contype": 2, "conaffinity": 1}
 NO_COLLISION = {"contype": 0, "conaffinity": 0}
 
 
+def franka_rotation(rotation: Sequence[float]) -> np.ndarray:
+    """(3, 3) base-frame hand orientation (z = approach, y = finger axis) for an action's (roll, pitch): pitch 0 points
+    the hand straight down, roll 0 turns it as at home (about its axis, the gripper is symmetric under pi)."""
+    roll, pitch = float(rotation[0]) + math.pi, float(rotation[1])
+    cp, sp = math.cos(math.pi + pitch), math.sin(math.pi + pitch)
+    cr, sr = math.cos(roll), math.sin(roll)
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    Rz = np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])
+    return Ry @ Rz
+
+
 def _dh_pose(a: float, d: float, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     """Body pos (3,) and quat (4,) of a modified-DH link frame in its parent: RotX(alpha) TransX(a) TransZ(d)."""
     pos = np.array([a, -d * math.sin(alpha), d * math.cos(alpha)])
@@ -175,13 +186,7 @@ class Franka(Robot):
         return float(np.linalg.norm(pos_base - shoulder)) < MAX_REACH
 
     def rotation_matrix(self, rotation: Sequence[float]) -> np.ndarray:
-        # roll 0 = the hand turned as at home (about its axis, the gripper is symmetric under pi)
-        roll, pitch = float(rotation[0]) + math.pi, float(rotation[1])
-        cp, sp = math.cos(math.pi + pitch), math.sin(math.pi + pitch)
-        cr, sr = math.cos(roll), math.sin(roll)
-        Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-        Rz = np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])
-        return Ry @ Rz
+        return franka_rotation(rotation)
 
     def open_gripper(self, set_state: bool = False) -> None:
         self.release()
