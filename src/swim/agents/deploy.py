@@ -1,9 +1,12 @@
 """Trials of an agent in a simulated task: goal image of the trial's world, plan, execute, success by the predicate.
 
-Trial i uses world seed ``seed + i``; its goal image is that world with the task achieved
-(:meth:`swim.sim.env.SwimEnv.goal_image`). Open-loop trials go through :func:`swim.sim.rollout.run_episode`
-(the agent is a policy that plans once from the first observation); closed-loop trials replan after every
-executed step from the frames and actions so far. Every trial is returned as an :class:`Episode`, so the
+Trials run on a robot of :mod:`swim.hardware` (default: the simulated world, :class:`~swim.hardware.sim.SimRobot`;
+a real or fake robot with ``swim deploy --robot``), so the benchmark measures the code path that moves a real arm.
+Trial i uses world seed ``seed + i``; in simulation its goal image is that world with the task achieved
+(:meth:`swim.sim.env.SwimEnv.goal_image`). Open-loop trials go through :func:`swim.hardware.episode.record_episode`
+(the agent is a policy that plans once from the first observation; on the simulator the episode equals
+:func:`swim.sim.rollout.run_episode`'s); closed-loop trials replan after every executed step from the frames and
+actions so far. Every trial is returned as an :class:`Episode`, so the
 evaluation's episodes can join R_D (continual improvement).
 """
 
@@ -14,8 +17,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from swim.camera import Extrinsics
 from swim.data.episodes import Episode
+from swim.hardware.episode import EpisodeRecorder, record_episode, task_label
+from swim.hardware.robot import Robot
 from swim.eval.stats import success_summary
 
 #: deployment worlds are seeded away from the collection seeds (0, 1, ...) so no trial replays a training world
@@ -32,31 +36,25 @@ class AgentPolicy:
 
     def plan(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
         goal = env.goal_image() if self.goal is None else self.goal
-        p = self.agent.plan(obs, goal, env.robot_spec, seed=int(env.world.seed))
+        seed = env.world.seed if hasattr(env, "world") else env.seed  # a SwimEnv, or a robot (swim.hardware)
+        p = self.agent.plan(obs, goal, env.robot_spec, seed=int(seed))
         self.plans.append(p)
         return p.actions
 
 
-def closed_loop_episode(env: Any, agent: Any, seed: int, goal: np.ndarray | None = None) -> tuple[Episode, list[Any]]:
-    """One trial replanning after each step; the recorded episode and the plans made."""
-    obs, info = env.reset(seed=seed)
-    goal = env.goal_image() if goal is None else goal
-    frames, depth, done, outcomes, plans = [obs["rgb"]], [obs["depth"]], [], [], []
+def closed_loop_episode(robot: Robot, agent: Any, seed: int, goal: np.ndarray | None = None,
+                        task: str | None = None) -> tuple[Episode, list[Any]]:
+    """One trial on ``robot`` (:mod:`swim.hardware`; ``task`` labels a real robot's episode) replanning after each step;
+    the recorded episode and the plans made."""
+    rec = EpisodeRecorder(robot, seed, task_label(robot, task))
+    obs = rec.start()
+    goal = robot.goal_image() if goal is None else goal
+    plans = []
     for _ in range(agent.config.plan_length):
-        p = agent.plan(obs, goal, env.robot_spec, seed=seed, history=(frames, done))
+        p = agent.plan(obs, goal, robot.robot_spec, seed=seed, history=(rec.rgb, rec.actions))
         plans.append(p)
-        a = p.actions[0]
-        obs, _, _, _, info = env.step(a)
-        done.append(a)
-        frames.append(obs["rgb"])
-        depth.append(obs["depth"])
-        outcomes.append(info["outcome"])
-    w = env.world
-    ep = Episode(rgb=np.stack(frames), depth=np.stack(depth).astype(np.float32), actions=np.stack(done).astype(np.float32),
-                 intrinsics=w.intrinsics(), extrinsics=Extrinsics(np.asarray(obs["extrinsics"])), robot=w.robot.name,
-                 task=env.task.name, seed=int(seed), success=bool(info["success"]), step_outcomes=outcomes,
-                 policy=f"{agent.name}-closed-loop", info={"image_size": w.image_size})
-    return ep, plans
+        obs, _ = rec.step(p.actions[0])
+    return rec.finish(f"{agent.name}-closed-loop", info={"image_size": robot.image_size}), plans
 
 
 @dataclass
@@ -87,23 +85,24 @@ class TrialResults:
 
 def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, image_size: int = 64,
                closed_loop: bool = False, goal: np.ndarray | None = None,
-               on_trial: Callable[[int, Episode], None] | None = None) -> TrialResults:
-    """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``); ``goal`` (H, W, 3) uint8
-    replaces each trial world's own goal image."""
-    from swim.sim.env import SwimEnv
-    from swim.sim.rollout import run_episode
+               on_trial: Callable[[int, Episode], None] | None = None, robot: Robot | None = None) -> TrialResults:
+    """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``) on ``robot`` (default: the
+    simulated world of ``task``, :class:`swim.hardware.sim.SimRobot`); ``goal`` (H, W, 3) uint8 replaces each trial
+    world's own goal image (a real robot needs one). The robot is connected for the trials and stopped on any error."""
+    from swim.hardware.sim import SimRobot
 
     if trials < 1:
         raise ValueError(f"trials = {trials}: run at least one trial")
     res = TrialResults(task=task, agent=agent.name, precision=getattr(agent, "precision", None))
-    env = SwimEnv(task, image_size=image_size, detector=getattr(agent, "needs_detector", False))
-    try:
+    if robot is None:
+        robot = SimRobot(task, image_size=image_size, detector=getattr(agent, "needs_detector", False))
+    with robot:
         for i in range(trials):
             if closed_loop:
-                ep, plans = closed_loop_episode(env, agent, seed + i, goal)
+                ep, plans = closed_loop_episode(robot, agent, seed + i, goal, task)
             else:
                 policy = AgentPolicy(agent, goal)
-                ep = run_episode(env, policy, seed + i)
+                ep = record_episode(robot, policy, seed + i, task)
                 plans = policy.plans
             res.episodes.append(ep)
             res.plan_seconds += [p.seconds for p in plans]
@@ -112,8 +111,6 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
                 res.first_plan = plans[0]
             if on_trial is not None:
                 on_trial(i, ep)
-    finally:
-        env.close()
     return res
 
 

@@ -42,7 +42,8 @@ def proposals_on_frame(frame: np.ndarray, proposals: np.ndarray, scores: np.ndar
     ax.imshow(frame, extent=(0, 1, 1, 0))
     first = proposals[:, 0]
     aff = first[:, 0] < 0.5
-    sc = ax.scatter(first[aff, 3], first[aff, 4], s=4, c=None if scores is None else scores[aff], cmap="viridis", alpha=0.6)
+    sc = ax.scatter(first[aff, 3], first[aff, 4], s=4, c=None if scores is None else scores[aff],
+                    cmap=None if scores is None else "viridis", alpha=0.6)
     if scores is not None:
         fig.colorbar(sc, ax=ax, fraction=0.046, label="CEM score")
     m0 = chosen[chosen[:, 0] < 0.5]

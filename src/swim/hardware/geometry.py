@@ -51,3 +51,25 @@ def invert_pose(T: np.ndarray) -> np.ndarray:
     """The inverse of a rigid (4, 4) pose."""
     T = np.asarray(T, dtype=np.float64)
     return pose_matrix(T[:3, :3].T, -T[:3, :3].T @ T[:3, 3])
+
+
+def matrix_to_quat_xyzw(R: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation -> (4,) unit quaternion (x, y, z, w), w >= 0 (Eigen's coefficient order, as panda-python takes)."""
+    R = np.asarray(R, dtype=np.float64).reshape(3, 3)
+    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2.0
+    x = np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2.0
+    y = np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2.0
+    z = np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2.0
+    x, y, z = np.copysign(x, R[2, 1] - R[1, 2]), np.copysign(y, R[0, 2] - R[2, 0]), np.copysign(z, R[1, 0] - R[0, 1])
+    q = np.array([x, y, z, w])
+    return q / np.linalg.norm(q)
+
+
+def quat_xyzw_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(4,) quaternion (x, y, z, w) -> (3, 3) rotation."""
+    x, y, z, w = np.asarray(q, dtype=np.float64).reshape(4) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])

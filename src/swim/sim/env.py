@@ -81,6 +81,13 @@ class SwimEnv(gym.Env):
         self._obs = self._observe()
         return self._obs, 0.0, False, self.steps >= self.max_steps, self._info(result)
 
+    def observe(self) -> dict[str, np.ndarray]:
+        """The current observation rendered now (after a change made outside :meth:`step`: the robot sent home)."""
+        if self._obs is None:
+            raise RuntimeError("SwimEnv.observe called before reset(seed=...)")
+        self._obs = self._observe()
+        return self._obs
+
     def _observe(self) -> dict[str, np.ndarray]:
         obs = self.world.observe()
         if self._detection is not None:

@@ -1,9 +1,11 @@
-"""``swim collect``: record robot episodes in a simulated task (``swim.episodes`` format).
+"""``swim collect``: record robot episodes (``swim.episodes`` format) in a simulated task or on a robot (``--robot``).
 
 Episode ``i`` of a run uses seed ``SEED + i``; episodes are appended one at a time (each written
 atomically), so a killed run keeps what it finished and the same command resumes where it stopped,
 producing exactly the episodes an uninterrupted run would. Policies come from
-:data:`swim.sim.rollout.POLICIES` (``random``, ``oracle``; later stages register more).
+:data:`swim.sim.rollout.POLICIES` (``random``, ``oracle``; later stages register more). Episodes run on a robot of
+:mod:`swim.hardware` (``--robot sim`` by default: the task's MuJoCo world, as before); ``--dry-run`` plans the first
+episode and draws it on the camera image without moving.
 """
 
 from __future__ import annotations
@@ -13,13 +15,14 @@ import json
 from pathlib import Path
 
 from swim.cli.common import print_json
+from swim.cli.robot import add_robot_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     import swim.agents.policy  # noqa: F401  (registers the affordance-model policy, `--policy affordance`)
 
-    p = sub.add_parser("collect", help="record episodes of a policy in a simulated task")
-    p.add_argument("--task", required=True, help="task name (see `swim tasks`)")
+    p = sub.add_parser("collect", help="record episodes of a policy in a simulated task or on a robot (--robot)")
+    p.add_argument("--task", required=True, help="task name (see `swim tasks`); on a real robot, the episodes' task label")
     p.add_argument("--policy", required=True, help="random, oracle, or any policy registered in swim.sim.rollout.POLICIES")
     p.add_argument(
         "--policy-arg",
@@ -29,12 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="keyword argument for the policy's factory (repeatable), e.g. --policy-arg lift_std=0.05",
     )
     p.add_argument("--affordance", help="trained affordance model G for --policy affordance (= --policy-arg affordance=DIR)")
-    p.add_argument("--episodes", type=int, required=True, help="total episodes wanted in --out (resumes if some exist)")
-    p.add_argument("--out", required=True, help="episode directory (created; appended to)")
+    p.add_argument("--episodes", type=int, help="total episodes wanted in --out (resumes if some exist); required but with --dry-run")
+    p.add_argument("--out", help="episode directory (created; appended to); required but with --dry-run")
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed SEED + i")
     p.add_argument("--image-size", type=int, default=64)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
+    add_robot_args(p)
     p.set_defaults(func=run)
 
 
@@ -76,15 +80,19 @@ def check_resumable(out: Path, task: str, policy: str, seed: int, image_size: in
 
 
 def run(args: argparse.Namespace) -> int:
-    from swim.data.episodes import EpisodeWriter
+    from swim.cli.robot import dry_run, robot_from_args, wait_for_scene
+    from swim.data.episodes import EpisodeDataset, EpisodeWriter
+    from swim.hardware.episode import plan_actions, record_episode
     from swim.progress import progress_bar
-    from swim.sim.env import SwimEnv
-    from swim.sim.rollout import make_policy, run_episode
+    from swim.sim.rollout import make_policy
     from swim.sim.tasks.base import get_task
 
-    if args.episodes < 1:
+    if not args.dry_run and (args.episodes is None or args.out is None):
+        raise ValueError("--episodes N and --out DIR are required (only a --dry-run goes without)")
+    if args.episodes is not None and args.episodes < 1:
         raise ValueError(f"--episodes = {args.episodes}: collect at least one episode")
-    get_task(args.task)
+    if args.robot == "sim":
+        get_task(args.task)
     policy_args = parse_policy_args(args.policy_arg)
     if args.affordance:
         if args.policy != "affordance":
@@ -93,23 +101,28 @@ def run(args: argparse.Namespace) -> int:
     if args.policy == "affordance" and "affordance" not in policy_args:
         raise ValueError("--policy affordance needs --affordance DIR: the trained G (`swim affordance train --out DIR`)")
     policy = make_policy(args.policy, **policy_args)
+    robot = robot_from_args(args, args.task, detector=getattr(policy, "needs_detector", False))
+    if args.dry_run:
+        with robot:
+            s = dry_run(robot, lambda obs: (plan_actions(robot, policy, args.seed, obs), None), args.seed, args.dry_run)
+        if args.json:
+            print_json(s)
+        else:
+            print(f"dry run: {len(s['actions'])} actions planned, drawn in {s['dry_run']}; nothing moved")
+        return 0
     out = Path(args.out)
     done = check_resumable(out, args.task, args.policy, args.seed, args.image_size)
     writer = EpisodeWriter(out)
     successes = 0
     if done < args.episodes:
-        env = SwimEnv(args.task, image_size=args.image_size, detector=getattr(policy, "needs_detector", False))
-        try:
-            with progress_bar() as bar:
-                job = bar.add_task(f"{args.task}/{args.policy}", total=args.episodes, completed=done, status="")
-                for i in range(done, args.episodes):
-                    ep = run_episode(env, policy, args.seed + i)
-                    writer.append(ep)
-                    successes += ep.success
-                    bar.update(job, advance=1, status=f"success {successes}/{i + 1 - done}")
-        finally:
-            env.close()
-    from swim.data.episodes import EpisodeDataset
+        with robot, progress_bar() as bar:
+            job = bar.add_task(f"{args.task}/{args.policy}", total=args.episodes, completed=done, status="")
+            for i in range(done, args.episodes):
+                wait_for_scene(robot, i)
+                ep = record_episode(robot, policy, args.seed + i, args.task)
+                writer.append(ep)
+                successes += ep.success
+                bar.update(job, advance=1, status=f"success {successes}/{i + 1 - done}")
 
     summary = {"out": str(out), "task": args.task, "policy": args.policy, "new": args.episodes - done if done < args.episodes else 0,
                "new_successes": successes, **EpisodeDataset(out).outcomes()}

@@ -1,15 +1,21 @@
-"""``swim deploy``: goal-image trials of SWIM (or a baseline) in a simulated task (paper Alg. 2, "Task Deployment")."""
+"""``swim deploy``: goal-image trials of SWIM (or a baseline) in a simulated task or on a robot (paper Alg. 2, "Task Deployment").
+
+``--robot sim`` (default) runs the task's MuJoCo world as before; ``--robot fake|franka|stretch`` with ``--camera
+replay|realsense`` runs the same planner and executor on :mod:`swim.hardware` (a goal image is then required, and
+the operator judges success). ``--dry-run`` plans the first trial, draws proposals and plan on the camera image
+and moves nothing."""
 
 from __future__ import annotations
 
 import argparse
 
 from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.cli.robot import add_robot_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("deploy", help="plan for the task's goal image through W (GMM + G proposals, CEM), execute, score")
-    p.add_argument("--task", required=True, help="task name (see `swim tasks`)")
+    p.add_argument("--task", required=True, help="task name (see `swim tasks`); on a real robot, the R_D episodes' task label")
     p.add_argument("--world-model", help="fine-tuned W (output dir of `swim worldmodel finetune`); not for bc_affordance")
     p.add_argument("--affordance", help="trained G (output dir of `swim affordance train`) for the N affordance proposals")
     p.add_argument("--episodes", required=True, nargs="+", help="robot episode directories R_D (episodes of --task are used)")
@@ -26,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", help="also write the trials as episodes here (they can join R_D)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_config_args(p, default_preset="paper")
+    add_robot_args(p)
     p.set_defaults(func=_deploy)
 
 
@@ -42,9 +49,13 @@ def _read_goal(path: str):
 def _deploy(args: argparse.Namespace) -> int:
     from swim.agents.deploy import DEPLOY_SEED, build_agent, run_trials, task_episodes
     from swim.agents.swim_agent import AgentConfig
+    from swim.cli.robot import ask_success, dry_run, robot_from_args
     from swim.sim.tasks.base import get_task
 
-    get_task(args.task)
+    if args.robot == "sim":
+        get_task(args.task)
+    elif not args.goal:
+        raise ValueError(f"--robot {args.robot} needs --goal IMAGE: a real scene has no goal image of its own")
     config = config_from_args(AgentConfig, args)
     if args.closed_loop:
         config = config.with_overrides({"closed_loop": "true"})
@@ -61,17 +72,36 @@ def _deploy(args: argparse.Namespace) -> int:
 
         g = load(args.affordance)
     agent = build_agent(args.agent, episodes, config, world_model=args.world_model, affordance=g, features=features)
+    robot = robot_from_args(args, args.task, detector=getattr(agent, "needs_detector", False),
+                            judge=None if args.robot == "sim" else ask_success)
+    seed = DEPLOY_SEED + 1000 * args.seed
+    if args.dry_run:
+        if hasattr(agent, "keep_pictures"):
+            agent.keep_pictures()
+
+        def plan(obs):
+            p = agent.plan(obs, robot.goal_image() if goal is None else goal, robot.robot_spec, seed=seed)
+            return p.actions, p.proposals
+
+        with robot:
+            s = dry_run(robot, plan, seed, args.dry_run)
+        if args.json:
+            print_json(s)
+        else:
+            print(f"dry run: {len(s['actions'])} actions planned, proposals and plan drawn in {s['dry_run']}; nothing moved")
+        return 0
     writer = None
     if args.out:
         from swim.data.episodes import EpisodeWriter
 
         writer = EpisodeWriter(args.out)
-    res = run_trials(agent, args.task, args.trials, seed=DEPLOY_SEED + 1000 * args.seed, image_size=args.image_size,
+    res = run_trials(agent, args.task, args.trials, seed=seed, image_size=args.image_size,
                      closed_loop=config.closed_loop, goal=goal,
-                     on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None)
+                     on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None, robot=robot)
     s = res.summary()
     s["rd_episodes"] = len(episodes)
     s["prepare_seconds"] = agent.prepare_seconds
+    s["robot"] = args.robot
     if args.json:
         print_json(s)
     else:

@@ -1,0 +1,81 @@
+"""Robot and camera flags shared by ``swim collect``, ``swim deploy`` and ``swim calibrate``, and the dry run's picture."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from swim.hardware.backends import CAMERAS, ROBOTS
+
+
+def add_robot_args(p: argparse.ArgumentParser, dry_run: bool = True) -> None:
+    """``--robot``, ``--camera``, ``--frames``, ``--robot-config``, ``--extrinsics`` (and ``--dry-run [PNG]``)."""
+    g = p.add_argument_group("robot (docs/robots.md)")
+    g.add_argument("--robot", choices=ROBOTS, default="sim",
+                   help="sim (default: the MuJoCo world of --task), fake (records commands, moves nothing), franka, stretch")
+    g.add_argument("--camera", choices=CAMERAS, help="sim (with --robot sim), replay (--frames), realsense; default: the robot config's")
+    g.add_argument("--frames", help="--camera replay: a folder of RGB-D frames (`swim robot frames`) or a RealSense .bag")
+    g.add_argument("--robot-config", help="robot.json of the cell (`swim robot config`); extrinsics.json beside it is read")
+    g.add_argument("--extrinsics", help="camera calibration file (`swim calibrate --out`), overriding the config's")
+    if dry_run:
+        g.add_argument("--dry-run", nargs="?", const="dry_run.png", metavar="PNG",
+                       help="plan from the first observation, draw the plan on the camera image (PNG), move nothing")
+
+
+def interactive() -> bool:
+    return sys.stdin is not None and sys.stdin.isatty()
+
+
+def ask_success(obs: dict[str, np.ndarray]) -> bool | None:
+    """The operator's verdict on a real trial (None when nobody is at a terminal)."""
+    if not interactive():
+        return None
+    return input("did the robot reach the goal? [y/N] ").strip().lower() in ("y", "yes")
+
+
+def robot_from_args(args: argparse.Namespace, task: str, *, detector: bool = False, judge: Callable[[dict], bool | None] | None = None) -> Any:
+    """The robot the flags name (not connected)."""
+    from swim.hardware.backends import load_robot_config, make_robot
+    from swim.hardware.calibration import load_extrinsics
+
+    config, config_dir = (None, None)
+    if args.robot_config:
+        if args.robot == "sim":
+            raise ValueError("--robot-config describes a real or fake robot; add --robot fake|franka|stretch")
+        config, config_dir = load_robot_config(args.robot_config)
+    extrinsics = load_extrinsics(args.extrinsics) if args.extrinsics else None
+    return make_robot(args.robot, task=task, camera=args.camera, frames=args.frames, config=config, config_dir=config_dir,
+                      extrinsics=extrinsics, image_size=args.image_size, detector=detector, judge=judge)
+
+
+def wait_for_scene(robot: Any, episode: int) -> None:
+    """Before each episode on real hardware: the operator resets the scene (when someone is at the terminal)."""
+    if robot.backend in ("franka", "stretch") and interactive():
+        input(f"episode {episode}: reset the scene, keep clear of the robot, press Enter to start (Ctrl-C stops) ")
+
+
+def dry_run(robot: Any, plan: Callable[[dict[str, np.ndarray]], tuple[np.ndarray, Any]], seed: int, path: str | Path) -> dict[str, Any]:
+    """Reset ``robot`` (a real one goes home), plan with ``plan(obs) -> (actions (T, 9), proposals (P, L, 9) | None)``,
+    write the proposals' and the plan's pixels on the first frame to ``path`` (PNG) and, on an arm, what the safety
+    layer would make of each step (a kinematic preview); nothing else moves. A summary dict."""
+    from swim import actions as A
+    from swim.camera import Extrinsics, Intrinsics, deproject
+    from swim.eval.pictures import proposals_on_frame
+
+    obs = robot.reset(seed)
+    actions, proposals = plan(obs)
+    actions = np.asarray(actions, dtype=np.float32)
+    props = actions[None] if proposals is None else np.asarray(proposals)
+    out = proposals_on_frame(obs["rgb"], props, None, actions, path, title=f"dry run: {robot.backend} plan ({len(actions)} actions)")
+    a = A.decode(actions.astype(np.float64))
+    m0 = np.flatnonzero(a.mode == A.MODE_AFFORDANCE)
+    points = deproject(a.pixel[m0], a.depth[m0], Intrinsics.from_array(obs["intrinsics"]), Extrinsics(np.asarray(obs["extrinsics"])))
+    summary: dict[str, Any] = {"dry_run": str(out), "robot": robot.backend, "actions": actions.tolist(),
+                               "affordance_targets_base": points.tolist()}
+    if hasattr(robot, "preview"):
+        summary["preview_outcomes"] = robot.preview(actions)
+    return summary

@@ -1,0 +1,282 @@
+"""swim.hardware: the robot interface, the simulator behind it (bitwise as before), the recording fake, replay frames,
+the safety layer under arbitrary action sequences (hypothesis), stop on errors, calibration in simulation."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from swim import actions as A  # noqa: E402
+from swim.camera import Extrinsics, Intrinsics, deproject  # noqa: E402
+from swim.hardware.arm import ArmConfig, ArmRobot  # noqa: E402
+from swim.hardware.backends import RobotConfig, make_robot  # noqa: E402
+from swim.hardware.camera import ReplayCamera, fit_frame, write_frames  # noqa: E402
+from swim.hardware.episode import record_episode  # noqa: E402
+from swim.hardware.fake import FakeDriver, FakeJointDriver  # noqa: E402
+from swim.hardware.geometry import rotation_angle, rpy_to_matrix  # noqa: E402
+from swim.hardware.robot import HardwareError, NotConnectedError  # noqa: E402
+from swim.hardware.safety import SafetyLimits  # noqa: E402
+from swim.hardware.sim import SimRobot  # noqa: E402
+from swim.sim.robots.franka import franka_rotation  # noqa: E402
+
+
+def _same_episode(a, b) -> None:
+    for f in ("rgb", "depth", "actions"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    assert a.intrinsics == b.intrinsics and np.array_equal(a.extrinsics.T_base_cam, b.extrinsics.T_base_cam)
+    assert (a.robot, a.task, a.seed, a.success, a.step_outcomes, a.policy, a.info) == (b.robot, b.task, b.seed, b.success, b.step_outcomes, b.policy, b.info)
+
+
+@pytest.mark.parametrize("task", ["veggies", "drawer"])
+def test_sim_backend_records_the_simulators_episode_bit_for_bit(task: str) -> None:
+    from swim.sim.env import SwimEnv
+    from swim.sim.rollout import make_policy, run_episode
+
+    env = SwimEnv(task)
+    try:
+        expected = [run_episode(env, make_policy(p), s) for p, s in (("random", 3), ("oracle", 4))]
+    finally:
+        env.close()
+    robot = SimRobot(task)
+    assert not robot.is_connected and set(robot.features) >= {"rgb", "depth", "intrinsics", "extrinsics", "proprioception"}
+    with pytest.raises(NotConnectedError):
+        robot.observe()
+    with robot:
+        got = [record_episode(robot, make_policy(p), s) for p, s in (("random", 3), ("oracle", 4))]
+        obs = robot.observe()
+        assert obs["proprioception"].shape == robot.features["proprioception"].shape
+    assert not robot.is_connected
+    for a, b in zip(expected, got):
+        _same_episode(a, b)
+    assert got[1].success  # the oracle through the interface still solves the task
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory):
+    """One replay folder: the first view of veggies (a Franka task) with its extrinsics."""
+    out = tmp_path_factory.mktemp("frames")
+    with SimRobot("veggies") as robot:
+        obs = robot.reset(0)
+    write_frames(out, [(obs["rgb"], obs["depth"])], Intrinsics.from_array(obs["intrinsics"]), Extrinsics(obs["extrinsics"]))
+    return out, obs
+
+
+def test_replay_folder_round_trip(frames) -> None:
+    folder, obs = frames
+    with ReplayCamera(folder) as cam:
+        rgb, depth = cam.read()
+        again, _ = cam.read()  # past the end: the last frame again
+        assert cam.intrinsics() == Intrinsics.from_array(obs["intrinsics"])
+        assert np.allclose(cam.extrinsics().T_base_cam, obs["extrinsics"])
+    assert np.array_equal(rgb, obs["rgb"]) and np.array_equal(again, rgb)
+    assert np.max(np.abs(depth - obs["depth"])) <= 0.0005 + 1e-6  # stored in millimetres
+    with pytest.raises(HardwareError, match="no camera.json"):
+        ReplayCamera(folder / "missing").connect()
+
+
+def test_fit_frame_keeps_deprojection() -> None:
+    """A normalised pixel of the fitted (cropped, resized) frame deprojects to the point it shows in the native frame."""
+    intr = Intrinsics(600.0, 610.0, 322.0, 238.0, 640, 480)
+    rgb, depth = np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32)
+    _, d2, small = fit_frame(rgb, depth, intr, 64)
+    assert d2.shape == (64, 64) and (small.width, small.height) == (64, 64)
+    uv_small = np.array([[0.25, 0.75], [0.5, 0.5]])
+    x_native = (80 + uv_small[:, 0] * 480) / 640  # the crop is columns 80..560
+    uv_native = np.stack([x_native, uv_small[:, 1]], axis=1)
+    assert np.allclose(deproject(uv_small, np.full(2, 0.8), small), deproject(uv_native, np.full(2, 0.8), intr))
+
+
+def _fake(frames, limits: SafetyLimits | None = None, driver: FakeDriver | None = None) -> ArmRobot:
+    folder, _ = frames
+    config = ArmConfig() if limits is None else ArmConfig(limits=limits, home_position=tuple(
+        np.clip(ArmConfig().home_position, limits.workspace_low, limits.workspace_high)))
+    driver = driver if driver is not None else FakeDriver(position=config.home_position, rotation=config.home_rotation)
+    return ArmRobot("franka", "fake", driver, ReplayCamera(folder), A.FRANKA, franka_rotation, config)
+
+
+def _grasp_action(obs, point_base: np.ndarray) -> np.ndarray:
+    from swim.camera import project
+
+    uv, d = project(point_base, Intrinsics.from_array(obs["intrinsics"]), Extrinsics(obs["extrinsics"]))
+    return A.affordance(uv, np.float32(d), (0.0, 0.0))
+
+
+def test_fake_grasp_is_pre_grasp_then_grasp_then_close(frames) -> None:
+    robot = _fake(frames)
+    target = np.array([0.5, 0.05, 0.05])
+    with robot:
+        obs = robot.reset(0)
+        log = robot.driver.log
+        start = len(log)
+        result = robot.execute(_grasp_action(obs, target))
+    assert result.outcome == "ok" and result.holding == "object"
+    steps = log[start:]
+    assert steps[0][:2] == ("gripper", False)  # open first
+    moves = [e for e in steps if e[0] == "move"]
+    R = franka_rotation((0.0, 0.0))
+    pre = target - ArmConfig().approach_distance * R[:, 2]
+    assert np.allclose(moves[-2][1], pre, atol=1e-6) and np.allclose(moves[-1][1], target, atol=1e-5)
+    assert steps[-1][:2] == ("gripper", True) and steps[-1][2] <= SafetyLimits().max_gripper_force
+    assert rotation_angle(rpy_to_matrix(moves[-1][2]), R) < 1e-6
+
+
+def test_out_of_workspace_is_unreachable_and_nothing_moves(frames) -> None:
+    robot = _fake(frames)
+    with robot:
+        obs = robot.reset(0)
+        n = len(robot.driver.log)
+        far = robot.execute(_grasp_action(obs, np.array([0.5, 0.05, -0.3])))  # below the table: outside the box
+        assert far.outcome == "unreachable" and robot.driver.log[n:] == []
+        assert robot.execute(A.cartesian((0.0, 0.0, 0.25))).outcome == "ok"  # up to z = 0.65
+        n = len(robot.driver.log)
+        delta = robot.execute(A.cartesian((0.0, 0.0, 0.25)))  # 0.90 > 0.70: above the box
+        assert delta.outcome == "unreachable" and robot.driver.log[n:] == []
+
+
+def test_a_bad_action_or_an_exception_stops_the_robot(frames) -> None:
+    robot = _fake(frames)
+    with robot:
+        robot.reset(0)
+        n = len(robot.driver.log)
+        with pytest.raises(A.ActionError):
+            robot.execute(np.full(A.DIM, np.nan, np.float32))
+        assert robot.driver.log[n:] == [("stop",)]
+    driver = robot.driver
+    with pytest.raises(KeyboardInterrupt):
+        with robot:
+            robot.reset(0)
+            raise KeyboardInterrupt  # Ctrl-C mid-episode
+    assert driver.log[-1] == ("stop",) and not robot.is_connected
+
+
+def test_fake_robot_records_episodes_with_the_hardware_mark(frames) -> None:
+    from swim.sim.rollout import make_policy
+
+    folder, obs = frames
+    robot = make_robot("fake", camera="replay", frames=folder)
+    with robot:
+        ep = record_episode(robot, make_policy("random"), 7, "veggies")
+    assert ep.robot == "franka" and ep.info["hardware"] == "fake" and ep.task == "veggies" and not ep.success
+    assert len(ep.step_outcomes) == ep.length and set(ep.step_outcomes) <= {"ok", "unreachable", "blocked", "grasp_failed"}
+    assert ep.rgb.shape[1:] == obs["rgb"].shape
+
+
+def test_backend_selection_errors_and_missing_extras(frames, monkeypatch) -> None:
+    import sys
+
+    from swim.hardware.robot import MissingExtraError
+
+    with pytest.raises(ValueError, match="renders its own camera"):
+        make_robot("sim", task="veggies", camera="replay")
+    with pytest.raises(ValueError, match="--camera replay needs --frames"):
+        make_robot("fake", camera="replay")
+    with pytest.raises(ValueError, match="cannot use --camera sim"):
+        make_robot("fake", camera="sim")
+    for module, kind, extra in (("panda_py", "franka", "franka"), ("stretch_body.robot", "stretch", "stretch")):
+        monkeypatch.setitem(sys.modules, module.split(".")[0], None)  # as if not installed
+        cfg = RobotConfig.for_robot(kind, host="10.0.0.2", frames=str(frames[0]))
+        robot = make_robot(kind, config=cfg)  # building imports nothing
+        with pytest.raises(MissingExtraError, match=rf"pip install 'swim\[{extra}\]'"):
+            robot.connect()
+        assert not robot.is_connected and not robot.camera.is_connected
+    monkeypatch.setitem(sys.modules, "pyrealsense2", None)
+    with pytest.raises(MissingExtraError, match=r"swim\[realsense\]"):
+        make_robot("fake", camera="realsense").connect()
+
+
+# ---- the safety property ------------------------------------------------------------------------------------
+FINITE = st.floats(-2.0, 2.0, allow_nan=False)
+ANY = st.one_of(FINITE, st.sampled_from([math.nan, math.inf, -math.inf, 1e9, -1e9]))
+ACTION = st.one_of(
+    st.tuples(st.just(0.0), st.sampled_from(A.ROTATION_VALUES), st.sampled_from(A.ROTATION_VALUES),
+              st.floats(0, 1), st.floats(0, 1), st.floats(0.05, 3.0), st.just(0.0), st.just(0.0), st.just(0.0)),
+    st.tuples(st.just(1.0), st.just(0.0), st.just(0.0), st.just(0.0), st.just(0.0), st.just(0.0),
+              st.floats(-0.25, 0.25), st.floats(-0.25, 0.25), st.floats(-0.25, 0.25)),
+    st.tuples(*[ANY] * A.DIM),  # anything at all
+)
+LIMITS = SafetyLimits(workspace_low=(0.3, -0.3, 0.05), workspace_high=(0.7, 0.3, 0.6), max_linear_speed=0.1,
+                      max_angular_speed=0.5, max_step=0.2, max_gripper_force=30.0)
+
+
+def _assert_commands_within(driver: FakeDriver, limits: SafetyLimits, start: tuple[np.ndarray, np.ndarray]) -> None:
+    lo, hi = np.asarray(limits.workspace_low), np.asarray(limits.workspace_high)
+    p0, r0 = start
+    for e in driver.log:
+        if e[0] == "move":
+            _, p, r, dur = e
+            assert np.all(np.isfinite(p)) and np.all(np.isfinite(r)) and math.isfinite(dur)
+            assert np.all(p >= lo - 1e-9) and np.all(p <= hi + 1e-9)
+            dist = float(np.linalg.norm(p - p0))
+            assert dist <= limits.max_step + 1e-9
+            assert dur >= limits.min_duration and dist / dur <= limits.max_linear_speed + 1e-9
+            assert rotation_angle(rpy_to_matrix(r0), rpy_to_matrix(r)) / dur <= limits.max_angular_speed + 1e-9
+            p0, r0 = p, r
+        elif e[0] == "gripper":
+            assert 0.0 < e[2] <= limits.max_gripper_force
+    if isinstance(driver, FakeJointDriver):
+        jlo, jhi = driver.joint_limits()
+        for q in driver.joints:
+            assert np.all(np.isfinite(q)) and np.all(q >= jlo + limits.joint_margin - 1e-9) and np.all(q <= jhi - limits.joint_margin + 1e-9)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(actions=st.lists(ACTION, min_size=1, max_size=12))
+def test_no_action_sequence_sends_a_command_outside_the_limits(frames, actions) -> None:
+    robot = _fake(frames, LIMITS)
+    with robot:
+        robot.reset(0)
+        start = robot.driver.current_pose()
+        robot.driver.log.clear()
+        for a in actions:
+            try:
+                robot.execute(np.asarray(a, dtype=np.float32))
+            except A.ActionError:
+                assert robot.driver.log[-1] == ("stop",)
+    _assert_commands_within(robot.driver, LIMITS, start)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(actions=st.lists(ACTION, min_size=1, max_size=10))
+def test_joint_solutions_stay_inside_the_joint_limits(frames, actions) -> None:
+    """A Stretch-like joint driver: the safety layer refuses what would take a joint past its limit."""
+    from swim.hardware.backends import stretch_arm_config
+    from swim.hardware.stretch import StretchGeometry
+    from swim.sim.robots.stretch import roll_rotation
+
+    g = StretchGeometry()
+    cfg = stretch_arm_config()
+    driver = FakeJointDriver(g.joints, g.limits(), position=cfg.home_position, rotation=cfg.home_rotation, holds_below=10.0)
+    folder, _ = frames
+    robot = ArmRobot("stretch", "fake", driver, ReplayCamera(folder), A.STRETCH, lambda r: roll_rotation(float(r[0])), cfg)
+    with robot:
+        robot.reset(0)
+        start = driver.current_pose()
+        driver.log.clear()
+        driver.joints.clear()
+        for a in actions:
+            try:
+                robot.execute(np.asarray(a, dtype=np.float32))
+            except A.ActionError:
+                pass
+    _assert_commands_within(driver, cfg.limits, start)
+
+
+# ---- calibration -----------------------------------------------------------------------------------------
+def test_calibration_recovers_a_simulated_camera_within_1cm_and_1deg(tmp_path) -> None:
+    from swim.hardware.calibration import CalibrationError, load_extrinsics, pose_error, save_extrinsics, simulated_calibration
+
+    result, truth = simulated_calibration(n=10)
+    err_m, err_deg = pose_error(result.extrinsics, truth)
+    assert result.poses >= 8 and err_m < 0.01 and err_deg < 1.0
+    path = save_extrinsics(tmp_path / "extrinsics.json", result.extrinsics, method=result.method)
+    assert np.allclose(load_extrinsics(path).T_base_cam, result.extrinsics.T_base_cam)
+    path.write_text('{"format": "swim.extrinsics", "version": 99}')
+    with pytest.raises(CalibrationError, match="version 99"):
+        load_extrinsics(path)
