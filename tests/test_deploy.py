@@ -158,3 +158,51 @@ def test_summary_counts_success_by_plan_source():
     s = res.summary()
     assert s["plan_sources"] == {"affordance": 2, "gmm": 2}
     assert s["success_by_source"] == {"affordance": {"trials": 2, "successes": 1}, "gmm": {"trials": 2, "successes": 2}}
+
+
+def test_trials_through_the_robot_interface_equal_the_simulators_episodes(setup):
+    """run_trials drives swim.hardware's SimRobot; its episodes are run_episode's on the SwimEnv, bit for bit."""
+    from swim.agents.deploy import AgentPolicy
+    from swim.sim.env import SwimEnv
+    from swim.sim.rollout import run_episode
+
+    got = run_trials(_agent(setup), "cabinet", 2, seed=21).episodes
+    agent = _agent(setup)
+    env = SwimEnv("cabinet", detector=agent.needs_detector)
+    try:
+        want = [run_episode(env, AgentPolicy(agent), 21 + i) for i in range(2)]
+    finally:
+        env.close()
+    for a, b in zip(got, want):
+        assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth) and np.array_equal(a.actions, b.actions)
+        assert (a.step_outcomes, a.success, a.info, a.seed) == (b.step_outcomes, b.success, b.info, b.seed)
+
+
+def test_deploy_on_the_fake_robot_with_replayed_frames(setup, tmp_path, capsys):
+    """`swim deploy --robot fake --camera replay`: a dry run draws proposals and plan and moves nothing; a trial
+    records an episode marked as hardware (success unjudged without an operator)."""
+    from PIL import Image
+
+    from swim.cli.main import main
+    from swim.data.episodes import EpisodeDataset
+
+    assert main(["robot", "frames", "--task", "cabinet", "--seed", "5", "--out", str(tmp_path / "frames")]) == 0
+    goal = tmp_path / "goal.png"
+    Image.fromarray(np.zeros((64, 64, 3), np.uint8)).save(goal)
+    base = ["deploy", "--task", "cabinet", "--world-model", str(setup / "W"), "--affordance", str(setup / "G"),
+            "--episodes", str(setup / "rd"), "--preset", "debug", "--robot", "fake", "--camera", "replay",
+            "--frames", str(tmp_path / "frames"), "--goal", str(goal), "--json"]
+    capsys.readouterr()
+    assert main(base + ["--dry-run"]) == 2 and "add --set region.source=goal" in capsys.readouterr().err
+    base += ["--set", "region.source=goal"]
+    assert main(base + ["--dry-run", str(tmp_path / "plan.png")]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert Path(s["dry_run"]).stat().st_size > 1000 and len(s["preview_outcomes"]) == len(s["actions"])
+    assert main(base + ["--trials", "1", "--out", str(tmp_path / "trials")]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["trials"] == 1 and s["robot"] == "fake" and s["success_rate"] == 0.0
+    ep = EpisodeDataset(tmp_path / "trials")[0]
+    assert ep.info["hardware"] == "fake" and ep.robot == "franka" and ep.task == "cabinet"
+    assert main(["deploy", "--task", "cabinet", "--episodes", str(setup / "rd"), "--robot", "fake", "--camera", "replay",
+                 "--frames", str(tmp_path / "frames")]) == 2
+    assert "needs --goal IMAGE" in capsys.readouterr().err
