@@ -270,7 +270,8 @@ def test_joint_solutions_stay_inside_the_joint_limits(frames, actions) -> None:
 
 # ---- calibration -----------------------------------------------------------------------------------------
 def test_calibration_recovers_a_simulated_camera_within_1cm_and_1deg(tmp_path) -> None:
-    from swim.hardware.calibration import CalibrationError, load_extrinsics, pose_error, save_extrinsics, simulated_calibration
+    from swim.data.npz import DataFormatError
+    from swim.hardware.calibration import load_extrinsics, pose_error, save_extrinsics, simulated_calibration
 
     result, truth = simulated_calibration(n=10)
     err_m, err_deg = pose_error(result.extrinsics, truth)
@@ -278,5 +279,5 @@ def test_calibration_recovers_a_simulated_camera_within_1cm_and_1deg(tmp_path) -
     path = save_extrinsics(tmp_path / "extrinsics.json", result.extrinsics, method=result.method)
     assert np.allclose(load_extrinsics(path).T_base_cam, result.extrinsics.T_base_cam)
     path.write_text('{"format": "swim.extrinsics", "version": 99}')
-    with pytest.raises(CalibrationError, match="version 99"):
+    with pytest.raises(DataFormatError, match="version 99"):
         load_extrinsics(path)

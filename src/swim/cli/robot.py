@@ -14,7 +14,7 @@ from swim.hardware.backends import CAMERAS, ROBOTS
 
 def add_robot_args(p: argparse.ArgumentParser, dry_run: bool = True) -> None:
     """``--robot``, ``--camera``, ``--frames``, ``--robot-config``, ``--extrinsics`` (and ``--dry-run [PNG]``)."""
-    g = p.add_argument_group("robot (docs/robots.md)")
+    g = p.add_argument_group("robot (docs/real-robot.md)")
     g.add_argument("--robot", choices=ROBOTS, default="sim",
                    help="sim (default: the MuJoCo world of --task), fake (records commands, moves nothing), franka, stretch")
     g.add_argument("--camera", choices=CAMERAS, help="sim (with --robot sim), replay (--frames), realsense; default: the robot config's")

@@ -95,11 +95,17 @@ def check_format(root: Path, name: str, version: int) -> dict[str, Any]:
         raise DataFormatError(f"{root}: no such directory")
     if not path.exists():
         raise DataFormatError(f"{root}: no format.json; this is not a {name} directory")
+    return read_format_file(path, name, version)
+
+
+def read_format_file(path: Path, name: str, version: int) -> dict[str, Any]:
+    """The JSON object in ``path``, checked to say ``"format": name`` and ``"version": version``."""
     try:
         info = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise DataFormatError(f"{path}: invalid JSON ({exc})") from exc
-    if info.get("format") != name:
+    if not isinstance(info, dict) or info.get("format") != name:
+        info = info if isinstance(info, dict) else {}
         raise DataFormatError(f"{path}: format is {info.get('format')!r}, expected {name!r}")
     if info.get("version") != version:
         raise DataFormatError(

@@ -27,7 +27,8 @@ import cv2
 import numpy as np
 
 from swim.camera import Extrinsics, Intrinsics
-from swim.data.atomic import atomic_path
+from swim.data.atomic import atomic_write_text
+from swim.data.npz import read_format_file
 from swim.hardware.geometry import invert_pose, matrix_to_rpy, pose_matrix, rotation_angle, rpy_to_matrix
 from swim.hardware.robot import HardwareError
 
@@ -38,7 +39,7 @@ MIN_POSES = 4
 
 
 class CalibrationError(HardwareError):
-    """Too few usable views, or an unreadable calibration file."""
+    """Too few usable views to calibrate (an unreadable file raises :class:`swim.data.npz.DataFormatError`)."""
 
 
 # ---- the file --------------------------------------------------------------------------------------------
@@ -47,8 +48,7 @@ def save_extrinsics(path: str | Path, extrinsics: Extrinsics, **meta: Any) -> Pa
     path = Path(path)
     doc = {"format": FORMAT, "version": VERSION, "T_base_cam": extrinsics.T_base_cam.tolist(),
            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **meta}
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(doc, indent=1, default=float))
+    atomic_write_text(path, json.dumps(doc, indent=1, default=float))
     return path
 
 
@@ -57,12 +57,7 @@ def load_extrinsics(path: str | Path) -> Extrinsics:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no calibration file; run `swim calibrate --out {path}`")
-    try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise CalibrationError(f"{path}: not JSON ({exc})") from exc
-    if doc.get("format") != FORMAT or doc.get("version") != VERSION:
-        raise CalibrationError(f"{path}: format {doc.get('format')!r} version {doc.get('version')!r}; expected {FORMAT} version {VERSION}")
+    doc = read_format_file(path, FORMAT, VERSION)
     return Extrinsics(np.asarray(doc["T_base_cam"], dtype=np.float64))
 
 

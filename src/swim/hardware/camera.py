@@ -28,7 +28,8 @@ import cv2
 import numpy as np
 
 from swim.camera import Extrinsics, Intrinsics
-from swim.data.atomic import atomic_path
+from swim.data.atomic import atomic_write_bytes, atomic_write_text
+from swim.data.npz import read_format_file
 from swim.hardware.robot import HardwareError, NotConnectedError
 
 FORMAT = "swim.rgbd_frames"
@@ -103,14 +104,12 @@ def write_frames(folder: str | Path, frames: Iterable[tuple[np.ndarray, np.ndarr
             ok, png = cv2.imencode(".png", image)
             if not ok:
                 raise HardwareError(f"{folder / name}: cannot encode the image")
-            with atomic_path(folder / name) as tmp:
-                tmp.write_bytes(png.tobytes())
+            atomic_write_bytes(folder / name, png.tobytes())
     meta = {"format": FORMAT, "version": VERSION, "intrinsics": intrinsics.to_array().tolist(), "depth_unit": depth_unit,
             "frames": n}
     if extrinsics is not None:
         meta["extrinsics"] = extrinsics.T_base_cam.tolist()
-    with atomic_path(folder / "camera.json") as tmp:
-        tmp.write_text(json.dumps(meta, indent=1))
+    atomic_write_text(folder / "camera.json", json.dumps(meta, indent=1))
     return folder
 
 
@@ -140,10 +139,7 @@ class ReplayCamera(Camera):
         if not meta_path.is_file():
             raise HardwareError(f"--frames {self.path}: no camera.json; expected a folder of RGB-D frames "
                                 f"(format {FORMAT}: `swim robot frames --out DIR` records one) or a RealSense .bag file")
-        meta = json.loads(meta_path.read_text())
-        if meta.get("format") != FORMAT or meta.get("version") != VERSION:
-            raise HardwareError(f"{meta_path}: format {meta.get('format')!r} version {meta.get('version')!r}; "
-                                f"this swim reads {FORMAT} version {VERSION}")
+        meta = read_format_file(meta_path, FORMAT, VERSION)
         if int(meta.get("frames", 0)) < 1:
             raise HardwareError(f"{self.path}: holds no frames")
         self._meta, self._next = meta, 0

@@ -46,7 +46,7 @@ def _config(args: argparse.Namespace) -> int:
 
     cfg = RobotConfig.for_robot(args.robot, host=args.host, camera=args.camera, frames=args.frames)
     cfg.save(args.out)
-    print(f"{args.out}: {args.robot} config written; set arm.limits for your cell before the first run (docs/robots.md)")
+    print(f"{args.out}: {args.robot} config written; set arm.limits for your cell before the first run (docs/real-robot.md)")
     return 0
 
 
