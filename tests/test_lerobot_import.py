@@ -214,3 +214,35 @@ def test_bad_mapping_and_bad_roots_are_clear_errors(tmp_path, capsys):
         import_lerobot(tmp_path / "nothing", tmp_path / "out2")
     assert main(["data", "import-lerobot", "--root", str(tmp_path / "nothing"), "--out", str(tmp_path / "o")]) == 2
     assert "info.json" in capsys.readouterr().err
+
+
+def test_export_then_import_round_trip(tmp_path, capsys):
+    """Episodes recorded on the fake robot (swim.hardware) exported as LeRobot v3.0 come back with the same images
+    and actions through the importer (depth and intrinsics are not part of the export)."""
+    from swim.camera import Extrinsics, Intrinsics
+    from swim.data.episodes import EpisodeWriter
+    from swim.data.lerobot import export_lerobot
+    from swim.hardware.backends import make_robot
+    from swim.hardware.camera import write_frames
+    from swim.hardware.episode import record_episode
+    from swim.sim.rollout import make_policy
+
+    rng = np.random.default_rng(0)
+    frames = [(rng.integers(0, 255, (64, 64, 3), dtype=np.uint8), np.full((64, 64), 0.6, np.float32)) for _ in range(3)]
+    down = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # a camera looking straight down
+    write_frames(tmp_path / "frames", frames, Intrinsics.from_fovy(60.0, 64, 64), Extrinsics.from_rt(down, [0.5, 0.0, 0.65]))
+    with make_robot("fake", camera="replay", frames=tmp_path / "frames") as robot:
+        eps = [record_episode(robot, make_policy("random"), s, "veggies") for s in (0, 1)]
+    writer = EpisodeWriter(tmp_path / "rd")
+    for ep in eps:
+        writer.append(ep)
+    assert main(["data", "export-lerobot", "--episodes", str(tmp_path / "rd"), "--out", str(tmp_path / "lr"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 2
+    identity = "mode=0,roll=1,pitch=2,u=3,v=4,depth=5,dx=6,dy=7,dz=8"
+    import_lerobot(tmp_path / "lr", tmp_path / "back", LeRobotImportConfig(action_key="action", action_map=identity))
+    back = EpisodeDataset(tmp_path / "back")
+    assert len(back) == 2
+    for a, b in zip(eps, back):
+        assert np.array_equal(a.rgb, b.rgb) and np.allclose(a.actions, b.actions) and b.task == "veggies"
+    with pytest.raises(DataFormatError, match="exists"):
+        export_lerobot(eps, tmp_path / "lr")

@@ -1,4 +1,4 @@
-"""Import LeRobot datasets (v2.0/v2.1 and v3.0) into robot episodes (:mod:`swim.data.episodes`).
+"""Import LeRobot datasets (v2.0/v2.1 and v3.0) into robot episodes (:mod:`swim.data.episodes`), and export episodes as v3.0.
 
 So that public robot data, such as the SWIM authors' ``cmu_franka_exploration_dataset`` (64x64 images,
 an 8-d ``structured_action``), can be used to fine-tune the world model.
@@ -31,6 +31,9 @@ Mapping to our episodes:
   (exploration data carries none), ``policy`` ``lerobot:<dataset name>``.
 
 The import resumes: episodes already in the output directory are skipped (checked by their source index).
+
+:func:`export_lerobot` writes swim episodes (simulated or recorded on a robot, :mod:`swim.hardware`) as a v3.0
+dataset with images in the parquet, so real data can be shared (``swim data export-lerobot``).
 """
 
 from __future__ import annotations
@@ -380,3 +383,87 @@ def iter_import(root: str | Path, out: str | Path, cfg: LeRobotImportConfig) -> 
 def import_lerobot(root: str | Path, out: str | Path, cfg: LeRobotImportConfig | None = None) -> list[Path]:
     """Import a whole LeRobot dataset; returns the paths of the records written in this call."""
     return list(iter_import(root, out, cfg or LeRobotImportConfig()))
+
+
+# ---- export ----------------------------------------------------------------------------------------------
+#: the v3.0 paths the export writes (one data file, one episodes-metadata file: enough for the data sets swim makes)
+EXPORT_DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+EXPORT_IMAGE_KEY = "observation.images.image"
+
+
+def export_lerobot(episodes: list[Episode], out: str | Path, fps: float = 10.0, name: str = "") -> Path:
+    """Write ``episodes`` as a LeRobot v3.0 dataset in ``out`` (which must not exist yet); returns ``out``.
+
+    Per frame: ``observation.images.image`` (PNG bytes), ``action`` (9,) float32 in swim's layout
+    (:data:`swim.actions.NAMES`; the last frame of an episode, which has no action, gets a zero Cartesian delta),
+    ``timestamp`` (frame / ``fps``), ``frame_index``, ``episode_index``, ``index``, ``task_index``. Depth, camera
+    parameters and step outcomes have no LeRobot feature and stay in the swim episodes. Read back with
+    ``swim data import-lerobot --action-key action --action-map mode=0,roll=1,pitch=2,u=3,v=4,depth=5,dx=6,dy=7,dz=8``.
+    Checked against this module's importer only, not against the lerobot library."""
+    import pyarrow as pa
+    from PIL import Image
+
+    from swim.data.atomic import atomic_directory
+
+    if not episodes:
+        raise DataFormatError("export-lerobot: no episodes to export")
+    out = Path(out)
+    if out.exists():
+        raise DataFormatError(f"{out}: exists; export into a new directory")
+    H, W = episodes[0].rgb.shape[1:3]
+    if any(e.rgb.shape[1:3] != (H, W) for e in episodes):
+        raise DataFormatError("export-lerobot: the episodes' images differ in size; export one size at a time")
+    tasks = sorted({e.task for e in episodes})
+    rows: dict[str, list[Any]] = {k: [] for k in (EXPORT_IMAGE_KEY, "action", "timestamp", "frame_index", "episode_index", "index", "task_index")}
+    meta: dict[str, list[Any]] = {k: [] for k in ("episode_index", "tasks", "length", "data/chunk_index", "data/file_index",
+                                                  "dataset_from_index", "dataset_to_index", "meta/episodes/chunk_index",
+                                                  "meta/episodes/file_index")}
+    for e_idx, ep in enumerate(episodes):
+        n = ep.rgb.shape[0]
+        acts = np.concatenate([ep.actions, A.cartesian(np.zeros(3))[None]]).astype(np.float32)
+        start = len(rows["index"])
+        for f in range(n):
+            buf = io.BytesIO()
+            Image.fromarray(ep.rgb[f]).save(buf, format="PNG")
+            rows[EXPORT_IMAGE_KEY].append({"bytes": buf.getvalue(), "path": None})
+            rows["action"].append(acts[f].tolist())
+            rows["timestamp"].append(float(f / fps))
+            rows["frame_index"].append(f)
+            rows["episode_index"].append(e_idx)
+            rows["index"].append(start + f)
+            rows["task_index"].append(tasks.index(ep.task))
+        for k, v in (("episode_index", e_idx), ("tasks", [ep.task]), ("length", n), ("data/chunk_index", 0), ("data/file_index", 0),
+                     ("dataset_from_index", start), ("dataset_to_index", start + n), ("meta/episodes/chunk_index", 0),
+                     ("meta/episodes/file_index", 0)):
+            meta[k].append(v)
+    actions = np.asarray(rows["action"], dtype=np.float32)
+    pixels = np.concatenate([e.rgb.reshape(-1, 3) for e in episodes]).astype(np.float64) / 255.0
+    scalar = {"dtype": "int64", "shape": [1], "names": None}
+    info = {
+        "codebase_version": "v3.0", "robot_type": episodes[0].robot, "fps": float(fps),
+        "total_episodes": len(episodes), "total_frames": len(rows["index"]), "total_tasks": len(tasks),
+        "chunks_size": 1000, "data_files_size_in_mb": 100, "video_files_size_in_mb": 500,
+        "splits": {"train": f"0:{len(episodes)}"}, "data_path": EXPORT_DATA_PATH, "video_path": None,
+        "features": {
+            EXPORT_IMAGE_KEY: {"dtype": "image", "shape": [int(H), int(W), 3], "names": ["height", "width", "channels"]},
+            "action": {"dtype": "float32", "shape": [A.DIM], "names": list(A.NAMES)},
+            "timestamp": {"dtype": "float32", "shape": [1], "names": None},
+            "frame_index": scalar, "episode_index": scalar, "index": scalar, "task_index": scalar,
+        },
+        "swim": {"exported_by": "swim data export-lerobot", "name": name, "action_layout": "swim.actions (9-d hybrid action)"},
+    }
+    stats = {
+        "action": {"mean": actions.mean(0).tolist(), "std": actions.std(0).tolist(), "min": actions.min(0).tolist(),
+                   "max": actions.max(0).tolist(), "count": [len(actions)]},
+        EXPORT_IMAGE_KEY: {k: np.asarray(v).reshape(3, 1, 1).tolist() for k, v in (
+            ("mean", pixels.mean(0)), ("std", pixels.std(0)), ("min", pixels.min(0)), ("max", pixels.max(0)))} | {"count": [len(pixels) // (H * W)]},
+    }
+    with atomic_directory(out) as tmp:
+        (tmp / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
+        (tmp / "data" / "chunk-000").mkdir(parents=True)
+        (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2))
+        (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2))
+        pq.write_table(pa.table({"task_index": list(range(len(tasks))), "task": tasks}), tmp / "meta" / "tasks.parquet")
+        pq.write_table(pa.table(meta), tmp / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+        pq.write_table(pa.table(rows), tmp / EXPORT_DATA_PATH.format(chunk_index=0, file_index=0))
+    return out

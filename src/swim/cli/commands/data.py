@@ -1,4 +1,4 @@
-"""``swim data import-lerobot``: LeRobot datasets (v2.x, v3.0) -> swim robot episodes."""
+"""``swim data import-lerobot``: LeRobot datasets (v2.x, v3.0) -> swim robot episodes; ``export-lerobot``: the reverse (v3.0)."""
 
 from __future__ import annotations
 
@@ -28,6 +28,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     imp.add_argument("--json", action="store_true", help="print a JSON summary")
     add_config_args(imp, default_preset="paper")
     imp.set_defaults(func=_import_lerobot)
+    exp = sub.add_parser("export-lerobot", help="write robot episodes as a LeRobot v3.0 dataset (images in parquet)",
+                         description="Episodes (simulated, or recorded on a robot) as a LeRobot v3.0 dataset: images, the 9-d "
+                         "hybrid action, timestamps, tasks. Depth and camera parameters stay in the swim episodes.")
+    exp.add_argument("--episodes", required=True, nargs="+", help="episode directories (swim.episodes)")
+    exp.add_argument("--out", required=True, help="dataset directory to create")
+    exp.add_argument("--fps", type=float, default=10.0, help="frame rate recorded in the dataset (one frame per action)")
+    exp.add_argument("--task", help="export only the episodes of this task")
+    exp.add_argument("--json", action="store_true", help="print a JSON summary")
+    exp.add_argument("--debug", action="store_true", help="show tracebacks")
+    exp.set_defaults(func=_export_lerobot)
     data.set_defaults(func=lambda args: data.print_help() or 2)
 
 
@@ -57,4 +67,23 @@ def _import_lerobot(args: argparse.Namespace) -> int:
         print_json(summary)
     else:
         print(f"imported {len(written)} episodes into {args.out} ({summary['total']} in all)")
+    return 0
+
+
+def _export_lerobot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from swim.data.episodes import EpisodeDataset
+    from swim.data.lerobot import export_lerobot
+
+    data = EpisodeDataset(*args.episodes).require_nonempty()
+    keep = [i for i in range(len(data)) if args.task is None or data.meta(i).get("task") == args.task]
+    if not keep:
+        raise ValueError(f"--task {args.task}: none of the {len(data)} episodes is of that task")
+    out = export_lerobot([data[i] for i in keep], args.out, fps=args.fps, name=Path(args.out).name)
+    summary = {"out": str(out), "episodes": len(keep)}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"{out}: LeRobot v3.0 dataset of {len(keep)} episodes")
     return 0
