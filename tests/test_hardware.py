@@ -281,3 +281,50 @@ def test_calibration_recovers_a_simulated_camera_within_1cm_and_1deg(tmp_path) -
     path.write_text('{"format": "swim.extrinsics", "version": 99}')
     with pytest.raises(DataFormatError, match="version 99"):
         load_extrinsics(path)
+
+
+def test_calibrate_robot_moves_through_the_limits_and_recovers_the_camera() -> None:
+    """`swim calibrate` on an arm: the fake arm visits the poses (each move through SafeArm), a camera renders the
+    board held in its hand at wherever the driver says the hand is, and hand-eye gives the camera pose back."""
+    from swim.hardware.calibration import (BoardSpec, calibrate_robot, calibration_poses, ee_matrix, pose_error,
+                                           simulate_views)
+    from swim.hardware.camera import Camera
+    from swim.hardware.geometry import pose_matrix
+
+    board = BoardSpec()
+    cam_pos, look_at = np.array([1.2, -0.2, 0.7]), np.array([0.5, 0.0, 0.35])
+    z = (look_at - cam_pos) / np.linalg.norm(look_at - cam_pos)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T_base_cam = pose_matrix(np.stack([x, np.cross(z, x), z], axis=1), cam_pos)
+    T_ee_board = pose_matrix(np.eye(3), [-0.1, -0.14, 0.03])
+
+    class BoardCamera(Camera):
+        def __init__(self, driver):
+            self.driver, self.on = driver, False
+
+        is_connected = property(lambda self: self.on)
+
+        def connect(self):
+            self.on = True
+
+        def disconnect(self):
+            self.on = False
+
+        def intrinsics(self):
+            return Intrinsics.from_fovy(50.0, 640, 480)
+
+        def read(self):
+            rgb = simulate_views(board, T_base_cam, T_ee_board, [ee_matrix(*self.driver.current_pose())])[0][0]
+            return rgb, np.ones(rgb.shape[:2], np.float32)
+
+    home = ((0.5, 0.0, 0.35), (0.0, -math.pi / 2, math.pi))  # the hand's +z (and the board) towards the camera
+    config = ArmConfig(home_position=home[0], home_rotation=home[1])
+    driver = FakeDriver(*home)
+    robot = ArmRobot("franka", "fake", driver, BoardCamera(driver), A.FRANKA, franka_rotation, config)
+    with robot:
+        robot.home()
+        result = calibrate_robot(robot, calibration_poses(*home, n=8, seed=1), board)
+    err_m, err_deg = pose_error(result.extrinsics, Extrinsics(T_base_cam))
+    assert result.poses >= 6 and err_m < 0.01 and err_deg < 1.0
+    _assert_commands_within(driver, config.limits, home)
