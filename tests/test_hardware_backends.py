@@ -17,7 +17,7 @@ from swim import actions as A  # noqa: E402
 from swim.camera import Extrinsics, Intrinsics, project  # noqa: E402
 from swim.hardware.backends import RobotConfig, make_robot  # noqa: E402
 from swim.hardware.camera import write_frames  # noqa: E402
-from swim.hardware.geometry import matrix_to_quat_xyzw, quat_xyzw_to_matrix  # noqa: E402
+from swim.hardware.geometry import matrix_to_quat_xyzw  # noqa: E402
 from swim.sim.robots.franka import franka_rotation  # noqa: E402
 
 FRANKA_Q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
