@@ -188,7 +188,7 @@ def test_deploy_on_the_fake_robot_with_replayed_frames(setup, tmp_path, capsys):
 
     assert main(["robot", "frames", "--task", "cabinet", "--seed", "5", "--out", str(tmp_path / "frames")]) == 0
     goal = tmp_path / "goal.png"
-    Image.fromarray(np.zeros((64, 64, 3), np.uint8)).save(goal)
+    Image.fromarray(np.zeros((96, 128, 3), np.uint8)).save(goal)  # a full-size photo: cropped and resized to 64x64
     base = ["deploy", "--task", "cabinet", "--world-model", str(setup / "W"), "--affordance", str(setup / "G"),
             "--episodes", str(setup / "rd"), "--preset", "debug", "--robot", "fake", "--camera", "replay",
             "--frames", str(tmp_path / "frames"), "--goal", str(goal), "--json"]

@@ -77,15 +77,25 @@ def fit_frame(rgb: np.ndarray, depth: np.ndarray, intr: Intrinsics, size: int) -
     H, W = depth.shape
     if rgb.shape[:2] != (H, W) or (intr.height, intr.width) != (H, W):
         raise HardwareError(f"frame: rgb {rgb.shape[:2]}, depth {(H, W)} and intrinsics {intr.width}x{intr.height} disagree")
-    side = min(H, W)
-    r0, c0 = (H - side) // 2, (W - side) // 2
-    rgb_c, depth_c = rgb[r0:r0 + side, c0:c0 + side], depth[r0:r0 + side, c0:c0 + side]
+    side, r0, c0 = _square(H, W)
+    depth_c = depth[r0:r0 + side, c0:c0 + side].astype(np.float32)
     cropped = Intrinsics(intr.fx, intr.fy, intr.cx - c0, intr.cy - r0, side, side)
-    if side == size:
-        return np.ascontiguousarray(rgb_c), np.ascontiguousarray(depth_c, dtype=np.float32), cropped
-    rgb_s = cv2.resize(rgb_c, (size, size), interpolation=cv2.INTER_AREA)
-    depth_s = cv2.resize(depth_c.astype(np.float32), (size, size), interpolation=cv2.INTER_NEAREST)
-    return rgb_s, depth_s, cropped.scaled(size, size)
+    depth_s = depth_c if side == size else cv2.resize(depth_c, (size, size), interpolation=cv2.INTER_NEAREST)
+    return fit_image(rgb, size), np.ascontiguousarray(depth_s), cropped if side == size else cropped.scaled(size, size)
+
+
+def _square(H: int, W: int) -> tuple[int, int, int]:
+    """Side, first row and first column of the centred square crop of an H x W image."""
+    side = min(H, W)
+    return side, (H - side) // 2, (W - side) // 2
+
+
+def fit_image(rgb: np.ndarray, size: int) -> np.ndarray:
+    """The centred square crop of ``rgb`` (H, W, 3) uint8 resized (area-averaged) to (size, size, 3): a goal photo
+    taken with the robot's camera at full resolution becomes what the models compare with."""
+    side, r0, c0 = _square(*rgb.shape[:2])
+    rgb_c = np.ascontiguousarray(rgb[r0:r0 + side, c0:c0 + side])
+    return rgb_c if side == size else cv2.resize(rgb_c, (size, size), interpolation=cv2.INTER_AREA)
 
 
 def write_frames(folder: str | Path, frames: Iterable[tuple[np.ndarray, np.ndarray]], intrinsics: Intrinsics,

@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--agent", default="swim", choices=("swim", "mbrl_affordance", "bc_affordance"),
                    help="swim (default); mbrl_affordance = swim over a W fine-tuned without --init; bc_affordance = filtered BC")
     p.add_argument("--closed-loop", action="store_true", help="replan after every executed step (the paper plans once)")
-    p.add_argument("--goal", help="goal image (PNG/JPEG of the camera's size) for every trial instead of each world's own")
+    p.add_argument("--goal", help="goal image (PNG/JPEG of the camera's size) for every trial instead of each world's own; "
+                   "on a real robot a photo from its camera at any size (centre-cropped and resized as the frames are)")
     p.add_argument("--image-size", type=int, default=64, help="camera size of the simulated robot (default 64)")
     p.add_argument("--features", default="efficientnet_lite0", choices=("efficientnet_lite0", "r3m"),
                    help="goal-distance features of bc_affordance")
@@ -78,6 +79,10 @@ def _deploy(args: argparse.Namespace) -> int:
     robot = robot_from_args(args, args.task, detector=getattr(agent, "needs_detector", False),
                             judge=None if args.robot == "sim" else ask_success)
     seed = DEPLOY_SEED + 1000 * args.seed
+    if goal is not None and args.robot != "sim" and goal.shape[:2] != (robot.image_size, robot.image_size):
+        from swim.hardware.camera import fit_image
+
+        goal = fit_image(goal, robot.image_size)  # a photo from the robot's camera, cropped and sized as its frames are
     if args.dry_run:
         if hasattr(agent, "keep_pictures"):
             agent.keep_pictures()
