@@ -122,3 +122,19 @@ def test_box_jitter_scales_with_the_box() -> None:
     lefts = np.array([det.detect("v", _state(False), _scene_labels()).hands[0].bbox.left for _ in range(2000)])
     # the left edge moves by N(0, 0.1 * box width) = N(0, 0.025) in normalised units
     assert abs(lefts.mean() - 10 / 80) < 0.003 and 0.02 < lefts.std() < 0.03
+
+
+def test_truth_path_leaves_out_points_behind_the_camera() -> None:
+    """A hand pulled back past the start camera's plane has no pixel: the truth path skips it instead of failing."""
+    from types import SimpleNamespace
+
+    from swim.humanvideo.generate import truth_record
+
+    cam = Pose(np.zeros(3), np.eye(3))  # OpenCV axes: +z forward
+    path = [(5, np.array([0.0, 0.0, 0.5])), (6, np.array([0.0, 0.0, 0.1])), (7, np.array([0.0, 0.0, -0.2]))]
+    seg = SimpleNamespace(grasped=True, contact_frame=5, camera_start=cam, camera_contact=cam,
+                          contact_world=[np.array([0.0, 0.0, 0.5])], hand_path_world=lambda: path, index=0,
+                          start_frame=0, stop_frame=7, noun="door", verb="open", graspable=SimpleNamespace(kind="door"))
+    rec = truth_record(seg, "P01_01", HumanVideoConfig())
+    assert [p[0] for p in rec["hand_path"]] == [5, 6]
+    assert rec["hand_path"][0][1:] == pytest.approx([0.5, 0.5])

@@ -80,6 +80,11 @@ def project_points(points: np.ndarray, camera: Pose, intr: Intrinsics) -> np.nda
     return uv
 
 
+def in_front(point: np.ndarray, camera: Pose) -> bool:
+    """Whether a world point (3,) lies in front of ``camera``'s image plane (OpenCV axes: +z forward)."""
+    return bool(camera.inverse_apply(point)[2] > 0)
+
+
 def truth_record(seg: SegmentTruth, vid: str, cfg: HumanVideoConfig) -> dict:
     """The ground-truth JSON of one segment (format in docs/humanvideo.md)."""
     intr = intrinsics(cfg)
@@ -90,9 +95,10 @@ def truth_record(seg: SegmentTruth, vid: str, cfg: HumanVideoConfig) -> dict:
     at_contact = project_points(np.asarray(seg.contact_world), seg.camera_contact, intr).tolist() if grasped else []
     path = []
     if grasped:
-        world = seg.hand_path_world()
+        # a hand pulled back past the start camera's plane has no pixel there: those frames are left out of the path
+        world = [(f, p) for f, p in seg.hand_path_world() if in_front(p, cam)]
         frames = [f for f, _ in world]
-        uv = project_points(np.asarray([p for _, p in world]), cam, intr)
+        uv = project_points(np.asarray([p for _, p in world]), cam, intr) if world else []
         path = [[int(f), float(u), float(v)] for f, (u, v) in zip(frames, uv)]
     return {
         "narration_id": f"{vid}_{seg.index}", "video_id": vid,
