@@ -29,6 +29,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from swim.errors import SwimError
+
 DIM = 9
 MODE = slice(0, 1)
 ROTATION = slice(1, 3)
@@ -48,7 +50,7 @@ DELTA_STD = 0.05
 NAMES = ("mode", "roll", "pitch", "u", "v", "depth", "dx", "dy", "dz")
 
 
-class ActionError(ValueError):
+class ActionError(SwimError, ValueError):
     """An invalid action; the message names the entry, the batch index and the fix."""
 
 
@@ -163,7 +165,10 @@ def validate(actions: Any, spec: RobotActionSpec | None = None, *, name: str = "
     (0..1), depth positive (and inside ``spec.depth_range``), rotations from :data:`ROTATION_VALUES`
     on the robot's axes, deltas within ``spec.max_delta``.
     """
-    arr = np.asarray(actions, dtype=np.float32)
+    try:
+        arr = np.asarray(actions, dtype=np.float32)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ActionError(f"{name}: not an array of numbers ({exc})") from None
     if arr.ndim == 0 or arr.shape[-1] != DIM:
         raise ActionError(
             f"{name}: shape {arr.shape}, expected (..., {DIM}) laid out as [{', '.join(NAMES)}]; "

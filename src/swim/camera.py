@@ -17,8 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swim.errors import SwimError
 
-class CameraError(ValueError):
+
+class CameraError(SwimError, ValueError):
     """Invalid camera parameters or points behind the camera."""
 
 
@@ -56,9 +58,14 @@ class Intrinsics:
 
     @classmethod
     def from_array(cls, a: np.ndarray) -> "Intrinsics":
-        a = np.asarray(a, dtype=np.float64).reshape(-1)
+        try:
+            a = np.asarray(a, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise CameraError(f"intrinsics array is not numeric ({exc})") from None
         if a.shape != (6,):
             raise CameraError(f"intrinsics array has shape {a.shape}, expected (6,) [fx, fy, cx, cy, width, height]")
+        if not np.all(np.isfinite(a)) or a[4] < 1 or a[5] < 1:
+            raise CameraError(f"intrinsics {a.tolist()}: need finite values and an image size of at least 1x1")
         return cls(float(a[0]), float(a[1]), float(a[2]), float(a[3]), int(a[4]), int(a[5]))
 
     def scaled(self, width: int, height: int) -> "Intrinsics":

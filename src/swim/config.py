@@ -22,10 +22,12 @@ import typing
 from pathlib import Path
 from typing import Any, ClassVar, Mapping, Self
 
+from swim.errors import SwimError, reason
+
 PRESET_NAMES = ("debug", "quick", "paper")
 
 
-class ConfigError(ValueError):
+class ConfigError(SwimError, ValueError):
     """An invalid config value; the message names the field and the fix."""
 
 
@@ -98,6 +100,8 @@ class Config:
         kwargs = {}
         for key, value in data.items():
             sub = _config_class(hints[key])
+            if sub is not None and not isinstance(value, Mapping):
+                raise ConfigError(f"{cls.__name__}.{key} = {value!r}: expected an object of {sub.__name__} fields")
             kwargs[key] = sub.from_dict(value) if sub is not None else _coerce(cls._unalias(key, value), hints[key], f"{cls.__name__}.{key}")
         return cls(**kwargs)
 
@@ -109,12 +113,20 @@ class Config:
 
     @classmethod
     def load(cls, path: str | Path) -> Self:
+        """The config saved in ``path``; any problem with the file raises ConfigError naming it."""
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ConfigError(f"{path}: cannot read config ({exc})") from exc
-        return cls.from_dict(data)
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:  # missing, unreadable, not UTF-8, not JSON
+            raise ConfigError(f"{path}: cannot read config ({reason(exc)})") from exc
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: holds a JSON {type(data).__name__}, expected an object of {cls.__name__} fields")
+        try:
+            return cls.from_dict(data)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from exc
+        except Exception as exc:  # a value of a type no field takes (a list for a number, an object for a string)
+            raise ConfigError(f"{path}: not a valid {cls.__name__} ({reason(exc)})") from exc
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> Self:
         """A copy with dotted-path overrides applied; string values are parsed by field type."""
@@ -177,9 +189,17 @@ def _coerce(value: Any, tp: Any, name: str) -> Any:
     if origin in (tuple, list):
         if isinstance(value, str):
             text = value.strip()
-            items = json.loads(text) if text.startswith("[") else [v for v in text.split(",") if v.strip()]
+            try:
+                items = json.loads(text) if text.startswith("[") else [v for v in text.split(",") if v.strip()]
+            except ValueError as exc:
+                raise ConfigError(f"{name} = {value!r}: not a JSON list ({exc})") from None
         else:
-            items = list(value)
+            try:
+                items = list(value)
+            except TypeError:
+                raise ConfigError(f"{name} = {value!r}: expected a list of values") from None
+        if not isinstance(items, list):
+            raise ConfigError(f"{name} = {value!r}: expected a list of values")
         if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
             out = [_coerce(v, args[0], name) for v in items]
         elif origin is tuple and args:
@@ -198,11 +218,13 @@ def _coerce(value: Any, tp: Any, name: str) -> Any:
             return False
         raise ConfigError(f"{name} = {value!r}: expected true or false")
     if tp in (int, float, str):
+        if tp is not str and isinstance(value, bool) or tp is str and not isinstance(value, (str, int, float, Path)):
+            raise ConfigError(f"{name} = {value!r}: expected {tp.__name__}")
         try:
             if tp is int and isinstance(value, float) and not value.is_integer():
                 raise ValueError("not an integer")
             return tp(value)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ConfigError(f"{name} = {value!r}: expected {tp.__name__}") from exc
     if tp is Path:
         return Path(value)

@@ -21,6 +21,7 @@ from swim.actions import RobotActionSpec
 from swim.affordance.config import SampleConfig
 from swim.affordance.data import prepare_image
 from swim.affordance.model import AffordanceModel
+from swim.errors import UserError
 from swim.nn.precision import autocast
 
 Box = tuple[float, float, float, float]
@@ -40,7 +41,7 @@ def _check_box(box: Box | None) -> Box:
         return (0.0, 0.0, 1.0, 1.0)
     u0, v0, u1, v1 = (float(b) for b in box)
     if not (0.0 <= u0 < u1 <= 1.0 and 0.0 <= v0 < v1 <= 1.0):
-        raise ValueError(f"crop box {box}: expected normalised (u0, v0, u1, v1) with 0 <= u0 < u1 <= 1, 0 <= v0 < v1 <= 1")
+        raise UserError(f"crop box {box}: expected normalised (u0, v0, u1, v1) with 0 <= u0 < u1 <= 1, 0 <= v0 < v1 <= 1")
     return (u0, v0, u1, v1)
 
 
@@ -157,9 +158,9 @@ def propose(
     """
     _check_rgb(rgb)
     if depth.shape != rgb.shape[:2]:
-        raise ValueError(f"depth of shape {depth.shape} does not match rgb {rgb.shape[:2]}; register depth to the colour image")
+        raise UserError(f"depth of shape {depth.shape} does not match rgb {rgb.shape[:2]}; register depth to the colour image")
     if n < 1:
-        raise ValueError(f"n = {n}: ask for at least one proposal")
+        raise UserError(f"n = {n}: ask for at least one proposal")
     crop, box = _snap(rgb, box)
     model.eval()
     enc = _encode(model, crop, precision)

@@ -22,6 +22,7 @@ from swim.affordance.losses import losses
 from swim.affordance.model import AffordanceModel
 from swim.nn import precision as P
 from swim.config import ConfigError
+from swim.data.lock import claim
 from swim.progress import progress_bar
 from swim.training import checkpoint, distributed
 from swim.training.metrics import MetricsWriter
@@ -67,7 +68,7 @@ def train(
 
     ``stop_after``: quit after this many steps in total without saving, as a killed job would (for tests).
     Returns the last logged metrics and ``precision``, the record of the precision used
-    (:func:`swim.nn.precision.choice`).
+    (:func:`swim.nn.precision.choice`). The clips are checked before ``out`` is created or touched.
     """
     out = Path(out)
     t = config.train
@@ -76,6 +77,15 @@ def train(
     if info.is_main:
         log(f"precision: {precision['requested']} -> {precision['resolved']} on {precision['device']} ({precision['reason']})")
     data = ClipSamples(clips, config)
+    data.clips.check()  # every clip read once: bad data stops the run before OUT is created or touched
+    with claim(out, "swim affordance train"):
+        return _train(data, out, config, stop_after, log, info, precision)
+
+
+def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: int | None, log: Callable[[str], None],
+           info: distributed.DistInfo, precision: dict[str, Any]) -> dict[str, Any]:
+    """The body of :func:`train`, inputs checked and ``out`` held."""
+    t = config.train
     seed_everything(t.seed)
     model = AffordanceModel(config.model).to(info.device)
     decay = [p for n, p in model.named_parameters() if p.ndim > 1]

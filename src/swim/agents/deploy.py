@@ -16,6 +16,7 @@ import numpy as np
 
 from swim.camera import Extrinsics
 from swim.data.episodes import Episode
+from swim.errors import UserError
 from swim.eval.stats import success_summary
 
 #: deployment worlds are seeded away from the collection seeds (0, 1, ...) so no trial replays a training world
@@ -94,7 +95,7 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
     from swim.sim.rollout import run_episode
 
     if trials < 1:
-        raise ValueError(f"trials = {trials}: run at least one trial")
+        raise UserError(f"trials = {trials}: run at least one trial")
     res = TrialResults(task=task, agent=agent.name, precision=getattr(agent, "precision", None))
     env = SwimEnv(task, image_size=image_size, detector=getattr(agent, "needs_detector", False))
     try:

@@ -18,6 +18,7 @@ import numpy as np
 
 from swim import actions as A
 from swim.agents.region import RegionConfig, task_region
+from swim.errors import UserError
 from swim.nn.precision import canonical
 from swim.sim.rollout import N_AFFORDANCE, N_CARTESIAN, register_policy
 
@@ -34,7 +35,7 @@ class AffordancePolicy:
         if isinstance(affordance, (str, Path)):
             path = Path(affordance)
             if not path.exists():
-                raise ValueError(f"--affordance {path}: no such directory; train G first with `swim affordance train --out DIR`")
+                raise UserError(f"--affordance {path}: no such directory; train G first with `swim affordance train --out DIR`")
             self.model, self.config = load(path)
         else:  # an already loaded (model, config) pair
             self.model, self.config = affordance
@@ -81,7 +82,7 @@ def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, 
     if done:
         meta = EpisodeDataset(out).meta(done - 1)
         if (meta.get("task"), meta.get("policy"), meta.get("seed")) != (task, policy.name, seed + done - 1):
-            raise ValueError(f"{out}: holds episodes of another run (task {meta.get('task')!r}, policy {meta.get('policy')!r}, "
+            raise UserError(f"{out}: holds episodes of another run (task {meta.get('task')!r}, policy {meta.get('policy')!r}, "
                              f"last seed {meta.get('seed')}); use another folder")
     if done < episodes:
         env = SwimEnv(task, image_size=image_size, detector=getattr(policy, "needs_detector", False))

@@ -22,12 +22,13 @@ from typing import Literal
 import numpy as np
 
 from swim.config import Config
+from swim.errors import SwimError
 
 Box = tuple[float, float, float, float]
 SOURCES = ("goal", "detector", "none")
 
 
-class RegionError(ValueError):
+class RegionError(SwimError, ValueError):
     """A region that cannot be computed (a detector region without detections)."""
 
 

@@ -21,6 +21,7 @@ import numpy as np
 from swim.data.atomic import atomic_path
 from swim.data.episodes import Episode, EpisodeDataset
 from swim.data.npz import DataFormatError
+from swim.errors import reason
 
 LABELS = "rewards.npz"
 
@@ -81,9 +82,15 @@ def load_labels(path: str | Path, roots: Sequence[str | Path]) -> list[np.ndarra
     if not path.is_file():
         raise DataFormatError(f"{path}: no reward labels; compute them with swim.agents.rewards.compute_labels")
     data = EpisodeDataset(*roots)
-    with np.load(path, allow_pickle=False) as z:
-        paths = [str(p) for p in z["paths"]]
-        labels = [z[f"r{i}"] for i in range(len(paths))]
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            paths = [str(p) for p in np.atleast_1d(z["paths"])]
+            labels = [np.asarray(z[f"r{i}"], np.float32) for i in range(len(paths))]
+    except Exception as exc:  # numpy and zipfile raise many types for a damaged file
+        raise DataFormatError(f"{path}: not readable reward labels ({reason(exc)}); delete it to recompute them") from exc
+    bad = [i for i, r in enumerate(labels) if r.ndim != 1 or not np.all(np.isfinite(r))]
+    if bad:
+        raise DataFormatError(f"{path}: labels of episode {bad[0]} are not a finite vector; delete the file to recompute them")
     if [_tail(p) for p in paths] != [_tail(p) for p in data.paths]:  # by folder and file name: the run may have moved
         raise DataFormatError(
             f"{path}: labels were computed for {len(paths)} episodes that are not the {len(data)} under "
@@ -103,7 +110,7 @@ def reward_fn(labels: Sequence[np.ndarray]):
     def fn(index: int, ep: Episode) -> tuple[np.ndarray, np.ndarray]:
         r = labels[index]
         if r.shape != (ep.rgb.shape[0],):
-            raise DataFormatError(f"episode {index}: {r.shape[0]} reward labels for {ep.rgb.shape[0]} frames; recompute the labels")
+            raise DataFormatError(f"episode {index}: {r.size} reward labels for {ep.rgb.shape[0]} frames; recompute the labels")
         return r, np.ones(r.shape, bool)
 
     return fn

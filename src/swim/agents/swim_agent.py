@@ -29,12 +29,13 @@ from swim.agents.region import RegionConfig, task_region
 from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.config import Config
 from swim.data.episodes import Episode
+from swim.errors import SwimError
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, initial_proposals, plan
 from swim.planning.objective import feature_part
 from swim.planning.proposals import TrajectoryGMM, View, complete_with_cartesian, fit_length, rank_trajectories
 
 
-class DeployError(ValueError):
+class DeployError(SwimError, ValueError):
     """Deployment inputs that cannot work (empty R_D, a goal image of the wrong size); the message says the fix."""
 
 

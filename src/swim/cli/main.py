@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
+import traceback
 
 from swim import __version__
 from swim.cli import commands
+from swim.errors import SwimError, UserError
 from swim.nn.memory import retain_freed_memory
 
-
-class UserError(Exception):
-    """An error caused by the user's input; printed without a traceback."""
+__all__ = ["UserError", "build_parser", "describe", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -22,6 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Structured World Models from Human Videos: human videos -> affordances -> world model -> goal-image planning.",
     )
     parser.add_argument("--version", action="version", version=f"swim {__version__}")
+    parser.add_argument("--debug", dest="debug_all", action="store_true",
+                        help="show the traceback of every error (also: a command's own --debug, or SWIM_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         module = importlib.import_module(f"{commands.__name__}.{info.name}")
@@ -36,18 +39,33 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     retain_freed_memory()  # the command owns the process: big tensors reuse heap pages (swim.nn.memory)
+    debug = bool(getattr(args, "debug", False) or args.debug_all or os.environ.get("SWIM_DEBUG") == "1")
     try:
         result = args.func(args)
     except KeyboardInterrupt:
         print("interrupted; finished work is kept, rerun the same command to resume", file=sys.stderr)
         return 130
-    except (UserError, ValueError, FileNotFoundError, RuntimeError) as exc:
-        # our error types (ConfigError, ActionError, DataFormatError, ...) derive from these
-        if getattr(args, "debug", False):
+    except (SwimError, OSError) as exc:
+        # the project's errors (ConfigError, DataFormatError, CheckpointError, ...) and the file system's
+        if debug:
             raise
-        print(f"swim {args.command}: error: {exc}", file=sys.stderr)
+        print(f"swim {args.command}: error: {describe(exc)}", file=sys.stderr)
         return 2
+    except Exception:
+        # anything else is a bug in swim: keep the whole traceback
+        traceback.print_exc()
+        print(f"swim {args.command}: internal error (a bug in swim {__version__}); please report it with the traceback above",
+              file=sys.stderr)
+        return 1
     return int(result or 0)
+
+
+def describe(exc: BaseException) -> str:
+    """One line for an error: its message, or for a bare OSError its file and the system's reason."""
+    if isinstance(exc, OSError) and not isinstance(exc, SwimError) and exc.strerror:
+        where = f"{exc.filename}: " if exc.filename else ""
+        return f"{where}{exc.strerror}"
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 if __name__ == "__main__":

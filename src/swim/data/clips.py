@@ -31,6 +31,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from swim.data.npz import DataFormatError, Record, check_format, write_format, write_record
+from swim.errors import reason
 
 FORMAT = "swim.clips"
 VERSION = 1
@@ -67,7 +68,8 @@ class AffordanceClip:
             ("trajectory", self.trajectory, None),
             ("action_pixels", self.action_pixels, K - 1),
         ):
-            if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1 or (rows is not None and arr.shape[0] != rows):
+            if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1 or (rows is not None and arr.shape[0] != rows) \
+                    or arr.dtype.kind not in "fiu":
                 want = f"({rows}, 2)" if rows is not None else "(N >= 1, 2)"
                 raise DataFormatError(f"{src}: field {name!r} has shape {arr.shape}, expected {want}")
             if not np.all(np.isfinite(arr)):
@@ -130,18 +132,24 @@ def clip_paths(root: str | Path) -> list[Path]:
 
 
 def read_clip(path: str | Path) -> AffordanceClip:
+    """Load one clip record; any damage raises DataFormatError naming the file (and the field where known)."""
     path = Path(path)
-    with Record(path, _FIELDS) as rec:
-        meta = rec.meta
-        clip = AffordanceClip.__new__(AffordanceClip)
-        clip.clip_id = str(meta.pop("clip_id", path.stem))
-        clip.frames = rec["frames"]
-        clip.contact_points = rec["contact_points"]
-        clip.trajectory = rec["trajectory"]
-        clip.action_pixels = rec["action_pixels"]
-        clip.keyframe_index = rec["keyframe_index"]
-        clip.meta = meta
-    clip.validate(str(path))
+    try:
+        with Record(path, _FIELDS) as rec:
+            meta = rec.meta
+            clip = AffordanceClip.__new__(AffordanceClip)
+            clip.clip_id = str(meta.pop("clip_id", path.stem))
+            clip.frames = rec["frames"]
+            clip.contact_points = rec["contact_points"]
+            clip.trajectory = rec["trajectory"]
+            clip.action_pixels = rec["action_pixels"]
+            clip.keyframe_index = rec["keyframe_index"]
+            clip.meta = meta
+        clip.validate(str(path))
+    except DataFormatError:
+        raise
+    except Exception as exc:  # a field of the wrong type or shape that the checks did not foresee
+        raise DataFormatError(f"{path}: not a valid clip record ({reason(exc)})") from exc
     return clip
 
 
@@ -152,6 +160,7 @@ class ClipDataset:
         self.root = Path(root)
         self.info = check_format(self.root, FORMAT, VERSION)
         self.paths = clip_paths(self.root)
+        self._checked = False
 
     def __len__(self) -> int:
         return len(self.paths)
@@ -162,6 +171,13 @@ class ClipDataset:
     def __iter__(self) -> Iterator[AffordanceClip]:
         for path in self.paths:
             yield read_clip(path)
+
+    def check(self) -> None:
+        """Read and validate every clip once (later calls return at once); raises DataFormatError naming the file."""
+        if not self._checked:
+            for path in self.paths:
+                read_clip(path)
+            self._checked = True
 
     def require_nonempty(self) -> "ClipDataset":
         if not self.paths:

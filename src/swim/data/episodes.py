@@ -31,6 +31,7 @@ import numpy as np
 from swim import actions as A
 from swim.camera import Extrinsics, Intrinsics
 from swim.data.npz import DataFormatError, Record, check_format, write_format, write_record
+from swim.errors import reason
 
 FORMAT = "swim.episodes"
 VERSION = 1
@@ -66,14 +67,16 @@ class Episode:
     def validate(self, source: str = "episode") -> None:
         """Raise :class:`DataFormatError` naming the field if shapes, dtypes or values are wrong."""
         T = self.actions.shape[0] if self.actions.ndim == 2 else -1
-        if self.actions.ndim != 2 or self.actions.shape[1] != A.DIM:
-            raise DataFormatError(f"{source}: field 'actions' has shape {self.actions.shape}, expected (T, {A.DIM})")
+        if self.actions.ndim != 2 or self.actions.shape[1] != A.DIM or self.actions.dtype.kind != "f":
+            raise DataFormatError(f"{source}: field 'actions' has shape {self.actions.shape} dtype {self.actions.dtype}, "
+                                  f"expected (T, {A.DIM}) float")
         if self.rgb.dtype != np.uint8 or self.rgb.ndim != 4 or self.rgb.shape[-1] != 3 or self.rgb.shape[0] != T + 1:
             raise DataFormatError(
                 f"{source}: field 'rgb' has shape {self.rgb.shape} dtype {self.rgb.dtype}, expected ({T + 1}, H, W, 3) uint8"
             )
-        if self.depth.shape != self.rgb.shape[:3]:
-            raise DataFormatError(f"{source}: field 'depth' has shape {self.depth.shape}, expected {self.rgb.shape[:3]}")
+        if self.depth.shape != self.rgb.shape[:3] or self.depth.dtype.kind != "f":
+            raise DataFormatError(f"{source}: field 'depth' has shape {self.depth.shape} dtype {self.depth.dtype}, "
+                                  f"expected {self.rgb.shape[:3]} float")
         if not np.all(np.isfinite(self.depth)):
             raise DataFormatError(f"{source}: field 'depth' holds NaN or inf")
         if len(self.step_outcomes) != T:
@@ -132,13 +135,24 @@ def episode_paths(root: str | Path) -> list[Path]:
 
 
 def read_episode(path: str | Path) -> Episode:
-    """Load one episode record; errors name the file and the field."""
+    """Load one episode record; errors name the file and the field (any damage raises DataFormatError)."""
     path = Path(path)
+    try:
+        return _read_episode(path)
+    except DataFormatError:
+        raise
+    except Exception as exc:  # a field of the wrong type or shape that the checks did not foresee
+        raise DataFormatError(f"{path}: not a valid episode record ({reason(exc)})") from exc
+
+
+def _read_episode(path: Path) -> Episode:
     with Record(path, _FIELDS) as rec:
         meta = rec.meta
         missing = [k for k in ("robot", "task", "seed", "success") if k not in meta]
         if missing:
             raise DataFormatError(f"{path}: meta lacks {missing}")
+        if not isinstance(meta.get("info", {}), dict):
+            raise DataFormatError(f"{path}: meta field 'info' is not a JSON object")
         try:
             intr = Intrinsics.from_array(rec["intrinsics"])
             extr = Extrinsics(rec["extrinsics"])
@@ -147,9 +161,12 @@ def read_episode(path: str | Path) -> Episode:
         ep = Episode.__new__(Episode)
         ep.rgb, ep.depth, ep.actions = rec["rgb"], rec["depth"], rec["actions"]
         ep.intrinsics, ep.extrinsics = intr, extr
-        ep.robot, ep.task, ep.seed, ep.success = meta["robot"], meta["task"], int(meta["seed"]), bool(meta["success"])
-        ep.step_outcomes = [str(s) for s in rec["step_outcomes"]]
-        ep.policy, ep.info = meta.get("policy", "unknown"), meta.get("info", {})
+        ep.robot, ep.task, ep.seed, ep.success = str(meta["robot"]), str(meta["task"]), int(meta["seed"]), bool(meta["success"])
+        outcomes = rec["step_outcomes"]
+        if outcomes.ndim != 1:
+            raise DataFormatError(f"{path}: field 'step_outcomes' has shape {outcomes.shape}, expected (T,)")
+        ep.step_outcomes = [str(s) for s in outcomes]
+        ep.policy, ep.info = str(meta.get("policy", "unknown")), meta.get("info", {})
     ep.validate(str(path))
     return ep
 
@@ -161,6 +178,7 @@ class EpisodeDataset:
         if not roots:
             raise DataFormatError("EpisodeDataset: no episode directory given")
         self.roots = [Path(r) for r in roots]
+        self._checked = False
         self.paths: list[Path] = []
         for root in self.roots:
             check_format(root, FORMAT, VERSION)
@@ -190,6 +208,13 @@ class EpisodeDataset:
         contact = [m.get("info", {}).get("contact") for m in metas]
         return {"episodes": n, "successes": k, "success_rate": k / n if n else 0.0,
                 "contact_rate": sum(map(bool, contact)) / n if n and None not in contact else None}
+
+    def check(self) -> None:
+        """Read and validate every episode once (later calls return at once); raises DataFormatError naming the file."""
+        if not self._checked:
+            for path in self.paths:
+                read_episode(path)
+            self._checked = True
 
     def require_nonempty(self) -> "EpisodeDataset":
         if not self.paths:

@@ -48,8 +48,10 @@ import pyarrow.parquet as pq
 from swim import actions as A
 from swim.camera import Extrinsics, Intrinsics
 from swim.config import Config
-from swim.data.episodes import Episode, EpisodeWriter, read_episode
+from swim.data.episodes import Episode, EpisodeWriter, episode_paths, read_episode
+from swim.data.lock import claim
 from swim.data.npz import DataFormatError
+from swim.errors import library_errors
 
 DEFAULT_ACTION_MAP = "mode=0,roll=1,u=2,v=3,depth=4,dx=5,dy=6,dz=7"
 
@@ -323,6 +325,21 @@ def map_actions(raw: np.ndarray, cfg: LeRobotImportConfig, where: str) -> tuple[
     return out, n_snapped
 
 
+def episode_actions(rows: dict[str, list[Any]], ep: SourceEpisode, cfg: LeRobotImportConfig) -> tuple[np.ndarray, int]:
+    """The episode's actions (one per frame but the last) mapped to swim's layout, and the rotations snapped."""
+    raw = np.asarray([np.asarray(a, dtype=np.float32).reshape(-1) for a in rows[cfg.action_key]])
+    return map_actions(raw[:-1], cfg, f"{ep.data_file}: episode {ep.index}, column {cfg.action_key!r}")
+
+
+def check_sources(ds: LeRobotDataset, sources: list[SourceEpisode], cfg: LeRobotImportConfig) -> None:
+    """Read every episode's actions and check its video file is there, before an import writes anything."""
+    for ep in sources:
+        with library_errors(DataFormatError, ep.data_file):
+            episode_actions(ds.read_rows(ep, [cfg.action_key]), ep, cfg)
+        if ep.video_file is not None and not ep.video_file.is_file():
+            raise DataFormatError(f"{ep.video_file}: video file of episode {ep.index} not found")
+
+
 def to_episode(ds: LeRobotDataset, ep: SourceEpisode, cfg: LeRobotImportConfig) -> Episode:
     """One LeRobot episode as a swim :class:`Episode` (placeholders flagged in ``info``)."""
     rows = ds.read_rows(ep, [ds.image_key if ds.image_kind == "image" else "timestamp", cfg.action_key])
@@ -331,8 +348,7 @@ def to_episode(ds: LeRobotDataset, ep: SourceEpisode, cfg: LeRobotImportConfig) 
         from PIL import Image
 
         rgb = np.stack([np.asarray(Image.fromarray(f).resize((cfg.image_size, cfg.image_size), Image.BILINEAR)) for f in rgb])
-    raw = np.asarray([np.asarray(a, dtype=np.float32).reshape(-1) for a in rows[cfg.action_key]])
-    actions, n_snapped = map_actions(raw[:-1], cfg, f"{ep.data_file}: episode {ep.index}, column {cfg.action_key!r}")
+    actions, n_snapped = episode_actions(rows, ep, cfg)
     H, W = rgb.shape[1:3]
     info = {
         "source": {"dataset": ds.name, "root": str(ds.root), "episode_index": ep.index, "format": ds.info.get("codebase_version")},
@@ -358,23 +374,32 @@ def to_episode(ds: LeRobotDataset, ep: SourceEpisode, cfg: LeRobotImportConfig) 
 
 
 def iter_import(root: str | Path, out: str | Path, cfg: LeRobotImportConfig) -> Iterator[Path]:
-    """Import episodes of ``root`` into ``out`` one at a time (yields each record's path); resumes."""
-    ds = LeRobotDataset(root, cfg.image_key)
-    sources = ds.episodes()
+    """Import episodes of ``root`` into ``out`` one at a time (yields each record's path); resumes.
+
+    The metadata, every episode's actions and the presence of its video are checked before ``out`` is touched;
+    a frame that fails to decode later stops the import after the whole episodes before it (a rerun keeps them)."""
+    with library_errors(DataFormatError, Path(root) / "meta", "not a LeRobot dataset as LeRobot writes it"):
+        ds = LeRobotDataset(root, cfg.image_key)
+        sources = ds.episodes()
     if cfg.max_episodes:
         sources = sources[: cfg.max_episodes]
     if not sources:
         raise DataFormatError(f"{root}: the dataset lists no episodes")
-    writer = EpisodeWriter(out)
-    done = len(writer)
+    existing = episode_paths(out)
+    done = len(existing)
     if done:
-        last = read_episode(sorted(Path(out).glob("episode_*.npz"))[-1]).info.get("source", {})
+        last = read_episode(existing[-1]).info.get("source", {})
         if done > len(sources) or last.get("episode_index") != sources[done - 1].index or last.get("dataset") != ds.name:
             raise DataFormatError(
                 f"{out}: holds {done} episodes that are not the first {done} of {root}; import into an empty directory"
             )
-    for ep in sources[done:]:
-        yield writer.append(to_episode(ds, ep, cfg))
+    check_sources(ds, sources[done:], cfg)
+    with claim(out, "swim data import-lerobot"):
+        writer = EpisodeWriter(out)
+        for ep in sources[done:]:
+            with library_errors(DataFormatError, ep.video_file or ep.data_file):
+                episode = to_episode(ds, ep, cfg)
+            yield writer.append(episode)
 
 
 def import_lerobot(root: str | Path, out: str | Path, cfg: LeRobotImportConfig | None = None) -> list[Path]:

@@ -8,16 +8,16 @@ A directory of records carries ``format.json`` naming its format and version.
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from swim.data.atomic import atomic_path, atomic_write_text
+from swim.errors import SwimError, reason
 
 
-class DataFormatError(ValueError):
+class DataFormatError(SwimError, ValueError):
     """A file that is not what its format says; the message names the file, the field and the fix."""
 
 
@@ -38,9 +38,13 @@ class Record:
     def __init__(self, path: Path, required: tuple[str, ...] = ()) -> None:
         self.path = Path(path)
         try:
-            self._npz = np.load(self.path, allow_pickle=False)
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise DataFormatError(f"{self.path}: not a readable .npz record ({exc}); delete it and rerun the stage that wrote it") from exc
+            npz = np.load(self.path, allow_pickle=False)
+        except Exception as exc:  # numpy and zipfile raise many types for a damaged file; all mean the same here
+            raise DataFormatError(f"{self.path}: not a readable .npz record ({reason(exc)}); delete it and rerun the stage "
+                                  "that wrote it") from exc
+        if not isinstance(npz, np.lib.npyio.NpzFile):
+            raise DataFormatError(f"{self.path}: holds a single .npy array, not an .npz record of named fields")
+        self._npz = npz
         missing = [k for k in (*required, "meta") if k not in self._npz.files]
         if missing:
             self._npz.close()
@@ -49,9 +53,12 @@ class Record:
     @property
     def meta(self) -> dict[str, Any]:
         try:
-            return json.loads(str(self._npz["meta"]))
-        except (ValueError, json.JSONDecodeError) as exc:
-            raise DataFormatError(f"{self.path}: field 'meta' is not valid JSON ({exc})") from exc
+            meta = json.loads(str(self._npz["meta"]))
+        except Exception as exc:  # a damaged member (zlib, CRC) or text that is not JSON
+            raise DataFormatError(f"{self.path}: field 'meta' is not valid JSON ({reason(exc)})") from exc
+        if not isinstance(meta, dict):
+            raise DataFormatError(f"{self.path}: field 'meta' holds a {type(meta).__name__}, expected a JSON object")
+        return meta
 
     @property
     def fields(self) -> list[str]:
@@ -65,8 +72,8 @@ class Record:
             raise DataFormatError(f"{self.path}: no field {key!r}; present: {self.fields}")
         try:
             return self._npz[key]
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise DataFormatError(f"{self.path}: field {key!r} is corrupt ({exc})") from exc
+        except Exception as exc:  # zlib.error, BadZipFile (CRC), ValueError (header), MemoryError (a damaged shape), ...
+            raise DataFormatError(f"{self.path}: field {key!r} is corrupt ({reason(exc)})") from exc
 
     def close(self) -> None:
         self._npz.close()
@@ -97,8 +104,10 @@ def check_format(root: Path, name: str, version: int) -> dict[str, Any]:
         raise DataFormatError(f"{root}: no format.json; this is not a {name} directory")
     try:
         info = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise DataFormatError(f"{path}: invalid JSON ({exc})") from exc
+    except (OSError, ValueError) as exc:  # unreadable, not UTF-8, not JSON
+        raise DataFormatError(f"{path}: invalid JSON ({reason(exc)})") from exc
+    if not isinstance(info, dict):
+        raise DataFormatError(f"{path}: holds a {type(info).__name__}, expected a JSON object")
     if info.get("format") != name:
         raise DataFormatError(f"{path}: format is {info.get('format')!r}, expected {name!r}")
     if info.get("version") != version:

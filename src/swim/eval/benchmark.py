@@ -32,6 +32,7 @@ import numpy as np
 from swim.affordance.config import AffordanceConfig
 from swim.agents.swim_agent import AgentConfig
 from swim.config import Config
+from swim.eval.stages import StageError
 from swim.hands.extract import ExtractionConfig
 from swim.machine import package_versions
 from swim.humanvideo.config import HumanVideoConfig
@@ -170,7 +171,6 @@ class Pipeline:
         from swim.eval.stages import StageCache
 
         self.spec, self.cfg, self.out, self.log = config, config.seeded(), Path(out), log
-        self.out.mkdir(parents=True, exist_ok=True)
         self.cache = StageCache(self.out / "stages", log)
         self.fail_at = fail_at  # tests: raise inside this stage, after its work, before it is marked done
         self._backend = None
@@ -180,7 +180,6 @@ class Pipeline:
             from swim.features.r3m import missing_weights_message
 
             raise FeatureError(missing_weights_message(config.r3m_weights) + " (RunConfig.r3m_weights: --set r3m_weights=PATH)")
-        config.save(self.out / "config.json")
 
     # --- helpers ---------------------------------------------------------------------------------
     def stage(self, name: str, key: Mapping[str, Any], fn: Callable[[Path], Mapping[str, Any] | None]) -> dict[str, Any]:
@@ -234,7 +233,7 @@ class Pipeline:
 
             s = run_extraction(self.p("humanvideo"), folder, c.extraction)
             if s["kept"] == 0:
-                raise RuntimeError(f"extraction kept no clip of {s['clips']} ({s['rejected']}); generate more human video")
+                raise StageError(f"extraction kept no clip of {s['clips']} ({s['rejected']}); generate more human video")
             return {"kept": s["kept"], "clips": s["clips"], "rejected": s["rejected"]}
 
         self.stage("clips", {"cfg": c.extraction}, extract)
@@ -344,6 +343,14 @@ class Pipeline:
 
     # --- the whole run -----------------------------------------------------------------------------
     def run(self) -> Path:
+        """Run (or resume) every stage in ``out``, held against a second run there; returns the report's page."""
+        from swim.data.lock import claim
+
+        with claim(self.out, "swim run"):
+            self.spec.save(self.out / "config.json")
+            return self._stages()
+
+    def _stages(self) -> Path:
         from swim.affordance import load
 
         c = self.cfg

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from swim.config import Config
+from swim.errors import UserError
 
 #: proposal sources: R_D's GMM, GMM samples re-anchored on G's grasps, G's own proposals
 SOURCES = ("gmm", "anchored", "affordance")
@@ -226,7 +227,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     cfg = RunConfig.load(run / "config.json").seeded()
     robot = next((r for r, ts in robots_of(cfg.tasks).items() if task in ts), None)
     if robot is None:
-        raise ValueError(f"task {task!r} is not one of the run's tasks ({', '.join(cfg.tasks)})")
+        raise UserError(f"task {task!r} is not one of the run's tasks ({', '.join(cfg.tasks)})")
     stages = run / "stages"
     for need in ("affordance", f"finetune-{robot}", f"collect-{task}"):
         if not (stages / need / "stage.json").is_file():

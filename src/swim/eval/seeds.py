@@ -14,6 +14,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from swim.data.lock import claim
+from swim.errors import UserError
 from swim.eval.benchmark import Pipeline, RunConfig, load_results
 from swim.eval.plotting import pyplot, save_figure
 from swim.eval.report import write_report
@@ -108,8 +110,13 @@ def run_seeds(config: RunConfig, seeds: Sequence[int], out: str | Path, log: Cal
     """Run ``config`` once per seed in ``out/seed-<s>`` (resuming finished stages) and write ``out/report``."""
     seeds = [int(s) for s in seeds]
     if not seeds or len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds {','.join(map(str, seeds))}: give distinct seeds, e.g. --seeds 0,1,2")
+        raise UserError(f"--seeds {','.join(map(str, seeds))}: give distinct seeds, e.g. --seeds 0,1,2")
     out = Path(out)
+    with claim(out, "swim run --seeds"):
+        return _run_seeds(config, seeds, out, log)
+
+
+def _run_seeds(config: RunConfig, seeds: list[int], out: Path, log: Callable[[str], None]) -> Path:
     per_seed = {}
     for s in seeds:
         log(f"=== seed {s} ({seeds.index(s) + 1} of {len(seeds)}): {out / folder_of(s)}")

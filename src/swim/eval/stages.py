@@ -18,18 +18,18 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from swim.data.atomic import atomic_write_text
+from swim.errors import SwimError
 
 MARKER = "stage.json"
 
 
-class StageError(RuntimeError):
+class StageError(SwimError, RuntimeError):
     """A cached stage that does not match the settings of this run."""
 
 
 class StageCache:
     def __init__(self, root: str | Path, log: Callable[[str], None] = print) -> None:
-        self.root = Path(root)
-        self.root.mkdir(parents=True, exist_ok=True)
+        self.root = Path(root)  # created with the first stage that runs
         self.log = log
         self.timings: dict[str, float] = {}
 
@@ -38,7 +38,15 @@ class StageCache:
 
     def done(self, name: str) -> dict[str, Any] | None:
         marker = self.path(name) / MARKER
-        return json.loads(marker.read_text()) if marker.exists() else None
+        if not marker.exists():
+            return None
+        try:
+            done = json.loads(marker.read_text())
+        except (OSError, ValueError) as exc:
+            raise StageError(f"{marker}: unreadable ({exc}); remove {self.path(name)} to redo the stage") from exc
+        if not isinstance(done, dict) or not {"key", "summary", "seconds"} <= set(done):
+            raise StageError(f"{marker}: not a stage record (needs key, summary, seconds); remove {self.path(name)} to redo the stage")
+        return done
 
     def run(self, name: str, key: Mapping[str, Any], fn: Callable[[Path], Mapping[str, Any] | None]) -> dict[str, Any]:
         """Run ``fn(folder)`` unless stage ``name`` finished with the same ``key``; returns its summary."""

@@ -14,10 +14,11 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from swim.errors import SwimError
 from swim.nn.precision import autocast, canonical
 
 
-class FeatureError(ValueError):
+class FeatureError(SwimError, ValueError):
     """Bad images or weights for a feature backend; the message names the input and the fix."""
 
 

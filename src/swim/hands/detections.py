@@ -37,9 +37,10 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from swim.data.atomic import atomic_write_bytes
+from swim.errors import SwimError
 
 
-class DetectionFormatError(ValueError):
+class DetectionFormatError(SwimError, ValueError):
     """A detections file that is not in the published schema (the message names the file and the field)."""
 
 

@@ -16,8 +16,10 @@ from typing import Callable
 import cv2
 import numpy as np
 
+from swim.errors import SwimError
 
-class HomographyError(ValueError):
+
+class HomographyError(SwimError, ValueError):
     """Too few reliable feature matches between two frames (the message names the frames)."""
 
 

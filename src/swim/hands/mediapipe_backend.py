@@ -12,12 +12,13 @@ from typing import Any
 
 import numpy as np
 
+from swim.errors import SwimError
 from swim.hands.detections import BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState
 
 INSTALL_HINT = "pip install 'swim[mediapipe]' (mediapipe==0.10.21, which carries its hand model)"
 
 
-class MediaPipeUnavailable(RuntimeError):
+class MediaPipeUnavailable(SwimError, RuntimeError):
     """MediaPipe is not installed, or is a build without the bundled hand model."""
 
 

@@ -16,8 +16,9 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from swim.data.atomic import atomic_write_text
-from swim.data.clips import ClipWriter
+from swim.data.atomic import atomic_write_text, remove_stale_temporaries
+from swim.data.clips import ClipWriter, shard_dir
+from swim.data.lock import claim
 from swim.data.npz import DataFormatError
 from swim.hands.detections import DetectionFormatError, FrameDetections, detections_path, read_video_detections
 from swim.hands.extract import REASONS, ExtractionConfig, Rejected, extract_clip
@@ -143,9 +144,9 @@ def _check_config(out: Path, cfg: ExtractionConfig) -> None:
         return
     try:
         info = json.loads(fmt.read_text())
-    except json.JSONDecodeError as e:
+    except (OSError, ValueError) as e:
         raise DataFormatError(f"{fmt}: invalid JSON ({e})") from None
-    old = info.get("extraction")
+    old = info.get("extraction") if isinstance(info, dict) else None
     if old is not None and old != cfg.to_dict():
         changed = sorted(k for k in set(old) | set(cfg.to_dict()) if old.get(k) != cfg.to_dict().get(k))
         raise DataFormatError(
@@ -172,50 +173,52 @@ def run_extraction(
     inputs = Inputs(epic, Path(detections) if detections else epic / "hand-objects")
     actions = shard_items(load_actions(epic, annotations), *shard)
     _check_config(out, cfg)
-    ClipWriter(out, shard=shard[0], extraction=cfg.to_dict())
-    tasks = [_Task(a, inputs, out, shard[0], cfg) for a in actions]
-    counts: Counter[str] = Counter()
-    errors: list[str] = []
-    frames = 0
-    t0 = time.perf_counter()
-    # the pool is forked before the progress bar starts its refresh thread (fork with threads can hang)
-    pool = mp.get_context("fork").Pool(workers) if workers > 1 and len(tasks) > 1 else None
-    try:
-        results = (
-            pool.imap(_run_one, tasks, chunksize=max(1, min(8, len(tasks) // (4 * workers))))
-            if pool is not None
-            else map(_run_one, tasks)
-        )
-        with progress_bar() as bar:
-            job = bar.add_task(f"extract shard {shard[0]}/{shard[1]}", total=len(tasks), status="")
-            for nid, status, message, n in results:
-                counts[status] += 1
-                if status != "existing":
-                    frames += n
-                if status not in ("kept", "existing") and len(errors) < MAX_ERRORS_KEPT:
-                    errors.append(message)
-                bar.update(job, advance=1, status=f"kept {counts['kept'] + counts['existing']}")
-        if pool is not None:
-            pool.close()
-    finally:
-        if pool is not None:
-            pool.terminate()  # after close(): a no-op for finished workers; on an interrupt it stops them
-            pool.join()
-    seconds = time.perf_counter() - t0
-    summary = {
-        "clips": len(tasks),
-        "kept": counts["kept"] + counts["existing"],
-        "written": counts["kept"],
-        "existing": counts["existing"],
-        "rejected": {r: counts[r] for r in REASONS if counts[r]},
-        "rejected_total": sum(counts[r] for r in REASONS),
-        "errors": errors,
-        "shard": f"{shard[0]}/{shard[1]}",
-        "workers": workers,
-        "frames": frames,
-        "seconds": round(seconds, 3),
-        "frames_per_second": round(frames / seconds, 1) if seconds > 0 else None,
-        "out": str(out),
-    }
-    atomic_write_text(out / f"extract_summary.shard-{shard[0]:05d}.json", json.dumps(summary, indent=2) + "\n")
+    with claim(shard_dir(out, shard[0]), "swim extract"):  # shards of one root are written by parallel jobs
+        remove_stale_temporaries(out, recursive=False)  # format.json's, of dead writers of this host
+        ClipWriter(out, shard=shard[0], extraction=cfg.to_dict())
+        tasks = [_Task(a, inputs, out, shard[0], cfg) for a in actions]
+        counts: Counter[str] = Counter()
+        errors: list[str] = []
+        frames = 0
+        t0 = time.perf_counter()
+        # the pool is forked before the progress bar starts its refresh thread (fork with threads can hang)
+        pool = mp.get_context("fork").Pool(workers) if workers > 1 and len(tasks) > 1 else None
+        try:
+            results = (
+                pool.imap(_run_one, tasks, chunksize=max(1, min(8, len(tasks) // (4 * workers))))
+                if pool is not None
+                else map(_run_one, tasks)
+            )
+            with progress_bar() as bar:
+                job = bar.add_task(f"extract shard {shard[0]}/{shard[1]}", total=len(tasks), status="")
+                for nid, status, message, n in results:
+                    counts[status] += 1
+                    if status != "existing":
+                        frames += n
+                    if status not in ("kept", "existing") and len(errors) < MAX_ERRORS_KEPT:
+                        errors.append(message)
+                    bar.update(job, advance=1, status=f"kept {counts['kept'] + counts['existing']}")
+            if pool is not None:
+                pool.close()
+        finally:
+            if pool is not None:
+                pool.terminate()  # after close(): a no-op for finished workers; on an interrupt it stops them
+                pool.join()
+        seconds = time.perf_counter() - t0
+        summary = {
+            "clips": len(tasks),
+            "kept": counts["kept"] + counts["existing"],
+            "written": counts["kept"],
+            "existing": counts["existing"],
+            "rejected": {r: counts[r] for r in REASONS if counts[r]},
+            "rejected_total": sum(counts[r] for r in REASONS),
+            "errors": errors,
+            "shard": f"{shard[0]}/{shard[1]}",
+            "workers": workers,
+            "frames": frames,
+            "seconds": round(seconds, 3),
+            "frames_per_second": round(frames / seconds, 1) if seconds > 0 else None,
+            "out": str(out),
+        }
+        atomic_write_text(out / f"extract_summary.shard-{shard[0]:05d}.json", json.dumps(summary, indent=2) + "\n")
     return summary

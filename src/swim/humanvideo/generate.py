@@ -12,7 +12,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import json
 import multiprocessing
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +19,9 @@ import cv2
 import numpy as np
 
 from swim.camera import Extrinsics, Intrinsics, project
-from swim.data.atomic import atomic_write_text
+from swim.data.atomic import atomic_directory, atomic_write_text
+from swim.data.lock import claim
+from swim.errors import SwimError
 from swim.hands.detections import detections_path, write_video_detections
 from swim.humanvideo import epic
 from swim.humanvideo.config import HumanVideoConfig
@@ -36,7 +37,7 @@ VERSION = 1
 MARKERS = ".humanvideo"  # per-video completion markers (with that video's CSV rows)
 
 
-class GenerationError(ValueError):
+class GenerationError(SwimError, ValueError):
     """The output folder cannot take this generation (another seed or config was written there)."""
 
 
@@ -137,31 +138,25 @@ def render_video(out: Path, spec: VideoSpec, cfg: HumanVideoConfig, seed: int, o
     targets = choose_targets(scene, rng, len(spec.clips))
     segments = [SegmentTruth(k, g, not no_grasp(c, cfg.no_grasp_fraction)) for k, (g, c) in enumerate(zip(targets, spec.clips))]
     detector = NoisyDetector(SegmentationLabels(scene), cfg.noise, scene.style.side, np.random.default_rng([seed, 2, spec.index]))
-    final = epic.frames_dir(out, vid)
-    tmp = final.parent / f".{vid}.partial"
-    for stale in (tmp, final):
-        if stale.exists():
-            shutil.rmtree(stale)
-    tmp.mkdir(parents=True)
     s = cfg.segmentation_scale
     rgb_r = Renderer(scene.model, cfg.height, cfg.width)
     seg_r = Renderer(scene.model, max(8, cfg.height // s), max(8, cfg.width // s))
     frames = []
     try:
-        for state in perform(scene, rng, cfg, segments):
-            rgb = rgb_r.rgb(scene.data, CAMERA)
-            ok, jpg = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
-            if not ok:
-                raise RuntimeError(f"{vid}: JPEG encoding failed at frame {state.frame}")
-            (tmp / epic.frame_name(state.frame)).write_bytes(jpg.tobytes())
-            labels = detector.map.labels(seg_r.segmentation(scene.data, CAMERA))
-            frames.append(detector.detect(vid, state, labels))
-            if on_clip is not None and state.segment is not None and state.frame == segments[state.segment].stop_frame:
-                on_clip()
+        with atomic_directory(epic.frames_dir(out, vid)) as tmp:  # a killed render leaves a recognisable temporary
+            for state in perform(scene, rng, cfg, segments):
+                rgb = rgb_r.rgb(scene.data, CAMERA)
+                ok, jpg = cv2.imencode(".jpg", rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
+                if not ok:
+                    raise RuntimeError(f"{vid}: JPEG encoding failed at frame {state.frame}")
+                (tmp / epic.frame_name(state.frame)).write_bytes(jpg.tobytes())
+                labels = detector.map.labels(seg_r.segmentation(scene.data, CAMERA))
+                frames.append(detector.detect(vid, state, labels))
+                if on_clip is not None and state.segment is not None and state.frame == segments[state.segment].stop_frame:
+                    on_clip()
     finally:
         rgb_r.close()
         seg_r.close()
-    tmp.rename(final)
     write_video_detections(detections_path(out / "hand-objects", vid), vid, frames)
     rows = []
     for seg in segments:
@@ -182,8 +177,10 @@ def _check_manifest(out: Path, manifest: dict) -> None:
         return
     try:
         old = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:
         raise GenerationError(f"{path}: unreadable ({exc}); delete it or choose another --out") from exc
+    if not isinstance(old, dict):
+        raise GenerationError(f"{path}: holds no generator manifest; delete it or choose another --out")
     for key in ("format", "version", "seed", "clips", "config"):
         if old.get(key) != manifest[key]:
             raise GenerationError(
@@ -208,30 +205,30 @@ def generate(out: str | Path, clips: int, seed: int, config: HumanVideoConfig | 
     if workers < 1:
         raise GenerationError(f"workers = {workers}: must be >= 1")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     manifest = _manifest(clips, seed, cfg)
     _check_manifest(out, manifest)
-    atomic_write_text(out / "generator.json", json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-    specs = plan(clips, cfg)
-    todo = [s for s in specs if not (out / MARKERS / f"{s.video_id}.json").exists()]
-    with progress_bar() as bar:
-        task = bar.add_task("humanvideo", total=clips, completed=clips - sum(len(s.clips) for s in todo), status="clips")
-        if workers == 1:
-            for spec in todo:
-                render_video(out, spec, cfg, seed, on_clip=lambda: bar.advance(task))
-        else:
-            ctx = multiprocessing.get_context("spawn")
-            with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-                futures = {pool.submit(_worker, (str(out), s, cfg.to_dict(), seed)): s for s in todo}
-                for fut in cf.as_completed(futures):
-                    fut.result()
-                    bar.advance(task, len(futures[fut].clips))
-    rows = []
-    frames = 0
-    for spec in specs:
-        marker = json.loads((out / MARKERS / f"{spec.video_id}.json").read_text())
-        rows += marker["rows"]
-        frames += int(marker["frames"])
-    atomic_write_text(out / epic.CSV_NAME, epic.csv_text(rows))
+    with claim(out, "swim humanvideo generate"):
+        atomic_write_text(out / "generator.json", json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        specs = plan(clips, cfg)
+        todo = [s for s in specs if not (out / MARKERS / f"{s.video_id}.json").exists()]
+        with progress_bar() as bar:
+            task = bar.add_task("humanvideo", total=clips, completed=clips - sum(len(s.clips) for s in todo), status="clips")
+            if workers == 1:
+                for spec in todo:
+                    render_video(out, spec, cfg, seed, on_clip=lambda: bar.advance(task))
+            else:
+                ctx = multiprocessing.get_context("spawn")
+                with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+                    futures = {pool.submit(_worker, (str(out), s, cfg.to_dict(), seed)): s for s in todo}
+                    for fut in cf.as_completed(futures):
+                        fut.result()
+                        bar.advance(task, len(futures[fut].clips))
+        rows = []
+        frames = 0
+        for spec in specs:
+            marker = json.loads((out / MARKERS / f"{spec.video_id}.json").read_text())
+            rows += marker["rows"]
+            frames += int(marker["frames"])
+        atomic_write_text(out / epic.CSV_NAME, epic.csv_text(rows))
     return {"out": str(out), "clips": len(rows), "videos": len(specs), "frames": frames, "rendered_videos": len(todo),
             "no_grasp_clips": sum(no_grasp(c, cfg.no_grasp_fraction) for c in range(clips))}

@@ -27,6 +27,7 @@ from typing import Any, Literal
 import torch
 
 from swim import machine
+from swim.errors import UserError
 
 Precision = Literal["auto", "float32", "bfloat16"]
 PRECISIONS: tuple[str, ...] = ("auto", "float32", "bfloat16")
@@ -48,7 +49,7 @@ def canonical(precision: str, what: str = "precision") -> str:
     """``precision`` as one of :data:`PRECISIONS` (aliases mapped); ValueError naming ``what`` otherwise."""
     name = ALIASES.get(precision, precision) if isinstance(precision, str) else precision
     if name not in PRECISIONS:
-        raise ValueError(f"{what} = {precision!r}: {CHOOSE}")
+        raise UserError(f"{what} = {precision!r}: {CHOOSE}")
     return name
 
 

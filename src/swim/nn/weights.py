@@ -7,8 +7,10 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
+from swim.errors import SwimError, reason
 
-class WeightFileError(ValueError):
+
+class WeightFileError(SwimError, ValueError):
     """A weight file that cannot be read or does not fit the model; the message names the file and keys."""
 
 
@@ -25,7 +27,7 @@ def read_state_dict(path: str | Path) -> dict[str, Tensor]:
         else:
             state = torch.load(path, weights_only=True, map_location="cpu")
     except Exception as exc:  # any reader failure becomes one clear error naming the file
-        raise WeightFileError(f"{path}: cannot read weights ({type(exc).__name__}: {exc}); expected a state dict saved by "
+        raise WeightFileError(f"{path}: cannot read weights ({reason(exc)}); expected a state dict saved by "
                               "torch.save(model.state_dict()) or safetensors") from exc
     # checkpoints often wrap the weights: {"state_dict": {...}} or {"r3m": {...}} (R3M's own files)
     if isinstance(state, dict) and not any(isinstance(v, Tensor) for v in state.values()):

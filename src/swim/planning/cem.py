@@ -32,6 +32,7 @@ import torch
 from torch import Tensor
 
 from swim import actions as A
+from swim.errors import SwimError
 from swim.planning.config import PlanningConfig
 
 Objective = Callable[[Tensor], Tensor]
@@ -44,7 +45,7 @@ _ROT_COLS = (1, 2)
 _FLOOR_COLS = (3, 4, 5, 6, 7, 8)
 
 
-class PlanningError(ValueError):
+class PlanningError(SwimError, ValueError):
     """Invalid planner input (proposals of the wrong shape, an objective that returns bad scores)."""
 
 

@@ -14,9 +14,10 @@ from typing import Protocol
 import numpy as np
 
 from swim.config import Config
+from swim.errors import SwimError
 
 
-class SafetyError(RuntimeError):
+class SafetyError(SwimError, RuntimeError):
     """A command refused by the safety layer (nothing was sent to the robot)."""
 
 

@@ -13,8 +13,10 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from swim.errors import SwimError
 
-class RenderingError(RuntimeError):
+
+class RenderingError(SwimError, RuntimeError):
     """No offscreen OpenGL context could be made."""
 
 

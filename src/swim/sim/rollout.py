@@ -21,6 +21,7 @@ import numpy as np
 from swim import actions as A
 from swim.camera import Extrinsics, Intrinsics, pixel_index
 from swim.data.episodes import Episode
+from swim.errors import UserError
 from swim.sim.env import SwimEnv
 
 #: the paper's episode structure
@@ -104,11 +105,11 @@ def make_policy(name: str, **kwargs: Any) -> Policy:
     try:
         factory = POLICIES[name]
     except KeyError:
-        raise ValueError(f"unknown policy {name!r}; known: {', '.join(sorted(POLICIES))}") from None
+        raise UserError(f"unknown policy {name!r}; known: {', '.join(sorted(POLICIES))}") from None
     try:
         return factory(**kwargs)
     except TypeError as exc:
-        raise ValueError(f"policy {name!r}: bad arguments {sorted(kwargs)} ({exc})") from None
+        raise UserError(f"policy {name!r}: bad arguments {sorted(kwargs)} ({exc})") from None
 
 
 register_policy("random", RandomPolicy)

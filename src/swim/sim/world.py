@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from swim.camera import Extrinsics, Intrinsics
+from swim.errors import UserError
 from swim.sim.rgbd import RGBDRenderer
 
 if TYPE_CHECKING:
@@ -54,7 +55,7 @@ class World:
 
     def __init__(self, task: Task, image_size: int = 64) -> None:
         if image_size < 8 or image_size > 512:
-            raise ValueError(f"image_size = {image_size}: expected 8..512 pixels (64 default, 128 as in the paper)")
+            raise UserError(f"image_size = {image_size}: expected 8..512 pixels (64 default, 128 as in the paper)")
         self.task = task
         self.robot = task.make_robot()
         self.xml = task.scene_mjcf(self.robot)

@@ -12,10 +12,12 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors import safe_open
 from safetensors.torch import load_model, save_model
 
 from swim.config import Config
 from swim.data.atomic import atomic_directory
+from swim.errors import SwimError, reason
 from swim.training.rng import rng_state, set_rng_state
 
 CONFIG = "config.json"
@@ -23,7 +25,7 @@ WEIGHTS = "model.safetensors"
 STATE = "state.pt"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(SwimError, ValueError):
     """A checkpoint directory that is missing, incomplete or for another model."""
 
 
@@ -76,18 +78,50 @@ def read_config(path: str | Path, cls: type[Config]) -> Config:
     return cls.load(path / CONFIG)
 
 
-def load_weights(path: str | Path, model: torch.nn.Module, *, strict: bool = True) -> None:
-    """Load ``model.safetensors`` into ``model`` (shapes must match the config it was built from)."""
-    path = Path(path)
+def _weights_file(path: Path) -> Path:
     weights = path / WEIGHTS
     if not weights.exists():
         raise CheckpointError(f"{path}: no {WEIGHTS}; the checkpoint is incomplete")
-    missing, unexpected = load_model(unwrap(model), str(weights), strict=False)
+    return weights
+
+
+def verify_weights(path: str | Path) -> None:
+    """Check that ``path/model.safetensors`` is a whole safetensors file (header and sizes), without loading it."""
+    weights = _weights_file(Path(path))
+    try:
+        with safe_open(str(weights), framework="pt") as fh:
+            fh.keys()
+    except Exception as exc:  # safetensors raises its own SafetensorError (and OSError) for damaged files
+        raise CheckpointError(f"{weights}: not a readable safetensors file ({reason(exc)}); it is damaged or "
+                              "truncated: copy it again or retrain") from exc
+
+
+def load_weights(path: str | Path, model: torch.nn.Module, *, strict: bool = True) -> None:
+    """Load ``model.safetensors`` into ``model`` (shapes must match the config it was built from)."""
+    weights = _weights_file(Path(path))
+    try:
+        missing, unexpected = load_model(unwrap(model), str(weights), strict=False)
+    except Exception as exc:  # a damaged file or a tensor of another shape: either way the file does not fit
+        raise CheckpointError(f"{weights}: cannot load the weights ({reason(exc)}); the file is damaged, truncated "
+                              "or from a model of another config") from exc
     if strict and (missing or unexpected):
         raise CheckpointError(
             f"{weights}: weights do not fit the model (missing {sorted(missing)[:5]}, unexpected {sorted(unexpected)[:5]}); "
             "was it trained with another config?"
         )
+
+
+def read_state(path: str | Path) -> dict[str, Any]:
+    """The training state ``state.pt`` of a checkpoint (step, optimiser, RNG, extra), checked for its keys."""
+    file = Path(path) / STATE
+    try:
+        state = torch.load(file, weights_only=True, map_location="cpu")
+    except Exception as exc:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for a damaged file
+        raise CheckpointError(f"{file}: not a readable training state ({reason(exc)}); the checkpoint is damaged") from exc
+    if not isinstance(state, dict) or not isinstance(state.get("step"), int) or not isinstance(state.get("rng"), dict) \
+            or not isinstance(state.get("extra", {}), dict):
+        raise CheckpointError(f"{file}: holds no training state of swim (needs step, rng, optimizer, extra)")
+    return state
 
 
 def load(
@@ -102,11 +136,17 @@ def load(
     if not exists(path):
         raise CheckpointError(f"{path}: not a complete checkpoint (needs {CONFIG}, {WEIGHTS}, {STATE})")
     load_weights(path, model)
-    state = torch.load(path / STATE, weights_only=True, map_location="cpu")
-    if optimizer is not None:
-        if state.get("optimizer") is None:
-            raise CheckpointError(f"{path / STATE}: holds no optimiser state to resume from")
-        optimizer.load_state_dict(state["optimizer"])
-    if restore_rng:
-        set_rng_state(state["rng"])
+    state = read_state(path)
+    try:
+        if optimizer is not None:
+            if state.get("optimizer") is None:
+                raise CheckpointError(f"{path / STATE}: holds no optimiser state to resume from")
+            optimizer.load_state_dict(state["optimizer"])
+        if restore_rng:
+            set_rng_state(state["rng"])
+    except CheckpointError:
+        raise
+    except Exception as exc:  # an optimiser or RNG state of another shape
+        raise CheckpointError(f"{path / STATE}: does not fit this run ({reason(exc)}); the checkpoint is damaged "
+                              "or from another config") from exc
     return TrainingState(step=int(state["step"]), extra=dict(state.get("extra") or {}))

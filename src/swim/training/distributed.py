@@ -12,6 +12,12 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
+from swim.errors import SwimError, UserError
+
+
+class DeviceError(SwimError, RuntimeError):
+    """A device asked for that this machine does not have."""
+
 
 @dataclass(frozen=True)
 class DistInfo:
@@ -35,7 +41,7 @@ def resolve_device(name: str = "auto", local_rank: int = 0) -> torch.device:
         return torch.device(f"cuda:{local_rank}") if torch.cuda.is_available() else torch.device("cpu")
     device = torch.device(name)
     if device.type == "cuda" and not torch.cuda.is_available():
-        raise RuntimeError(f"device {name!r} asked for, but torch sees no CUDA device; use --set train.device=cpu")
+        raise DeviceError(f"device {name!r} asked for, but torch sees no CUDA device; use --set train.device=cpu")
     return device
 
 
@@ -56,7 +62,7 @@ def init(device: str = "auto") -> DistInfo:
 def shard_batch(batch_size: int, info: DistInfo) -> slice:
     """The slice of a global batch this process trains on."""
     if batch_size % info.world_size:
-        raise ValueError(f"batch size {batch_size} is not divisible by the {info.world_size} processes; pick a multiple")
+        raise UserError(f"batch size {batch_size} is not divisible by the {info.world_size} processes; pick a multiple")
     per = batch_size // info.world_size
     return slice(info.rank * per, (info.rank + 1) * per)
 

@@ -15,6 +15,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from swim.errors import SwimError
+
 COLUMNS = (
     "narration_id", "participant_id", "video_id", "narration_timestamp", "start_timestamp", "stop_timestamp",
     "start_frame", "stop_frame", "narration", "verb", "verb_class", "noun", "noun_class", "all_nouns", "all_noun_classes",
@@ -23,7 +25,7 @@ REQUIRED = ("narration_id", "participant_id", "video_id", "start_frame", "stop_f
 _ID = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
-class AnnotationError(ValueError):
+class AnnotationError(SwimError, ValueError):
     """An annotation file that is missing, lacks a column, or holds a bad value (names file, row, column)."""
 
 

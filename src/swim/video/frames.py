@@ -13,10 +13,12 @@ from typing import Callable, Protocol, Sequence
 import cv2
 import numpy as np
 
+from swim.errors import SwimError, reason
+
 cv2.setNumThreads(1)  # extraction parallelises over processes; OpenCV's own threads only contend
 
 
-class FrameError(ValueError):
+class FrameError(SwimError, ValueError):
     """A frame that does not decode (the message names the file)."""
 
 
@@ -61,6 +63,20 @@ def read_jpeg(path: str | Path) -> np.ndarray:
     except OSError as e:
         raise FrameError(f"{path}: cannot read frame ({e.strerror})") from None
     return decode_jpeg(data, path)
+
+
+def read_image(path: str | Path, flag: str = "image") -> np.ndarray:
+    """An RGB image file (PNG, JPEG, ...) as (H, W, 3) uint8; any failure raises FrameError naming ``flag`` and the file."""
+    from PIL import Image
+
+    path = Path(path)
+    if not path.is_file():
+        raise MissingFrameError(f"{flag} {path}: no such image file")
+    try:
+        with Image.open(path) as img:
+            return np.asarray(img.convert("RGB"), dtype=np.uint8)
+    except Exception as exc:  # PIL raises OSError, ValueError, SyntaxError, DecompressionBombError, ... for bad files
+        raise FrameError(f"{flag} {path}: cannot read the image ({reason(exc)}); give a PNG or JPEG") from exc
 
 
 class FrameFolder:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence, TypeVar
 
+from swim.errors import UserError
 from swim.video.annotations import EpicAction
 
 T = TypeVar("T")
@@ -34,9 +35,9 @@ def parse_shard(spec: str) -> tuple[int, int]:
         i_s, n_s = spec.split("/")
         i, n = int(i_s), int(n_s)
     except ValueError:
-        raise ValueError(f"--shard {spec!r}: expected i/n, e.g. 0/4") from None
+        raise UserError(f"--shard {spec!r}: expected i/n, e.g. 0/4") from None
     if n < 1 or not 0 <= i < n:
-        raise ValueError(f"--shard {spec!r}: need n >= 1 and 0 <= i < n")
+        raise UserError(f"--shard {spec!r}: need n >= 1 and 0 <= i < n")
     return i, n
 
 

@@ -43,6 +43,10 @@ class SequenceSource(Protocol):
 
     def load(self, index: int, rng: np.random.Generator) -> SequenceItem: ...
 
+    def check(self) -> None:
+        """Read every item once; raises the reader's error (naming the file) on bad data."""
+        ...
+
 
 def resize_frames(frames: np.ndarray, size: int) -> np.ndarray:
     """(T, H, W, 3) uint8 -> (T, size, size, 3) uint8 (area interpolation when shrinking)."""
@@ -75,6 +79,10 @@ class ClipSequences:
     def __len__(self) -> int:
         return len(self.data)
 
+    def check(self) -> None:
+        """Read and validate every clip, so that bad data stops a run before it writes anything."""
+        self.data.check()
+
     def load(self, index: int, rng: np.random.Generator) -> SequenceItem:
         clip = self.data[index]
         n = clip.action_pixels.shape[0]
@@ -101,6 +109,10 @@ class EpisodeSequences:
 
     def __len__(self) -> int:
         return len(self.data)
+
+    def check(self) -> None:
+        """Read and validate every episode (NaN actions, truncated files, ...) before a run writes anything."""
+        self.data.check()
 
     def load(self, index: int, rng: np.random.Generator) -> SequenceItem:
         ep = self.data[index]

@@ -21,6 +21,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from swim import actions as A
+from swim.errors import SwimError
 from swim.nn.precision import autocast, dtype as precision_dtype
 from swim.worldmodel import losses as L
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
@@ -29,7 +30,7 @@ from swim.worldmodel.nvae import NVAEDecoder, NVAEEncoder
 from swim.worldmodel.rssm import RSSM, RSSMState
 
 
-class WorldModelInputError(ValueError):
+class WorldModelInputError(SwimError, ValueError):
     """Input tensors of the wrong shape, dtype or content; the message names the argument and the fix."""
 
 

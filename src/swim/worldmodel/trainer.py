@@ -16,6 +16,8 @@ from typing import Any, Callable
 import torch
 import torch.distributed as dist
 
+from swim.data.lock import claim
+from swim.errors import SwimError
 from swim.nn.precision import choice
 from swim.progress import progress_bar
 from swim.training import checkpoint as ckpt
@@ -30,7 +32,7 @@ from swim.worldmodel.pictures import reconstructions_and_rollouts, save_png
 CHECKPOINT = "checkpoint"
 
 
-class TrainingError(ValueError):
+class TrainingError(SwimError, ValueError):
     """A run that cannot start or resume as asked; the message says why and what to do."""
 
 
@@ -62,6 +64,21 @@ def load_model(directory: str | Path, device: str | torch.device = "cpu") -> Wor
     return model.to(device).eval()
 
 
+def init_checkpoint(job: WorldModelJobConfig, init: str | Path) -> Path:
+    """The checkpoint folder of ``--init`` (a training output or its ``checkpoint/``), checked to fit ``job``'s
+    model and to hold whole weights; raises TrainingError or CheckpointError before anything is written."""
+    init_path = Path(init)
+    init_path = init_path / CHECKPOINT if ckpt.exists(init_path / CHECKPOINT) else init_path
+    init_job = ckpt.read_config(init_path, WorldModelJobConfig)
+    if init_job.model != job.model:  # type: ignore[attr-defined]
+        raise TrainingError(
+            f"--init {init}: its model config differs from this run's; use the same --preset / model --set "
+            f"(init: {init_job.model}, here: {job.model})"  # type: ignore[attr-defined]
+        )
+    ckpt.verify_weights(init_path)
+    return init_path
+
+
 def train(
     job: WorldModelJobConfig,
     source: SequenceSource,
@@ -72,7 +89,8 @@ def train(
 ) -> TrainResult:
     """Train (or resume) W on ``source``, writing ``out/checkpoint``, ``out/metrics.jsonl``, ``out/tb``,
     ``out/pictures``. A rerun with the same settings resumes from the last checkpoint; ``init`` (a
-    checkpoint of the same architecture) seeds the weights of a fresh run (fine-tuning)."""
+    checkpoint of the same architecture) seeds the weights of a fresh run (fine-tuning). Every sequence of
+    ``source`` and the ``init`` checkpoint are checked before ``out`` is created or touched."""
     out = Path(out)
     cfg = job.train
     info = D.init(cfg.device)
@@ -80,6 +98,16 @@ def train(
     per_rank = D.shard_batch(cfg.batch_size, info)
     if len(source) == 0:
         raise TrainingError("empty data set: no sequences to train on")
+    source.check()
+    init_path = init_checkpoint(job, init) if init is not None else None
+    with claim(out, "swim world-model training"):
+        return _train(job, source, out, init_path, on_step, info, precision, per_rank)
+
+
+def _train(job: WorldModelJobConfig, source: SequenceSource, out: Path, init_path: Path | None,
+           on_step: Callable[[int], None] | None, info: D.DistInfo, precision: dict[str, Any], per_rank: slice) -> TrainResult:
+    """The body of :func:`train`, inputs checked and ``out`` held."""
+    cfg = job.train
     seed_everything(cfg.seed)  # the initial weights (a resumed run then restores the RNGs of its checkpoint)
     model = WorldModel(job.model).to(info.device)
     # fused: one C++ loop over all parameters, ~3x faster than the default on CPU (16 vs 49 ms per step at paper size)
@@ -94,15 +122,7 @@ def train(
                 "preset/--set (only train.iterations, checkpoint_every, log_every, pictures may change) or pick a new --out"
             )
         step = ckpt.load(out / CHECKPOINT, model, opt).step
-    elif init is not None:
-        init_path = Path(init)
-        init_path = init_path / CHECKPOINT if ckpt.exists(init_path / CHECKPOINT) else init_path
-        init_job = ckpt.read_config(init_path, WorldModelJobConfig)
-        if init_job.model != job.model:  # type: ignore[attr-defined]
-            raise TrainingError(
-                f"--init {init}: its model config differs from this run's; use the same --preset / model --set "
-                f"(init: {init_job.model}, here: {job.model})"  # type: ignore[attr-defined]
-            )
+    elif init_path is not None:
         ckpt.load_weights(init_path, model)
     net = D.wrap(model, info)
     total = cfg.iterations * cfg.batches_per_iteration

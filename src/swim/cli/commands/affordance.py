@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 
 from swim.cli.common import add_config_args, config_from_args, precision_arg, print_json
+from swim.errors import UserError, reason
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -91,20 +91,35 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _parse_box(text: str | None) -> tuple[float, float, float, float] | None:
     if not text:
         return None
-    parts = [float(x) for x in text.split(",")]
+    try:
+        parts = [float(x) for x in text.split(",")]
+    except ValueError:
+        parts = []
     if len(parts) != 4:
-        raise ValueError(f"--box {text!r}: expected four numbers u0,v0,u1,v1")
+        raise UserError(f"--box {text!r}: expected four numbers u0,v0,u1,v1")
     return tuple(parts)  # type: ignore[return-value]
 
 
-def _overlay(args: argparse.Namespace) -> int:
-    from PIL import Image
+def _read_depth(path: str, shape: tuple[int, int]) -> np.ndarray:
+    """``--depth``: a .npy (H, W) of finite positive metres, the image's size."""
+    try:
+        depth = np.load(path, allow_pickle=False)
+    except Exception as exc:  # missing, not .npy, damaged header, pickled
+        raise UserError(f"--depth {path}: not a readable .npy array ({reason(exc)})") from exc
+    if not isinstance(depth, np.ndarray) or depth.shape != shape or depth.dtype.kind not in "fiu" \
+            or not np.all(np.isfinite(depth)) or np.any(depth <= 0):
+        raise UserError(f"--depth {path}: expected finite positive metres of shape {shape} (the image's), "
+                        f"got {getattr(depth, 'shape', '?')} {getattr(depth, 'dtype', '')}")
+    return depth.astype(np.float32)
 
+
+def _overlay(args: argparse.Namespace) -> int:
     from swim.actions import spec_for
     from swim.affordance.model import load
     from swim.affordance.overlay import draw_proposals
     from swim.affordance.sample import predict, propose
     from swim.data.atomic import write_with
+    from swim.video.frames import read_image
 
     model, config = load(args.model)
     box = _parse_box(args.box)
@@ -122,11 +137,8 @@ def _overlay(args: argparse.Namespace) -> int:
             box = crop_box(obs, info["privileged"]["target_pos"], args.crop)
         robot = env.robot_spec.name
     else:
-        path = Path(args.image)
-        if not path.is_file():
-            raise FileNotFoundError(f"--image {path}: no such file")
-        rgb = np.asarray(Image.open(path).convert("RGB"))
-        depth = np.load(args.depth, allow_pickle=False).astype(np.float32) if args.depth else np.ones(rgb.shape[:2], np.float32)
+        rgb = read_image(args.image, "--image")
+        depth = _read_depth(args.depth, rgb.shape[:2]) if args.depth else np.ones(rgb.shape[:2], np.float32)
         robot = args.robot
     rng = np.random.default_rng(args.seed)
     acts = propose(model, rgb, depth, spec_for(robot), args.proposals, rng, config=config.sample, box=box, greedy_first=True)
@@ -144,7 +156,7 @@ def _probe(args: argparse.Namespace) -> int:
     tasks = task_names() if "all" in args.task else args.task
     unknown = sorted(set(tasks) - set(task_names()))
     if unknown:
-        raise ValueError(f"--task {unknown}: unknown; known tasks: {task_names()}")
+        raise UserError(f"--task {unknown}: unknown; known tasks: {task_names()}")
     model, config = load(args.model)
     per_task = [
         probe(model, config, t, args.episodes, seed=args.seed, crop=args.crop, image_size=args.image_size) for t in tasks

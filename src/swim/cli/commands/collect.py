@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 from swim.cli.common import print_json
+from swim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,7 +45,7 @@ def parse_policy_args(items: list[str]) -> dict[str, object]:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise ValueError(f"--policy-arg {item!r}: expected KEY=VALUE")
+            raise UserError(f"--policy-arg {item!r}: expected KEY=VALUE")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -63,39 +64,57 @@ def check_resumable(out: Path, task: str, policy: str, seed: int, image_size: in
     expected = {"task": task, "policy": policy, "seed": seed}
     for key, want in expected.items():
         if first.get(key) != want:
-            raise ValueError(
+            raise UserError(
                 f"{out}: its episodes were recorded with {key} = {first.get(key)!r}, this run asks for {want!r}; "
                 "use another --out or the same --task/--policy/--seed to resume"
             )
     size = first.get("info", {}).get("image_size")
     if size is not None and size != image_size:
-        raise ValueError(f"{out}: its episodes have --image-size {size}, this run asks for {image_size}; use another --out")
+        raise UserError(f"{out}: its episodes have --image-size {size}, this run asks for {image_size}; use another --out")
     if last.get("seed") != seed + len(ds) - 1:
-        raise ValueError(f"{out}: episode {len(ds) - 1} has seed {last.get('seed')}, expected {seed + len(ds) - 1}; the directory was not written by one run")
+        raise UserError(f"{out}: episode {len(ds) - 1} has seed {last.get('seed')}, expected {seed + len(ds) - 1}; the directory was not written by one run")
     return len(ds)
 
 
 def run(args: argparse.Namespace) -> int:
     from swim.data.episodes import EpisodeWriter
-    from swim.progress import progress_bar
-    from swim.sim.env import SwimEnv
-    from swim.sim.rollout import make_policy, run_episode
+    from swim.data.lock import claim
+    from swim.sim.rollout import make_policy
     from swim.sim.tasks.base import get_task
 
     if args.episodes < 1:
-        raise ValueError(f"--episodes = {args.episodes}: collect at least one episode")
+        raise UserError(f"--episodes = {args.episodes}: collect at least one episode")
     get_task(args.task)
     policy_args = parse_policy_args(args.policy_arg)
     if args.affordance:
         if args.policy != "affordance":
-            raise ValueError("--affordance DIR goes with --policy affordance (and only with it): the trained G to execute")
+            raise UserError("--affordance DIR goes with --policy affordance (and only with it): the trained G to execute")
         policy_args["affordance"] = args.affordance
     if args.policy == "affordance" and "affordance" not in policy_args:
-        raise ValueError("--policy affordance needs --affordance DIR: the trained G (`swim affordance train --out DIR`)")
+        raise UserError("--policy affordance needs --affordance DIR: the trained G (`swim affordance train --out DIR`)")
     policy = make_policy(args.policy, **policy_args)
     out = Path(args.out)
     done = check_resumable(out, args.task, args.policy, args.seed, args.image_size)
-    writer = EpisodeWriter(out)
+    with claim(out, "swim collect"):
+        successes = _record(args, policy, EpisodeWriter(out), done)
+    from swim.data.episodes import EpisodeDataset
+
+    summary = {"out": str(out), "task": args.task, "policy": args.policy, "new": args.episodes - done if done < args.episodes else 0,
+               "new_successes": successes, **EpisodeDataset(out).outcomes()}
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"{out}: {summary['episodes']} episodes ({summary['new']} new, {successes} of them successful; "
+              f"{summary['successes']} successful in all)")
+    return 0
+
+
+def _record(args: argparse.Namespace, policy, writer, done: int) -> int:  # type: ignore[no-untyped-def]
+    """Record episodes ``done .. args.episodes - 1`` with ``writer``; returns how many succeeded."""
+    from swim.progress import progress_bar
+    from swim.sim.env import SwimEnv
+    from swim.sim.rollout import run_episode
+
     successes = 0
     if done < args.episodes:
         env = SwimEnv(args.task, image_size=args.image_size, detector=getattr(policy, "needs_detector", False))
@@ -109,13 +128,4 @@ def run(args: argparse.Namespace) -> int:
                     bar.update(job, advance=1, status=f"success {successes}/{i + 1 - done}")
         finally:
             env.close()
-    from swim.data.episodes import EpisodeDataset
-
-    summary = {"out": str(out), "task": args.task, "policy": args.policy, "new": args.episodes - done if done < args.episodes else 0,
-               "new_successes": successes, **EpisodeDataset(out).outcomes()}
-    if args.json:
-        print_json(summary)
-    else:
-        print(f"{out}: {summary['episodes']} episodes ({summary['new']} new, {successes} of them successful; "
-              f"{summary['successes']} successful in all)")
-    return 0
+    return successes

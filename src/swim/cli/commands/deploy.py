@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 from swim.cli.common import add_config_args, config_from_args, print_json
 
@@ -29,20 +30,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_deploy)
 
 
-def _read_goal(path: str):
-    import numpy as np
-    from PIL import Image
-
-    try:
-        return np.asarray(Image.open(path).convert("RGB"), dtype=np.uint8)
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"--goal {path}: cannot read the image ({exc}); give a PNG or JPEG") from exc
-
-
 def _deploy(args: argparse.Namespace) -> int:
     from swim.agents.deploy import DEPLOY_SEED, build_agent, run_trials, task_episodes
     from swim.agents.swim_agent import AgentConfig
+    from swim.data.episodes import EpisodeWriter
+    from swim.data.lock import claim
     from swim.sim.tasks.base import get_task
+    from swim.video.frames import read_image
 
     get_task(args.task)
     config = config_from_args(AgentConfig, args)
@@ -53,7 +47,7 @@ def _deploy(args: argparse.Namespace) -> int:
         from swim.features import make_backend
 
         features = make_backend(args.features, args.r3m_weights)
-    goal = _read_goal(args.goal) if args.goal else None
+    goal = read_image(args.goal, "--goal") if args.goal else None
     episodes = task_episodes(args.episodes, args.task)
     g = None
     if args.affordance and args.agent != "bc_affordance":
@@ -61,14 +55,11 @@ def _deploy(args: argparse.Namespace) -> int:
 
         g = load(args.affordance)
     agent = build_agent(args.agent, episodes, config, world_model=args.world_model, affordance=g, features=features)
-    writer = None
-    if args.out:
-        from swim.data.episodes import EpisodeWriter
-
-        writer = EpisodeWriter(args.out)
-    res = run_trials(agent, args.task, args.trials, seed=DEPLOY_SEED + 1000 * args.seed, image_size=args.image_size,
-                     closed_loop=config.closed_loop, goal=goal,
-                     on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None)
+    with claim(args.out, "swim deploy") if args.out else contextlib.nullcontext():
+        writer = EpisodeWriter(args.out) if args.out else None
+        res = run_trials(agent, args.task, args.trials, seed=DEPLOY_SEED + 1000 * args.seed, image_size=args.image_size,
+                         closed_loop=config.closed_loop, goal=goal,
+                         on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None)
     s = res.summary()
     s["rd_episodes"] = len(episodes)
     s["prepare_seconds"] = agent.prepare_seconds

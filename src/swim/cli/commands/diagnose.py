@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from swim.errors import UserError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("diagnose", help="success funnel of a finished run: proposals executed in the trial worlds, W's ranking")
@@ -32,9 +34,9 @@ def parse_variants(specs: list[str]) -> dict[str, dict[str, str]]:
         name, sep, rest = spec.partition(":")
         pairs = [kv.partition("=") for kv in rest.split(",") if kv]
         if not sep or not name or not pairs or any(not k or not eq for k, eq, _ in pairs):
-            raise ValueError(f"--variant {spec!r}: expected NAME:KEY=VALUE[,KEY=VALUE], e.g. no_gmm:planning.gmm_proposals=0")
+            raise UserError(f"--variant {spec!r}: expected NAME:KEY=VALUE[,KEY=VALUE], e.g. no_gmm:planning.gmm_proposals=0")
         if name in out:
-            raise ValueError(f"--variant {spec!r}: the name {name!r} is taken; choose another")
+            raise UserError(f"--variant {spec!r}: the name {name!r} is taken; choose another")
         out[name] = {k: v for k, _, v in pairs}
     return out
 
@@ -56,7 +58,7 @@ def _diagnose(args: argparse.Namespace) -> int:
     tasks = list(run_tasks) if args.task == "all" else [t.strip() for t in args.task.split(",") if t.strip()]
     unknown = [t for t in tasks if t not in run_tasks]
     if unknown:
-        raise ValueError(f"--task {args.task}: {', '.join(unknown)} not among the run's tasks ({', '.join(run_tasks)})")
+        raise UserError(f"--task {args.task}: {', '.join(unknown)} not among the run's tasks ({', '.join(run_tasks)})")
     base = parse_overrides(args.base)
     funnels = {t: [task_funnel(f, t, config, variants, base=base) for f in folders] for t in tasks}
     pooled = {t: pool(fs) for t, fs in funnels.items()}

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,9 +50,9 @@ def _extract(args: argparse.Namespace) -> int:
     from swim.video.sampling import parse_shard
 
     if args.epic is None or args.out is None:
-        raise ValueError("swim extract needs --epic DIR and --out CLIPS (or a subcommand: overlay, evaluate)")
+        raise UserError("swim extract needs --epic DIR and --out CLIPS (or a subcommand: overlay, evaluate)")
     if args.workers < 1:
-        raise ValueError(f"--workers {args.workers}: must be >= 1")
+        raise UserError(f"--workers {args.workers}: must be >= 1")
     cfg = config_from_args(ExtractionConfig, args)
     summary = run_extraction(
         args.epic, args.out, cfg, detections=args.detections, annotations=args.annotations,

@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,7 +47,7 @@ def _generate(args: argparse.Namespace) -> int:
     if args.size is not None:  # WxH into the config fields, before any --set so that --set wins
         match = re.fullmatch(r"(\d+)x(\d+)", args.size.strip())
         if not match:
-            raise ValueError(f"--size {args.size!r}: expected WxH, e.g. 456x256")
+            raise UserError(f"--size {args.size!r}: expected WxH, e.g. 456x256")
         args.set = [f"width={match.group(1)}", f"height={match.group(2)}"] + list(args.set)
     if args.fps is not None:
         args.set = [f"fps={args.fps}"] + list(args.set)

@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from swim.cli.main import UserError
+    from swim.errors import UserError
     from swim.eval.benchmark import Pipeline, RunConfig
     from swim.eval.seeds import run_seeds
 

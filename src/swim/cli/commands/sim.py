@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from swim.cli.common import print_json
+from swim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,7 +50,7 @@ def oracle_stats(task: str, episodes: int, seed: int, image_size: int = 64) -> d
     from swim.sim.rollout import OraclePolicy, run_episode
 
     if episodes < 1:
-        raise ValueError(f"--episodes = {episodes}: run at least one episode")
+        raise UserError(f"--episodes = {episodes}: run at least one episode")
     env = SwimEnv(task, image_size=image_size)
     policy = OraclePolicy()
     successes, failed, seconds = 0, [], 0.0
@@ -105,7 +106,7 @@ def run_render(args: argparse.Namespace) -> int:
 
     tasks = resolve_tasks(args.task)
     if len(tasks) != 1:
-        raise ValueError(f"--task {args.task!r}: render takes one task")
+        raise UserError(f"--task {args.task!r}: render takes one task")
     task = tasks[0]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -60,23 +60,38 @@ def _pretrain(args: argparse.Namespace) -> int:
 
 
 def _finetune(args: argparse.Namespace) -> int:
+    from swim.data.lock import claim
     from swim.worldmodel.data import EpisodeSequences
-    from swim.worldmodel.trainer import train
+    from swim.worldmodel.trainer import init_checkpoint, train
 
     job = _job(args)
-    rewards = None if args.rewards == "none" else _reward_labels(args)
-    source = EpisodeSequences(args.episodes, job.model.image_size, job.train.seq_len, rewards)
-    return _report(train(job, source, args.out, init=args.init))
+    source = EpisodeSequences(args.episodes, job.model.image_size, job.train.seq_len)
+    source.check()  # the episodes, the --init checkpoint and the feature backend before OUT is created or touched
+    if args.init is not None:
+        init_checkpoint(job, args.init)
+    rewards = args.rewards != "none"
+    backend = _backend(args) if rewards else None
+    with claim(args.out, "swim worldmodel finetune"):
+        if rewards:
+            source.reward_fn = _reward_labels(args, backend)
+        return _report(train(job, source, args.out, init=args.init))
 
 
-def _reward_labels(args: argparse.Namespace):  # type: ignore[no-untyped-def]
-    """The reward function of the goal-distance labels in ``OUT/rewards.npz``, computed first if absent."""
-    from swim.agents.rewards import LABELS, compute_labels, load_labels, reward_fn
+def _backend(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """The feature backend of the reward labels, unless ``OUT/rewards.npz`` already holds them."""
+    from swim.agents.rewards import LABELS
     from swim.features import make_backend
+
+    return None if (Path(args.out) / LABELS).is_file() else make_backend(args.rewards, args.r3m_weights)
+
+
+def _reward_labels(args: argparse.Namespace, backend):  # type: ignore[no-untyped-def]
+    """The reward function of the goal-distance labels in ``OUT/rewards.npz``, computed with ``backend`` if absent."""
+    from swim.agents.rewards import LABELS, compute_labels, load_labels, reward_fn
 
     path = Path(args.out) / LABELS
     if not path.is_file():
-        compute_labels(args.episodes, make_backend(args.rewards, args.r3m_weights), args.out, log=print)
+        compute_labels(args.episodes, backend, args.out, log=print)
     return reward_fn(load_labels(path, args.episodes))
 
 

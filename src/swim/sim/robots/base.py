@@ -36,10 +36,11 @@ import mujoco
 import numpy as np
 
 from swim.actions import RobotActionSpec
+from swim.errors import SwimError
 from swim.sim import mjcf
 
 
-class SimError(RuntimeError):
+class SimError(SwimError, RuntimeError):
     """A simulation set-up error (a model without the expected names, a goal the oracle cannot reach)."""
 
 

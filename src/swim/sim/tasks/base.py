@@ -34,6 +34,7 @@ import numpy as np
 
 from swim import actions as A
 from swim.camera import project
+from swim.errors import UserError
 from swim.sim.robots.base import Graspable, Robot, SimError
 
 if TYPE_CHECKING:
@@ -155,7 +156,7 @@ def get_task(name: str) -> Task:
     try:
         return TASKS[name]()
     except KeyError:
-        raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(task_names())}") from None
+        raise UserError(f"unknown task {name!r}; known tasks: {', '.join(task_names())}") from None
 
 
 def tasks_for(predicate: Callable[[type[Task]], bool]) -> list[str]:
