@@ -59,7 +59,10 @@ class SafeArm:
         self.limits = limits
 
     def check_target(self, position: np.ndarray, rotation: np.ndarray) -> None:
-        p, r = np.asarray(position, dtype=float), np.asarray(rotation, dtype=float)
+        try:
+            p, r = np.asarray(position, dtype=float), np.asarray(rotation, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise SafetyError(f"target {position!r} / {rotation!r} is not numeric ({exc}); refused") from None
         if p.shape != (3,) or r.shape != (3,):
             raise SafetyError(f"target position {p.shape} / rotation {r.shape}: expected (3,) each")
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(r))):

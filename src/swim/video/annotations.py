@@ -66,46 +66,53 @@ def read_annotations(path: str | Path) -> list[EpicAction]:
     except OSError as e:
         raise AnnotationError(f"{path}: cannot read annotations ({e.strerror})") from None
     with fh:
-        reader = csv.DictReader(fh)
-        header = reader.fieldnames or []
-        missing = [c for c in REQUIRED if c not in header]
-        if missing:
-            raise AnnotationError(
-                f"{path}: annotations CSV lacks required column {missing[0]!r}"
-                + (f" (and {missing[1:]})" if len(missing) > 1 else "")
-                + f"; expected the EPIC_100 header: {', '.join(COLUMNS)}"
+        try:
+            return _read_rows(csv.DictReader(fh), path)
+        except (UnicodeDecodeError, csv.Error) as e:  # bytes that are not UTF-8 text, a NUL byte, a runaway quote
+            raise AnnotationError(f"{path}: not a readable CSV file ({e}); expected the EPIC_100 annotations") from None
+
+
+def _read_rows(reader: csv.DictReader, path: Path) -> list[EpicAction]:
+    """The actions of an open annotations CSV (``path`` names it in errors)."""
+    header = reader.fieldnames or []
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise AnnotationError(
+            f"{path}: annotations CSV lacks required column {missing[0]!r}"
+            + (f" (and {missing[1:]})" if len(missing) > 1 else "")
+            + f"; expected the EPIC_100 header: {', '.join(COLUMNS)}"
+        )
+    actions = []
+    for row_no, row in enumerate(reader, start=2):
+        for c in REQUIRED:
+            if row.get(c) is None:
+                raise AnnotationError(f"{path}: row {row_no} has no value for column {c!r} (short row)")
+        start = _int(row["start_frame"], path, row_no, "start_frame")
+        stop = _int(row["stop_frame"], path, row_no, "stop_frame")
+        if start < 1 or stop < start:
+            raise AnnotationError(f"{path}: row {row_no}: start_frame {start} / stop_frame {stop}: need 1 <= start_frame <= stop_frame")
+        nid = row["narration_id"]
+        if not _ID.match(nid):
+            raise AnnotationError(f"{path}: row {row_no} column 'narration_id' = {nid!r} must match [A-Za-z0-9_.-]+")
+        vid = row["video_id"]
+        if not _ID.match(vid):
+            raise AnnotationError(f"{path}: row {row_no} column 'video_id' = {vid!r} must match [A-Za-z0-9_.-]+")
+        actions.append(
+            EpicAction(
+                narration_id=nid,
+                participant_id=row["participant_id"],
+                video_id=vid,
+                start_frame=start,
+                stop_frame=stop,
+                narration=row["narration"],
+                verb=row["verb"],
+                noun=row["noun"],
+                verb_class=_int(row.get("verb_class") or "-1", path, row_no, "verb_class"),
+                noun_class=_int(row.get("noun_class") or "-1", path, row_no, "noun_class"),
+                start_timestamp=row.get("start_timestamp") or "",
+                stop_timestamp=row.get("stop_timestamp") or "",
             )
-        actions = []
-        for row_no, row in enumerate(reader, start=2):
-            for c in REQUIRED:
-                if row.get(c) is None:
-                    raise AnnotationError(f"{path}: row {row_no} has no value for column {c!r} (short row)")
-            start = _int(row["start_frame"], path, row_no, "start_frame")
-            stop = _int(row["stop_frame"], path, row_no, "stop_frame")
-            if start < 1 or stop < start:
-                raise AnnotationError(f"{path}: row {row_no}: start_frame {start} / stop_frame {stop}: need 1 <= start_frame <= stop_frame")
-            nid = row["narration_id"]
-            if not _ID.match(nid):
-                raise AnnotationError(f"{path}: row {row_no} column 'narration_id' = {nid!r} must match [A-Za-z0-9_.-]+")
-            vid = row["video_id"]
-            if not _ID.match(vid):
-                raise AnnotationError(f"{path}: row {row_no} column 'video_id' = {vid!r} must match [A-Za-z0-9_.-]+")
-            actions.append(
-                EpicAction(
-                    narration_id=nid,
-                    participant_id=row["participant_id"],
-                    video_id=vid,
-                    start_frame=start,
-                    stop_frame=stop,
-                    narration=row["narration"],
-                    verb=row["verb"],
-                    noun=row["noun"],
-                    verb_class=_int(row.get("verb_class") or "-1", path, row_no, "verb_class"),
-                    noun_class=_int(row.get("noun_class") or "-1", path, row_no, "noun_class"),
-                    start_timestamp=row.get("start_timestamp") or "",
-                    stop_timestamp=row.get("stop_timestamp") or "",
-                )
-            )
+        )
     return actions
 
 
