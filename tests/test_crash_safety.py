@@ -117,6 +117,14 @@ def test_a_failed_command_leaves_no_folder_behind(tmp_path: Path) -> None:
             pass
 
 
+def test_a_metrics_line_torn_by_a_kill_is_dropped_on_resume(tmp_path: Path) -> None:
+    from swim.training.metrics import MetricsWriter, read_metrics
+
+    (tmp_path / "metrics.jsonl").write_text('{"step": 1, "x": 1.0}\n{"step": 2, "x": 2.0}\n{"step": 3, "x"')
+    MetricsWriter(tmp_path, resume_step=2, tensorboard=False).close()
+    assert read_metrics(tmp_path) == [{"step": 1, "x": 1.0}, {"step": 2, "x": 2.0}]
+
+
 def test_claims_nest_within_a_process(tmp_path: Path) -> None:
     with claim(tmp_path, "outer"):
         with claim(tmp_path, "inner"):

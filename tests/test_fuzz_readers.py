@@ -132,6 +132,15 @@ def _fuzz_record_bytes(reader: Callable[[Path], Any], source: Path, target: Path
     only_project_errors(lambda: reader(target))
 
 
+def _fuzz_record_fields(reader: Callable[[Path], Any], source: Path, target: Path, data: st.DataObject) -> None:
+    from swim.data.npz import write_record
+
+    arrays, meta = data.draw(mutated_fields(*_record(source)))
+    target.parent.mkdir(exist_ok=True)
+    write_record(target, arrays, meta)
+    only_project_errors(lambda: reader(target))
+
+
 @FUZZ
 @given(data=st.data())
 def test_episode_records_damaged_on_disk(episode_dir: Path, work: Path, data: st.DataObject) -> None:
@@ -144,30 +153,18 @@ def test_episode_records_damaged_on_disk(episode_dir: Path, work: Path, data: st
 @given(data=st.data())
 def test_episode_records_with_wrong_fields(episode_dir: Path, work: Path, data: st.DataObject) -> None:
     from swim.data.episodes import episode_paths, read_episode
-    from swim.data.npz import write_record
 
-    arrays, meta = data.draw(mutated_fields(*_record(episode_paths(episode_dir)[0])))
-    target = work / "badf" / "episode_000000.npz"
-    target.parent.mkdir(exist_ok=True)
-    write_record(target, arrays, meta)
-    only_project_errors(lambda: read_episode(target))
+    _fuzz_record_fields(read_episode, episode_paths(episode_dir)[0], work / "badf" / "episode_000000.npz", data)
 
 
 @FUZZ
 @given(data=st.data())
 def test_clip_records_damaged(clip_dir: Path, work: Path, data: st.DataObject) -> None:
     from swim.data.clips import clip_paths, read_clip
-    from swim.data.npz import write_record
 
     source = clip_paths(clip_dir)[0]
-    target = work / "badclip" / source.name
-    if data.draw(st.booleans()):
-        _fuzz_record_bytes(read_clip, source, target, data)
-    else:
-        arrays, meta = data.draw(mutated_fields(*_record(source)))
-        target.parent.mkdir(exist_ok=True)
-        write_record(target, arrays, meta)
-        only_project_errors(lambda: read_clip(target))
+    fuzz = _fuzz_record_bytes if data.draw(st.booleans()) else _fuzz_record_fields
+    fuzz(read_clip, source, work / "badclip" / source.name, data)
 
 
 @FUZZ

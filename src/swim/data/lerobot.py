@@ -130,8 +130,10 @@ class LeRobotDataset:
             self.info = json.loads(info_path.read_text())
         except FileNotFoundError:
             raise DataFormatError(f"{info_path}: not found; --root must be a LeRobot dataset (with meta/info.json)") from None
-        except json.JSONDecodeError as exc:
+        except (OSError, ValueError) as exc:  # unreadable, not UTF-8, not JSON
             raise DataFormatError(f"{info_path}: not valid JSON ({exc})") from exc
+        if not isinstance(self.info, dict) or not isinstance(self.info.get("features"), (dict, type(None))):
+            raise DataFormatError(f"{info_path}: not a LeRobot info.json (an object with a 'features' object)")
         version = str(self.info.get("codebase_version", ""))
         if version.startswith("v2"):
             self.version = 2

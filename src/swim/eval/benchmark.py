@@ -461,4 +461,9 @@ class Pipeline:
 
 
 def load_results(out: str | Path) -> dict:
-    return json.loads((Path(out) / "report" / "results.json").read_text())
+    """``OUT/report/results.json`` of a finished run."""
+    from swim.errors import library_errors
+
+    path = Path(out) / "report" / "results.json"
+    with library_errors(StageError, path, f"rerun `swim run` on {out} to rewrite it"):
+        return json.loads(path.read_text())

@@ -32,8 +32,10 @@ def load_truth(root: str | Path) -> dict[str, dict]:
     for f in files:
         try:
             t = json.loads(f.read_text())
-        except json.JSONDecodeError as e:
+        except (OSError, ValueError) as e:  # unreadable, not UTF-8, not JSON
             raise DataFormatError(f"{f}: invalid JSON ({e})") from None
+        if not isinstance(t, dict):
+            raise DataFormatError(f"{f}: ground truth is a JSON {type(t).__name__}, expected an object")
         for key in ("grasp", "hand_path", "image_size"):
             if key not in t:
                 raise DataFormatError(f"{f}: ground truth lacks field {key!r}")

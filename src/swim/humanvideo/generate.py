@@ -21,7 +21,7 @@ import numpy as np
 from swim.camera import Extrinsics, Intrinsics, project
 from swim.data.atomic import atomic_directory, atomic_write_text
 from swim.data.lock import claim
-from swim.errors import SwimError
+from swim.errors import SwimError, library_errors
 from swim.hands.detections import detections_path, write_video_detections
 from swim.humanvideo import epic
 from swim.humanvideo.config import HumanVideoConfig
@@ -226,9 +226,11 @@ def generate(out: str | Path, clips: int, seed: int, config: HumanVideoConfig | 
         rows = []
         frames = 0
         for spec in specs:
-            marker = json.loads((out / MARKERS / f"{spec.video_id}.json").read_text())
-            rows += marker["rows"]
-            frames += int(marker["frames"])
+            marker_file = out / MARKERS / f"{spec.video_id}.json"
+            with library_errors(GenerationError, marker_file, "delete it to render that video again"):
+                marker = json.loads(marker_file.read_text())
+                rows += marker["rows"]
+                frames += int(marker["frames"])
         atomic_write_text(out / epic.CSV_NAME, epic.csv_text(rows))
     return {"out": str(out), "clips": len(rows), "videos": len(specs), "frames": frames, "rendered_videos": len(todo),
             "no_grasp_clips": sum(no_grasp(c, cfg.no_grasp_fraction) for c in range(clips))}

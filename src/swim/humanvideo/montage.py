@@ -8,6 +8,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from swim.data.npz import DataFormatError
+from swim.errors import library_errors
 from swim.hands.detections import HandSide, HandState, detections_path, read_video_detections
 from swim.humanvideo import epic
 
@@ -45,11 +47,15 @@ def montage(root: str | Path, narration_id: str, out_png: str | Path, n: int = 6
     tile shows the contact points as seen in that frame.
     """
     root = Path(root)
-    truth = json.loads((root / "truth" / f"{narration_id}.json").read_text())
-    vid = truth["video_id"]
+    truth_file = root / "truth" / f"{narration_id}.json"
+    if not truth_file.is_file():
+        raise DataFormatError(f"{truth_file}: no ground truth for --narration-id {narration_id}; see {root / 'truth'}")
+    with library_errors(DataFormatError, truth_file, "regenerate the set with `swim humanvideo generate`"):
+        truth = json.loads(truth_file.read_text())
+        vid = truth["video_id"]
+        frames = set(np.linspace(truth["start_frame"], truth["stop_frame"], n).round().astype(int).tolist())
+        contact = truth["contact_frame"]
     dets = read_video_detections(detections_path(root / "hand-objects", vid), vid)
-    frames = set(np.linspace(truth["start_frame"], truth["stop_frame"], n).round().astype(int).tolist())
-    contact = truth["contact_frame"]
     if contact is not None and contact not in frames:
         frames.discard(min(frames, key=lambda f: abs(f - contact) if f != truth["start_frame"] else 1 << 30))
         frames.add(contact)

@@ -7,6 +7,9 @@ import math
 from pathlib import Path
 from typing import Mapping
 
+from swim.data.atomic import atomic_write_text
+from swim.errors import NonFiniteError
+
 
 class MetricsWriter:
     """Appends ``{"step": s, key: value, ...}`` lines to ``DIR/metrics.jsonl`` and events to ``DIR/tb``.
@@ -24,8 +27,8 @@ class MetricsWriter:
             return
         self.dir.mkdir(parents=True, exist_ok=True)
         if resume_step is not None and self.path.exists():
-            kept = [line for line in self.path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= resume_step]
-            self.path.write_text("".join(line + "\n" for line in kept))
+            kept = [line for line in self.path.read_text(errors="replace").splitlines() if _step(line) <= resume_step]
+            atomic_write_text(self.path, "".join(line + "\n" for line in kept))
         elif resume_step is None and self.path.exists():
             self.path.unlink()
         if tensorboard:
@@ -44,12 +47,20 @@ class MetricsWriter:
             for key, value in clean.items():
                 self._tb.add_scalar(key, value, step)
         if bad:
-            raise FloatingPointError(f"non-finite metrics at step {step}: {bad}; lower the learning rate or check the data")
+            raise NonFiniteError(f"non-finite metrics at step {step}: {bad}; lower the learning rate or check the data")
 
     def close(self) -> None:
         if self._tb is not None:
             self._tb.close()
             self._tb = None
+
+
+def _step(line: str) -> float:
+    """The step of a metrics line; infinite for a line a killed run left half written (so it is dropped on resume)."""
+    try:
+        return float(json.loads(line)["step"])
+    except (ValueError, KeyError, TypeError):
+        return float("inf")
 
 
 def read_metrics(directory: str | Path) -> list[dict[str, float]]:
