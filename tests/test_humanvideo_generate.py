@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from swim.camera import Extrinsics, Intrinsics, project
+from swim.data.atomic import HOST, is_temporary
 from swim.hands.detections import HandState, detections_path, read_video_detections
 from swim.humanvideo import epic
 from swim.humanvideo.config import HumanVideoConfig, NoiseConfig
@@ -76,7 +77,7 @@ def test_layout_and_csv_are_epic(noisy_set: Path) -> None:
         assert img.shape == (72, 128, 3)
         dets = read_video_detections(detections_path(root / "hand-objects", vid), vid)
         assert sorted(dets) == list(range(1, len(names) + 1))
-    assert not list(root.rglob("*.partial")) and not list(root.rglob("*.tmp"))
+    assert not [p for p in root.rglob("*") if is_temporary(p.name)]
 
 
 def test_same_seed_same_bytes_and_resume(noisy_set: Path, tmp_path: Path) -> None:
@@ -90,15 +91,17 @@ def test_same_seed_same_bytes_and_resume(noisy_set: Path, tmp_path: Path) -> Non
     (again / MARKERS / "P01_02.json").unlink()
     frames = again / "P01" / "rgb_frames" / "P01_02"
     shutil.rmtree(frames)
-    (frames.parent / ".P01_02.partial").mkdir()
+    (frames.parent / ".P01_02.partial").mkdir()  # as a swim before tagged temporaries left it
     (frames.parent / ".P01_02.partial" / "frame_0000000001.jpg").write_bytes(b"junk")
+    killed = frames.parent / f".P01_02.swimtmp~{HOST}~{2**22 + 1}~0badf00d"  # a writer killed with SIGKILL
+    killed.mkdir()
     kept = (again / "P01" / "rgb_frames" / "P01_01" / "frame_0000000001.jpg").stat().st_mtime_ns
     summary = generate(again, CLIPS, SEED, _cfg())
     assert summary["rendered_videos"] == 1
     assert (again / "P01" / "rgb_frames" / "P01_01" / "frame_0000000001.jpg").stat().st_mtime_ns == kept
     for f in files:
         assert (noisy_set / f).read_bytes() == (again / f).read_bytes(), f
-    assert not (frames.parent / ".P01_02.partial").exists()
+    assert not (frames.parent / ".P01_02.partial").exists() and not killed.exists()
     with pytest.raises(GenerationError, match="seed"):
         generate(again, CLIPS, SEED + 1, _cfg())
 

@@ -75,12 +75,14 @@ def test_stage_cache_resumes_after_failure(tmp_path):
     assert len(EpisodeDataset(tmp_path / "stages" / "collect-drawer")) == 2  # the work done is on disk
     assert pipe.cache.done("collect-drawer") is None  # ... but the stage is not marked finished
 
+    written = {p: p.stat().st_mtime_ns for p in (tmp_path / "stages" / "collect-drawer").glob("episode_*.npz")}
     logs.clear()
     again = Pipeline(cfg, tmp_path, log=logs.append)
     again.train_affordance()  # finished stage: not rerun (it would train G for real)
     assert any("affordance: cached" in m for m in logs)
     summary = again.collect()["drawer"]
-    assert summary["episodes"] == 2 and summary["new"] == 0  # resumed: nothing recollected
+    assert summary["episodes"] == 2 and "new" not in summary  # the stage's result, not one invocation's count
+    assert {p: p.stat().st_mtime_ns for p in written} == written  # resumed: nothing recollected
     assert again.cache.done("collect-drawer") is not None
     bigger = Pipeline(cfg.with_overrides({"episodes_per_task": "3"}), tmp_path, log=logs.append)
     with pytest.raises(Exception, match="other settings"):

@@ -268,8 +268,10 @@ class Pipeline:
                 from swim.agents.policy import AffordancePolicy, collect_episodes
 
                 g = g or load(self.p("affordance"))
-                return collect_episodes(task, AffordancePolicy(g, region=c.agent.region), c.episodes_per_task, folder,
-                                        seed=collection_seed(task, c.seed), image_size=c.image_size)
+                s = collect_episodes(task, AffordancePolicy(g, region=c.agent.region), c.episodes_per_task, folder,
+                                     seed=collection_seed(task, c.seed), image_size=c.image_size)
+                return {k: v for k, v in s.items() if k != "new"}  # "new" counts one invocation's episodes: a resumed
+                # stage would report fewer, and results.json would differ from an uninterrupted run's
 
             out[task] = self.stage(f"collect-{task}", {"episodes": c.episodes_per_task, "image_size": c.image_size,
                                                        "seed0": collection_seed(task, c.seed), "region": c.agent.region}, fn)
