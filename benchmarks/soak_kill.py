@@ -5,10 +5,11 @@ results of an uninterrupted run, with no temporary or lock file left and no fini
 
 The reference is an uninterrupted ``swim run --preset debug`` (made first unless ``--reference`` names one).
 Its stages (``stages/*/stage.json``: order and seconds) give a timeline; ``--kills`` moments are drawn uniformly
-over it (seeded by ``--seed``) and sorted. For moment k, in stage S at offset o, attempt k runs until its output
-says stage S is running (or has passed it), then o seconds more, and is killed with its whole process group; so
-kills land in every stage, between a write and its rename, and (when S resumes from a checkpoint and ends
-sooner) in the stages after it. A last attempt runs to the end. Prints one JSON object: kills, the stage each
+over it (seeded by ``--seed``) and sorted, each naming a stage S (longer stages draw more kills). Attempt k runs
+until its output says S is running (or has passed it), then a random quarter of S's reference duration at most
+(stages run up to ~3x faster or slower with the machine's load, so a later offset could miss the run's end), and
+is killed with its whole process group; so kills land in every stage, between a write and its rename, and (when S
+resumes from a checkpoint and ends sooner) in the stages after it. A last attempt runs to the end. Prints one JSON object: kills, the stage each
 landed in, stages recomputed (a stage that printed ``done`` and later ran again), leftovers (temporaries and
 lock files after the last attempt), and whether results.json equals the reference's (timings, which no two
 runs share, left out).
@@ -105,7 +106,7 @@ def main() -> int:
     targets = []
     for t in moments:
         i = max(i for i, s in enumerate(starts) if s <= t)
-        targets.append((order[i], round(t - starts[i], 2)))
+        targets.append((order[i], round(rng.uniform(0, 0.25 * timeline[i][1]), 2)))
     soak = args.work / "soak"
     finished_stages: set[str] = set()
     recomputed: list[str] = []

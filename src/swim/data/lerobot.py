@@ -334,12 +334,22 @@ def episode_actions(rows: dict[str, list[Any]], ep: SourceEpisode, cfg: LeRobotI
 
 
 def check_sources(ds: LeRobotDataset, sources: list[SourceEpisode], cfg: LeRobotImportConfig) -> None:
-    """Read every episode's actions and check its video file is there, before an import writes anything."""
+    """Read every episode's actions and open its video (container and stream headers, no decoding), before an
+    import writes anything."""
+    import av
+
+    videos = set()
     for ep in sources:
         with library_errors(DataFormatError, ep.data_file):
             episode_actions(ds.read_rows(ep, [cfg.action_key]), ep, cfg)
         if ep.video_file is not None and not ep.video_file.is_file():
             raise DataFormatError(f"{ep.video_file}: video file of episode {ep.index} not found")
+        videos.add(ep.video_file)
+    for video in sorted(v for v in videos if v is not None):
+        with library_errors(DataFormatError, video, "the video is damaged or truncated"):
+            with av.open(str(video)) as container:
+                if not container.streams.video:
+                    raise DataFormatError(f"{video}: holds no video stream")
 
 
 def to_episode(ds: LeRobotDataset, ep: SourceEpisode, cfg: LeRobotImportConfig) -> Episode:
