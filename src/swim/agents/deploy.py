@@ -18,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from swim.data.episodes import Episode
+from swim.errors import UserError
 from swim.hardware.episode import EpisodeRecorder, record_episode, task_label
 from swim.hardware.robot import Robot
 from swim.eval.stats import success_summary
@@ -92,7 +93,7 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
     from swim.hardware.sim import SimRobot
 
     if trials < 1:
-        raise ValueError(f"trials = {trials}: run at least one trial")
+        raise UserError(f"trials = {trials}: run at least one trial")
     res = TrialResults(task=task, agent=agent.name, precision=getattr(agent, "precision", None))
     if robot is None:
         robot = SimRobot(task, image_size=image_size, detector=getattr(agent, "needs_detector", False))

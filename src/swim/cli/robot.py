@@ -9,6 +9,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from swim.errors import UserError
 from swim.hardware.backends import CAMERAS, ROBOTS
 
 
@@ -45,7 +46,7 @@ def robot_from_args(args: argparse.Namespace, task: str, *, detector: bool = Fal
     config, config_dir = (None, None)
     if args.robot_config:
         if args.robot == "sim":
-            raise ValueError("--robot-config describes a real or fake robot; add --robot fake|franka|stretch")
+            raise UserError("--robot-config describes a real or fake robot; add --robot fake|franka|stretch")
         config, config_dir = load_robot_config(args.robot_config)
     extrinsics = load_extrinsics(args.extrinsics) if args.extrinsics else None
     return make_robot(args.robot, task=task, camera=args.camera, frames=args.frames, config=config, config_dir=config_dir,

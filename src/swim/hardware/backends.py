@@ -16,6 +16,7 @@ import numpy as np
 from swim import actions as A
 from swim.camera import Extrinsics
 from swim.config import Config
+from swim.errors import UserError
 from swim.hardware.arm import ArmConfig, ArmRobot
 from swim.hardware.camera import Camera, ReplayCamera
 from swim.hardware.robot import Robot
@@ -76,15 +77,15 @@ def make_camera(kind: str, *, frames: str | Path | None = None, serial: str = ""
     """``replay`` (``frames``: a frame folder or .bag) or ``realsense``; ``sim`` cameras belong to ``--robot sim``."""
     if kind == "replay":
         if not frames:
-            raise ValueError("--camera replay needs --frames DIR (a folder of RGB-D frames: `swim robot frames`) or a .bag file")
+            raise UserError("--camera replay needs --frames DIR (a folder of RGB-D frames: `swim robot frames`) or a .bag file")
         return ReplayCamera(frames)
     if kind == "realsense":
         from swim.hardware.realsense import RealSenseCamera
 
         return RealSenseCamera(serial=serial, width=width, height=height, fps=fps)
     if kind == "sim":
-        raise ValueError("--camera sim is the simulator's own camera: it goes with --robot sim only")
-    raise ValueError(f"unknown camera {kind!r}; choose one of {', '.join(CAMERAS)}")
+        raise UserError("--camera sim is the simulator's own camera: it goes with --robot sim only")
+    raise UserError(f"unknown camera {kind!r}; choose one of {', '.join(CAMERAS)}")
 
 
 def make_robot(kind: str, *, task: str | None = None, camera: str | None = None, frames: str | Path | None = None,
@@ -95,20 +96,20 @@ def make_robot(kind: str, *, task: str | None = None, camera: str | None = None,
     ``config`` (default :meth:`RobotConfig.for_robot`) with ``camera``/``frames`` overriding its own; ``extrinsics``
     None reads the config's calibration file when it exists, else the camera's recording (a replay folder's)."""
     if kind not in ROBOTS:
-        raise ValueError(f"unknown robot {kind!r}; choose one of {', '.join(ROBOTS)}")
+        raise UserError(f"unknown robot {kind!r}; choose one of {', '.join(ROBOTS)}")
     if kind == "sim":
         if camera not in (None, "sim"):
-            raise ValueError(f"--robot sim renders its own camera; --camera {camera} goes with a real or fake robot")
+            raise UserError(f"--robot sim renders its own camera; --camera {camera} goes with a real or fake robot")
         if not task:
-            raise ValueError("--robot sim needs --task (see `swim tasks`)")
+            raise UserError("--robot sim needs --task (see `swim tasks`)")
         from swim.hardware.sim import SimRobot
 
         return SimRobot(task, image_size=image_size, detector=detector)
     if camera == "sim":
-        raise ValueError(f"--robot {kind} cannot use --camera sim (the simulator's own camera); use replay or realsense")
+        raise UserError(f"--robot {kind} cannot use --camera sim (the simulator's own camera); use replay or realsense")
     cfg = config if config is not None else RobotConfig.for_robot(kind, image_size=image_size)
     if cfg.robot != kind:
-        raise ValueError(f"--robot {kind} but the robot config is for {cfg.robot!r}")
+        raise UserError(f"--robot {kind} but the robot config is for {cfg.robot!r}")
     cfg = replace(cfg, camera=camera or cfg.camera, frames=str(frames) if frames else cfg.frames)
     base = config_dir if config_dir is not None else Path(".")
     frames_path = (base / cfg.frames) if cfg.frames else None

@@ -29,6 +29,7 @@ import numpy as np
 from swim.camera import Extrinsics, Intrinsics
 from swim.data.atomic import atomic_write_text
 from swim.data.npz import read_format_file
+from swim.errors import UserError
 from swim.hardware.geometry import invert_pose, matrix_to_rpy, pose_matrix, rotation_angle, rpy_to_matrix
 from swim.hardware.robot import HardwareError
 
@@ -82,16 +83,16 @@ class BoardSpec:
             marker = float(parts[2]) if len(parts) > 2 else 0.75 * square
             dictionary = parts[3] if len(parts) > 3 else cls.dictionary
         except (ValueError, IndexError) as exc:
-            raise ValueError(f"--board {text!r}: expected SXxSY:SQUARE_M:MARKER_M[:DICT], e.g. 5x7:0.04:0.03:DICT_4X4_50") from exc
+            raise UserError(f"--board {text!r}: expected SXxSY:SQUARE_M:MARKER_M[:DICT], e.g. 5x7:0.04:0.03:DICT_4X4_50") from exc
         spec = cls(sx, sy, square, marker, dictionary)
         spec.board()  # validates
         return spec
 
     def board(self) -> Any:
         if not hasattr(cv2.aruco, self.dictionary):
-            raise ValueError(f"ArUco dictionary {self.dictionary!r} unknown to OpenCV (e.g. DICT_4X4_50, DICT_5X5_100)")
+            raise UserError(f"ArUco dictionary {self.dictionary!r} unknown to OpenCV (e.g. DICT_4X4_50, DICT_5X5_100)")
         if not (0 < self.marker < self.square) or min(self.squares_x, self.squares_y) < 3:
-            raise ValueError(f"board {self}: needs >= 3x3 squares and 0 < marker < square")
+            raise UserError(f"board {self}: needs >= 3x3 squares and 0 < marker < square")
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
         return cv2.aruco.CharucoBoard((self.squares_x, self.squares_y), self.square, self.marker, d)
 

@@ -18,6 +18,7 @@ import numpy as np
 from swim import actions as A
 from swim.camera import Extrinsics, Intrinsics
 from swim.data.episodes import Episode
+from swim.errors import UserError
 from swim.hardware.robot import Robot, StepResult
 from swim.sim.rollout import Policy, policy_rng
 
@@ -86,7 +87,7 @@ def task_label(robot: Robot, task: str | None) -> str:
     if own is not None:
         return own
     if not task:
-        raise ValueError(f"robot {robot.backend}: name the task the episodes are of (--task NAME)")
+        raise UserError(f"robot {robot.backend}: name the task the episodes are of (--task NAME)")
     return task
 
 

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from swim import actions as A
+from swim.errors import SwimError
 from swim.sim.executor import OUTCOMES, StepResult
 
 __all__ = ["OUTCOMES", "StepResult", "Feature", "Robot", "HardwareError", "NotConnectedError", "MissingExtraError",
@@ -37,7 +38,7 @@ __all__ = ["OUTCOMES", "StepResult", "Feature", "Robot", "HardwareError", "NotCo
 PROPRIOCEPTION = ("x", "y", "z", "roll", "pitch", "yaw", "holding")
 
 
-class HardwareError(RuntimeError):
+class HardwareError(SwimError, RuntimeError):
     """A robot or camera that cannot do what was asked (not connected, a missing file, a device error)."""
 
 

@@ -23,10 +23,11 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from swim.config import Config
+from swim.errors import SwimError
 from swim.hardware.geometry import rotation_angle, rpy_to_matrix
 
 
-class SafetyError(RuntimeError):
+class SafetyError(SwimError, RuntimeError):
     """A command refused by the safety layer (nothing was sent to the robot)."""
 
 
@@ -90,7 +91,10 @@ class SafeArm:
 
     def check_target(self, position: np.ndarray, rotation: np.ndarray) -> None:
         """Raise :class:`SafetyError` unless the pose is finite, inside the workspace and within the joint limits."""
-        p, r = np.asarray(position, dtype=float), np.asarray(rotation, dtype=float)
+        try:
+            p, r = np.asarray(position, dtype=float), np.asarray(rotation, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise SafetyError(f"target {position!r} / {rotation!r} is not numeric ({exc}); refused") from None
         if p.shape != (3,) or r.shape != (3,):
             raise SafetyError(f"target position {p.shape} / rotation {r.shape}: expected (3,) each")
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(r))):

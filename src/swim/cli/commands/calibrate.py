@@ -8,6 +8,7 @@ from pathlib import Path
 
 from swim.cli.common import print_json
 from swim.cli.robot import add_robot_args
+from swim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,7 +42,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         if args.poses_file:
             raw = np.asarray(json.loads(Path(args.poses_file).read_text()), dtype=np.float64)
             if raw.ndim != 2 or raw.shape[1] != 6:
-                raise ValueError(f"--poses-file {args.poses_file}: expected a list of [x, y, z, roll, pitch, yaw]")
+                raise UserError(f"--poses-file {args.poses_file}: expected a list of [x, y, z, roll, pitch, yaw]")
             poses = [(r[:3], r[3:]) for r in raw]
         else:
             a = robot.config  # the arm's ArmConfig: poses around its home

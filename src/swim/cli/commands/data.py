@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.errors import UserError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -79,7 +80,7 @@ def _export_lerobot(args: argparse.Namespace) -> int:
     data = EpisodeDataset(*args.episodes).require_nonempty()
     keep = [i for i in range(len(data)) if args.task is None or data.meta(i).get("task") == args.task]
     if not keep:
-        raise ValueError(f"--task {args.task}: none of the {len(data)} episodes is of that task")
+        raise UserError(f"--task {args.task}: none of the {len(data)} episodes is of that task")
     out = export_lerobot([data[i] for i in keep], args.out, fps=args.fps, name=Path(args.out).name)
     summary = {"out": str(out), "episodes": len(keep)}
     if args.json:

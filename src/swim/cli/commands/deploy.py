@@ -8,6 +8,7 @@ and moves nothing."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 from swim.cli.common import add_config_args, config_from_args, print_json
 from swim.cli.robot import add_robot_args
@@ -37,26 +38,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_deploy)
 
 
-def _read_goal(path: str):
-    import numpy as np
-    from PIL import Image
-
-    try:
-        return np.asarray(Image.open(path).convert("RGB"), dtype=np.uint8)
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"--goal {path}: cannot read the image ({exc}); give a PNG or JPEG") from exc
-
-
 def _deploy(args: argparse.Namespace) -> int:
     from swim.agents.deploy import DEPLOY_SEED, build_agent, run_trials, task_episodes
     from swim.agents.swim_agent import AgentConfig
     from swim.cli.robot import ask_success, dry_run, robot_from_args
+    from swim.data.episodes import EpisodeWriter
+    from swim.data.lock import claim
+    from swim.errors import UserError
     from swim.sim.tasks.base import get_task
+    from swim.video.frames import read_image
 
     if args.robot == "sim":
         get_task(args.task)
     elif not args.goal:
-        raise ValueError(f"--robot {args.robot} needs --goal IMAGE: a real scene has no goal image of its own")
+        raise UserError(f"--robot {args.robot} needs --goal IMAGE: a real scene has no goal image of its own")
     config = config_from_args(AgentConfig, args)
     if args.closed_loop:
         config = config.with_overrides({"closed_loop": "true"})
@@ -65,7 +60,7 @@ def _deploy(args: argparse.Namespace) -> int:
         from swim.features import make_backend
 
         features = make_backend(args.features, args.r3m_weights)
-    goal = _read_goal(args.goal) if args.goal else None
+    goal = read_image(args.goal, "--goal") if args.goal else None
     episodes = task_episodes(args.episodes, args.task)
     g = None
     if args.affordance and args.agent != "bc_affordance":
@@ -73,7 +68,7 @@ def _deploy(args: argparse.Namespace) -> int:
 
         g = load(args.affordance)
     if args.robot != "sim" and g is not None and config.region.source == "detector":
-        raise ValueError(f"--robot {args.robot} has no detector (the simulator's is privileged state): "
+        raise UserError(f"--robot {args.robot} has no detector (the simulator's is privileged state): "
                          "add --set region.source=goal (G looks where the goal image differs) or region.source=none")
     agent = build_agent(args.agent, episodes, config, world_model=args.world_model, affordance=g, features=features)
     robot = robot_from_args(args, args.task, detector=getattr(agent, "needs_detector", False),
@@ -98,14 +93,11 @@ def _deploy(args: argparse.Namespace) -> int:
         else:
             print(f"dry run: {len(s['actions'])} actions planned, proposals and plan drawn in {s['dry_run']}; nothing moved")
         return 0
-    writer = None
-    if args.out:
-        from swim.data.episodes import EpisodeWriter
-
-        writer = EpisodeWriter(args.out)
-    res = run_trials(agent, args.task, args.trials, seed=seed, image_size=args.image_size,
-                     closed_loop=config.closed_loop, goal=goal,
-                     on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None, robot=robot)
+    with claim(args.out, "swim deploy") if args.out else contextlib.nullcontext():
+        writer = EpisodeWriter(args.out) if args.out else None
+        res = run_trials(agent, args.task, args.trials, seed=seed, image_size=args.image_size,
+                         closed_loop=config.closed_loop, goal=goal,
+                         on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None, robot=robot)
     s = res.summary()
     s["rd_episodes"] = len(episodes)
     s["prepare_seconds"] = agent.prepare_seconds

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from swim.cli.common import print_json
+from swim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -65,7 +66,7 @@ def _frames(args: argparse.Namespace) -> int:
     from swim.hardware.camera import write_frames
 
     if args.count < 1:
-        raise ValueError(f"--count = {args.count}: record at least one frame")
+        raise UserError(f"--count = {args.count}: record at least one frame")
     if args.camera == "sim":
         from swim.camera import Extrinsics, Intrinsics
         from swim.hardware.sim import SimRobot
