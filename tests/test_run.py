@@ -28,9 +28,10 @@ def test_presets():
     quick = RunConfig.preset("quick")
     assert quick.trials == 25 and len(quick.tasks) == 6 and quick.extraction.compensate_camera is False  # nested preset applied
     assert quick.finetune_job().model == quick.pretrain.model  # fine-tuning keeps the pre-trained architecture
-    medium = RunConfig.preset("medium")  # quick's parts, trained longer
+    medium = RunConfig.preset("medium")  # quick's parts, W trained longer on more data, quick's G
     assert medium.pretrain.model == quick.pretrain.model and medium.humanvideo == quick.humanvideo
-    assert medium.affordance.train.steps > quick.affordance.train.steps and medium.episodes_per_task > quick.episodes_per_task
+    assert medium.affordance == quick.affordance and medium.episodes_per_task > quick.episodes_per_task
+    assert medium.pretrain.train.iterations > quick.pretrain.train.iterations and medium.finetune.iterations > quick.finetune.iterations
     assert "medium" in RunConfig.preset_names()
     assert robots_of(paper.tasks) == {"franka": ["cabinet", "veggies", "knife"], "stretch": ["drawer", "dishwasher", "can"]}
     with pytest.raises(ValueError, match="tasks"):

@@ -86,9 +86,10 @@ class RunConfig(Config):
         "paper": {"finetune.seq_len": "10", "finetune.iterations": "300", "finetune.batch_size": "24"},
     }
 
-    #: ``medium``: quick's parts trained longer, for success in about 30 minutes on 2 cores (docs/run.md)
+    #: ``medium``: quick's W trained longer on more data, for success in about 15 minutes on 2 cores (docs/run.md). G keeps
+    #: quick's 60 steps: a 600-step G made success worse (seed 0: 0.44 against 0.49; knife 0.16 against 0.32)
     DERIVED_PRESETS: ClassVar = {
-        "medium": ("quick", {"human_clips": "200", "episodes_per_task": "40", "affordance.train.steps": "600",
+        "medium": ("quick", {"human_clips": "200", "episodes_per_task": "40",
                              "pretrain.train.iterations": "24", "finetune.iterations": "20", "continual_iterations": "4"}),
     }
 
