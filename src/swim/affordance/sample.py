@@ -189,6 +189,15 @@ def propose(
     if greedy_first and m > 0:
         way[0] = traj[0, picks]
     pixels_c = np.concatenate([grasp[:, None], way], axis=1)  # (n, 1 + m, 2)
+    return pixel_actions(pixels_c, box, depth, spec, rng, config, greedy_first=greedy_first)
+
+
+def pixel_actions(pixels_c: np.ndarray, box: Box, depth: np.ndarray, spec: RobotActionSpec, rng: np.random.Generator,
+                  config: SampleConfig, *, greedy_first: bool = False) -> np.ndarray:
+    """Mode-0 sequences (n, 1 + m, 9) from a grasp and ``m`` waypoint pixels per proposal, ``pixels_c`` (n, 1 + m, 2)
+    in the coordinates of the (snapped) crop ``box``: depth read at the grasp pixel plus the robot's offset, the
+    waypoints' depths on :func:`proposal_depths`'s path, a rotation from the robot's set (0 for a greedy first)."""
+    n, m = pixels_c.shape[0], pixels_c.shape[1] - 1
     # a pixel exactly on the right / bottom border would index past the image: keep it just inside
     pixels = np.clip(_to_full(np.clip(pixels_c, 0.0, 1.0), box), 0.0, np.nextafter(np.float32(1.0), np.float32(0.0)))
     d_grasp = depth_at(depth, pixels[:, 0], config.depth_window) + spec.grasp_depth_offset
@@ -198,3 +207,17 @@ def propose(
         rotation[0] = 0.0
     out = actions.affordance(pixels.astype(np.float32), depths.astype(np.float32), np.repeat(rotation[:, None], 1 + m, axis=1))
     return actions.validate(out, spec, name="affordance proposal")
+
+
+def propose_in_crop(rgb: np.ndarray, depth: np.ndarray, spec: RobotActionSpec, n: int, rng: np.random.Generator, *,
+                    config: SampleConfig = SampleConfig(), box: Box | None = None) -> np.ndarray:
+    """N proposals (n, 1 + config.waypoints, 9) like :func:`propose`'s, without G: the grasp and every post-grasp
+    pixel drawn uniformly in the crop ``box`` (the paper's MBRL-Pix and BC-Pix action space); depths and rotation
+    as :func:`pixel_actions` makes them."""
+    _check_rgb(rgb)
+    if depth.shape != rgb.shape[:2]:
+        raise UserError(f"depth of shape {depth.shape} does not match rgb {rgb.shape[:2]}; register depth to the colour image")
+    if n < 1:
+        raise UserError(f"n = {n}: ask for at least one proposal")
+    _, box = _snap(rgb, box)
+    return pixel_actions(rng.random((n, 1 + config.waypoints, 2)), box, depth, spec, rng, config)

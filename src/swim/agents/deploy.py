@@ -140,18 +140,25 @@ def task_episodes(roots: list[str], task: str) -> list[Episode]:
 
 def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model: str | None = None,
                 affordance: Any = None, features: Any = None) -> Any:
-    """``swim`` / ``mbrl_affordance`` (a W directory; G as (model, config) or None) or ``bc_affordance`` (a
-    :mod:`swim.features` backend) over the episodes R_D."""
+    """An agent of :data:`swim.agents.kinds.KINDS` over the episodes R_D: a planner through W (a W directory;
+    ``affordance`` G as (model, config), None for GMM proposals only; ``pix`` agents draw uniform crop pixels with
+    G's sample settings instead) or filtered BC (``features``: a :mod:`swim.features` backend)."""
+    from swim.affordance.config import SampleConfig
+    from swim.agents.kinds import AGENTS, KINDS
+    from swim.agents.sources import CropSource
     from swim.agents.swim_agent import BCAffordanceAgent, DeployError, SwimAgent
 
-    if kind == "bc_affordance":
+    if kind not in KINDS:
+        raise DeployError(f"unknown agent {kind!r}; choose one of {', '.join(AGENTS)}")
+    spec = KINDS[kind]
+    if not spec.uses_world_model:
         if features is None:
-            raise DeployError("bc_affordance needs a feature backend (swim.features.make_backend)")
-        return BCAffordanceAgent(features, episodes, config)
-    if kind not in ("swim", "mbrl_affordance"):
-        raise DeployError(f"unknown agent {kind!r}; choose swim, mbrl_affordance or bc_affordance")
+            raise DeployError(f"{kind} needs a feature backend (swim.features.make_backend)")
+        return BCAffordanceAgent(features, episodes, config, name=kind)
     if world_model is None:
         raise DeployError(f"agent {kind} needs --world-model DIR (a fine-tuned W: `swim worldmodel finetune`)")
+    if spec.actions == "pix" and not isinstance(affordance, CropSource):
+        affordance = CropSource(affordance[1].sample if affordance is not None else SampleConfig())
     from swim.agents.view import WorldModelView
     from swim.worldmodel.trainer import load_model
 

@@ -10,14 +10,15 @@ then 6-10 mode-1 actions with dy ~ N(0, 0.05). No reward is used; the goal image
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from swim import actions as A
+from swim.affordance.config import SampleConfig
 from swim.agents.region import RegionConfig, task_region
+from swim.agents.sources import CropSource, Source, propose_from
 from swim.errors import UserError
 from swim.nn.precision import canonical
 from swim.sim.rollout import N_AFFORDANCE, N_CARTESIAN, register_policy
@@ -36,9 +37,9 @@ class AffordancePolicy:
             path = Path(affordance)
             if not path.exists():
                 raise UserError(f"--affordance {path}: no such directory; train G first with `swim affordance train --out DIR`")
-            self.model, self.config = load(path)
+            self.source: Source = load(path)
         else:  # an already loaded (model, config) pair
-            self.model, self.config = affordance
+            self.source = affordance
         self.delta_std = float(delta_std)
         self.precision = canonical(precision, "AffordancePolicy precision")
         # a string is a region source (``swim collect --policy-arg region=detector``)
@@ -49,22 +50,31 @@ class AffordancePolicy:
         return self.region.source == "detector"
 
     def plan(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
-        from swim.affordance import propose
-
         spec = env.robot_spec
         n0 = int(rng.integers(N_AFFORDANCE[0], N_AFFORDANCE[1] + 1))
         n1 = int(rng.integers(N_CARTESIAN[0], N_CARTESIAN[1] + 1))
-        sample = dataclasses.replace(self.config.sample, waypoints=n0 - 1)
         # the goal image only says where to look: the goal region, or which of several detections is the task's
         several = self.region.source == "detector" and len(np.asarray(obs.get("detection", np.zeros((1, 4)))).reshape(-1, 4)) > 1
         goal = env.goal_image() if self.region.source == "goal" or several else None
         box = task_region(obs, goal, self.region)
-        first = propose(self.model, obs["rgb"], obs["depth"], spec, 1, rng, config=sample, precision=self.precision, box=box)[0]
+        first = propose_from(self.source, obs, spec, 1, rng, waypoints=n0 - 1, box=box, precision=self.precision)[0]
         rest = A.sample_cartesian(rng, n1, self.delta_std, spec)
         return np.concatenate([first, rest]).astype(np.float32)
 
 
+class CropPolicy(AffordancePolicy):
+    """The same episodes' shape with the grasp and post-grasp pixels uniform in the task's crop instead of from G
+    (collection of the paper's MBRL-Pix and BC-Pix)."""
+
+    name = "pix"
+
+    def __init__(self, sample: SampleConfig | None = None, delta_std: float = A.DELTA_STD,
+                 region: RegionConfig | str | None = None) -> None:
+        super().__init__(CropSource(sample or SampleConfig()), delta_std, region=region)
+
+
 register_policy("affordance", AffordancePolicy)
+register_policy("pix", CropPolicy)
 
 
 def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, seed: int = 0, image_size: int = 64) -> dict:

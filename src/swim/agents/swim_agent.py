@@ -26,6 +26,7 @@ from torch import Tensor
 
 from swim import actions as A
 from swim.agents.region import RegionConfig, task_region
+from swim.agents.sources import Source, propose_from
 from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.config import Config
 from swim.data.episodes import Episode
@@ -93,11 +94,12 @@ def obs_view(obs: dict[str, np.ndarray]) -> View:
 
 
 class SwimAgent:
-    """SWIM: GMM (R_D) + G proposals, CEM through W. ``affordance`` is (G, its config) or None (GMM only)."""
+    """SWIM: GMM (R_D) + G proposals, CEM through W. ``affordance`` is (G, its config), a
+    :class:`~swim.agents.sources.CropSource` (MBRL-Pix: uniform pixels in the crop instead of G) or None (GMM only)."""
 
     name = "swim"
 
-    def __init__(self, view: Any, episodes: Sequence[Episode], config: AgentConfig, affordance: tuple[Any, Any] | None = None,
+    def __init__(self, view: Any, episodes: Sequence[Episode], config: AgentConfig, affordance: Source | None = None,
                  name: str = "swim") -> None:
         frames, self.actions, self.views = episode_arrays(episodes)
         self.view, self.config, self.affordance, self.name = view, config, affordance, name
@@ -171,13 +173,10 @@ class SwimAgent:
         return self
 
 
-def affordance_proposals(affordance: tuple[Any, Any], obs: dict[str, np.ndarray], spec: A.RobotActionSpec, n: int,
+def affordance_proposals(affordance: Source, obs: dict[str, np.ndarray], spec: A.RobotActionSpec, n: int,
                          length: int, seed: int, box: tuple[float, float, float, float] | None = None) -> Tensor:
-    """``n`` sequences (n, length, 9) from G on the view (G sees only ``box`` when given): half with 3, half with
-    4 mode-0 actions (grasp + 2 or 3 waypoints), each completed with Cartesian deltas dy ~ N(0, 0.05) to ``length``."""
-    from swim.affordance import propose
-
-    model, gcfg = affordance
+    """``n`` sequences (n, length, 9) from G (or the uniform crop) on the view, inside ``box`` when given: half with 3,
+    half with 4 mode-0 actions (grasp + 2 or 3 waypoints), each completed with Cartesian deltas dy ~ N(0, 0.05) to ``length``."""
     rng = np.random.default_rng([seed, 7])
     gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
     bounds = ActionBounds.for_robot(spec)
@@ -185,20 +184,16 @@ def affordance_proposals(affordance: tuple[Any, Any], obs: dict[str, np.ndarray]
     for k, count in ((2, n - n // 2), (3, n // 2)):
         if count == 0:
             continue
-        sample = replace(gcfg.sample, waypoints=k)
-        seqs = torch.from_numpy(propose(model, obs["rgb"], obs["depth"], spec, count, rng, config=sample, box=box))
+        seqs = torch.from_numpy(propose_from(affordance, obs, spec, count, rng, waypoints=k, box=box))
         out.append(complete_with_cartesian(seqs, length, gen, bounds=bounds))
     return torch.cat(out)
 
 
-def affordance_grasps(affordance: tuple[Any, Any], obs: dict[str, np.ndarray], spec: A.RobotActionSpec, n: int, seed: int,
+def affordance_grasps(affordance: Source, obs: dict[str, np.ndarray], spec: A.RobotActionSpec, n: int, seed: int,
                       box: tuple[float, float, float, float] | None, view: View) -> np.ndarray:
-    """(n, 3) base-frame points of ``n`` grasps G proposes on the view (in ``box``), deprojected with ``view``."""
-    from swim.affordance import propose
-
-    model, gcfg = affordance
-    grasps = propose(model, obs["rgb"], obs["depth"], spec, n, np.random.default_rng([seed, 13]),
-                     config=replace(gcfg.sample, waypoints=0), box=box)[:, 0]
+    """(n, 3) base-frame points of ``n`` grasps G (or the uniform crop) proposes on the view (in ``box``), deprojected
+    with ``view``."""
+    grasps = propose_from(affordance, obs, spec, n, np.random.default_rng([seed, 13]), waypoints=0, box=box)[:, 0]
     return deproject(grasps[:, 3:5], grasps[:, 5], view.intrinsics, view.extrinsics)
 
 

@@ -30,6 +30,7 @@ from typing import Any, Callable, ClassVar, Mapping
 import numpy as np
 
 from swim.affordance.config import AffordanceConfig
+from swim.agents.kinds import AGENTS, KINDS, AgentKind
 from swim.agents.swim_agent import AgentConfig
 from swim.config import Config
 from swim.eval.stages import StageError
@@ -38,7 +39,6 @@ from swim.machine import package_versions
 from swim.humanvideo.config import HumanVideoConfig
 from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
 
-AGENTS = ("swim", "mbrl_affordance", "bc_affordance")
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ class RunConfig(Config):
     r3m_weights: str = ""
     feature_input_size: int = 224
     agent: AgentConfig = AgentConfig()
-    agents: tuple[str, ...] = AGENTS
+    agents: tuple[str, ...] = ("swim", "mbrl_affordance", "bc_affordance")  # all of Table 1: `swim run --table1`
     trials: int = 25
     continual_rounds: int = 1
     continual_iterations: int = 50
@@ -258,7 +258,9 @@ class Pipeline:
 
         self.stage("pretrain", {"cfg": self.cfg.pretrain}, fn)
 
-    def collect(self) -> dict[str, dict]:
+    def collect(self, actions: str = "affordance") -> dict[str, dict]:
+        """Each task's reward-free episodes with G's proposals (``collect-<task>``) or, for the ``pix`` agents,
+        with pixels uniform in the crop (``collect-pix-<task>``), in the same worlds."""
         from swim.affordance import load
 
         c, out = self.cfg, {}
@@ -266,17 +268,34 @@ class Pipeline:
         for task in c.tasks:
             def fn(folder: Path, task: str = task) -> dict:
                 nonlocal g
-                from swim.agents.policy import AffordancePolicy, collect_episodes
+                from swim.agents.policy import AffordancePolicy, CropPolicy, collect_episodes
 
-                g = g or load(self.p("affordance"))
-                s = collect_episodes(task, AffordancePolicy(g, region=c.agent.region), c.episodes_per_task, folder,
-                                     seed=collection_seed(task, c.seed), image_size=c.image_size)
+                if actions == "pix":
+                    policy = CropPolicy(c.affordance.sample, region=c.agent.region)
+                else:
+                    g = g or load(self.p("affordance"))
+                    policy = AffordancePolicy(g, region=c.agent.region)
+                s = collect_episodes(task, policy, c.episodes_per_task, folder, seed=collection_seed(task, c.seed),
+                                     image_size=c.image_size)
                 return {k: v for k, v in s.items() if k != "new"}  # "new" counts one invocation's episodes: a resumed
                 # stage would report fewer, and results.json would differ from an uninterrupted run's
 
-            out[task] = self.stage(f"collect-{task}", {"episodes": c.episodes_per_task, "image_size": c.image_size,
-                                                       "seed0": collection_seed(task, c.seed), "region": c.agent.region}, fn)
+            key = {"episodes": c.episodes_per_task, "image_size": c.image_size, "seed0": collection_seed(task, c.seed),
+                   "region": c.agent.region}
+            if actions == "pix":
+                key.update(policy="pix", sample=c.affordance.sample)
+            out[task] = self.stage(self.collection_name(task, actions), key, fn)
         return out
+
+    @staticmethod
+    def collection_name(task: str, actions: str) -> str:
+        return f"collect-{task}" if actions == "affordance" else f"collect-{actions}-{task}"
+
+    @staticmethod
+    def model_name(kind: AgentKind, key: str) -> str:
+        """The W stage of an agent: ``finetune-`` (pre-trained) or ``mbrl-`` (from scratch), ``pix-`` for the crop's
+        action space, then the robot (joint) or the task (single): finetune-franka, mbrl-pix-can."""
+        return ("finetune" if kind.pretrained else "mbrl") + ("-pix" if kind.actions == "pix" else "") + f"-{key}"
 
     def labels(self, roots: list[Path]) -> list[Path]:
         """Reward labels of each episode directory (one stage per directory, so a later round reuses them)."""
@@ -312,10 +331,13 @@ class Pipeline:
 
     def make_agent(self, kind: str, model_dir: Path | None, episodes: list, g):
         from swim.agents.deploy import build_agent
+        from swim.agents.sources import CropSource
 
+        spec = KINDS[kind]
+        source = CropSource(self.cfg.affordance.sample) if spec.actions == "pix" else g
         agent = build_agent(kind, episodes, self.cfg.agent, world_model=None if model_dir is None else str(model_dir),
-                            affordance=g, features=self.backend() if kind == "bc_affordance" else None)
-        return agent.keep_pictures() if kind != "bc_affordance" else agent
+                            affordance=source, features=None if spec.uses_world_model else self.backend())
+        return agent.keep_pictures() if spec.uses_world_model else agent
 
     def deploy(self, name: str, kind: str, task: str, model_dir: Path | None, rd: list[Path], g, round_: int = 0) -> dict:
         seed0 = trial_seed(self.cfg.seed, round_, self.cfg.trials)
@@ -361,23 +383,30 @@ class Pipeline:
         self.human_data()
         self.train_affordance()
         self.pretrain()
+        kinds = [KINDS[a] for a in c.agents]
         collected = self.collect()
+        collected_pix = self.collect("pix") if any(k.actions == "pix" for k in kinds) else None
         g = load(self.p("affordance"))
         robots = robots_of(c.tasks)
-        models: dict[str, dict[str, Path]] = {"swim": {}, "mbrl_affordance": {}}
-        rd = {t: [self.p(f"collect-{t}")] for t in c.tasks}
-        for robot, tasks in robots.items():
-            roots = [self.p(f"collect-{t}") for t in tasks]
-            self.labels(roots)
-            models["swim"][robot] = self.finetune(f"finetune-{robot}", roots, self.p("pretrain"))
-            if "mbrl_affordance" in c.agents:
-                models["mbrl_affordance"][robot] = self.finetune(f"mbrl-{robot}", roots, None)
-        results: dict[str, dict[str, dict]] = {}
         robot_of = {t: r for r, ts in robots.items() for t in ts}
-        for kind in c.agents:
+        rd = {a: {t: [self.p(self.collection_name(t, a))] for t in c.tasks} for a in ("affordance", "pix")}
+        models: dict[str, dict[str, Path]] = {}
+        for kind in (k for k in kinds if k.uses_world_model):
+            groups = robots if kind.world_model == "joint" else {t: [t] for t in c.tasks}
+            for key, tasks in groups.items():
+                roots = [r for t in tasks for r in rd[kind.actions][t]]
+                self.labels(roots)
+                models.setdefault(kind.name, {})[key] = self.finetune(self.model_name(kind, key), roots,
+                                                                      self.p("pretrain") if kind.pretrained else None)
+        results: dict[str, dict[str, dict]] = {}
+        for kind in kinds:
             for t in c.tasks:
-                model = None if kind == "bc_affordance" else models[kind][robot_of[t]]
-                results.setdefault(kind, {})[t] = {"robot": robot_of[t], **self.deploy(f"deploy-{kind}-{t}", kind, t, model, rd[t], g)}
+                model = None
+                if kind.uses_world_model:
+                    model = models[kind.name][robot_of[t] if kind.world_model == "joint" else t]
+                results.setdefault(kind.name, {})[t] = {"robot": robot_of[t], **self.deploy(
+                    f"deploy-{kind.name}-{t}", kind.name, t, model, rd[kind.actions][t], g)}
+        rd = rd["affordance"]
         continual = [self._round_summary(0, results["swim"])]
         for k in range(1, c.continual_rounds + 1):
             prev = "deploy" if k == 1 else f"round{k - 1}-deploy"
@@ -392,14 +421,15 @@ class Pipeline:
                 for t in tasks:
                     round_results[t] = {"robot": robot, **self.deploy(f"round{k}-deploy-swim-{t}", "swim", t, models["swim"][robot], rd[t], g, k)}
             continual.append(self._round_summary(k, {t: round_results[t] for t in c.tasks}))
-        return self.report(results, continual, collected, models, time.perf_counter() - start)
+        return self.report(results, continual, collected, models, time.perf_counter() - start, collected_pix)
 
     @staticmethod
     def _round_summary(k: int, per_task: Mapping[str, Mapping[str, Any]]) -> dict:
         return {"round": k, "success_rate": float(np.mean([r["success_rate"] for r in per_task.values()])),
                 "per_task": {t: r["success_rate"] for t, r in per_task.items()}}
 
-    def report(self, results: dict, continual: list, collected: dict, models: dict, seconds: float) -> Path:
+    def report(self, results: dict, continual: list, collected: dict, models: dict, seconds: float,
+               collected_pix: dict | None = None) -> Path:
         from swim.data.episodes import EpisodeDataset
         from swim.eval.pictures import imagined_vs_real, proposals_on_frame
         from swim.eval.report import write_report
@@ -436,6 +466,7 @@ class Pipeline:
             "baselines": {k: v for k, v in results.items() if k != "swim"},
             "continual": continual,
             "collection": collected,
+            **({"collection_pix": collected_pix} if collected_pix is not None else {}),
             "settings": {**self.spec.to_dict(), "versions": package_versions()},
             "precision": self._precisions(),
             "stand_ins": {"region": c.agent.region.describe()},
@@ -460,8 +491,11 @@ class Pipeline:
 
     def _preset_name(self) -> str:
         for name in RunConfig.preset_names():
-            if RunConfig.preset(name) == self.spec:
+            preset = RunConfig.preset(name)
+            if preset == self.spec:
                 return name
+            if preset.with_overrides({"agents": ",".join(AGENTS)}) == self.spec:
+                return f"{name}, --table1"
         return "custom"
 
 

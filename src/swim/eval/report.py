@@ -15,6 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from swim.data.atomic import atomic_write_text
+from swim.eval import table1
 from swim.eval.plotting import pyplot, save_figure
 
 
@@ -73,6 +74,8 @@ pre {{ background: #f7f7f7; padding: 1em; overflow-x: auto; font-size: 0.8em; }}
 {rows}
 </table>
 {figures}
+<h2>Every agent (the paper's Table 1; table1.md)</h2>
+{table1}
 <h2>Settings</h2>
 <pre>{settings}</pre>
 <script>
@@ -87,7 +90,8 @@ window.addEventListener("load", function () {{
 
 
 def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[str, tuple[Path, str]] | None = None) -> Path:
-    """Write ``results.json``, plots and ``index.html`` into ``out``; returns the page's path.
+    """Write ``results.json``, ``table1.md`` (every agent beside the paper), plots and ``index.html`` into ``out``;
+    returns the page's path.
 
     ``results`` holds at least ``tasks`` ({name: {robot, trials, successes, success_rate, ci95,
     plan_seconds_median}}); optional ``continual`` (list of {round, success_rate, per_task}),
@@ -104,6 +108,10 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
     figures: list[tuple[str, str]] = []
     plot_success(tasks, out / "success_per_task.png")
     figures.append(("success_per_task.png", "Success per task with 95% Wilson intervals."))
+    atomic_write_text(out / "table1.md", table1.markdown(results, results.get("title", "swim run")))
+    if table1.plot_joint_vs_single(results, out / "joint_vs_single.png") is not None:
+        figures.append(("joint_vs_single.png", "Mean success with one W per task (single) or one per robot (joint), "
+                                               "with and without human-video pre-training; black: the paper (its Figure 5)."))
     if results.get("continual"):
         plot_continual(results["continual"], out / "continual.png")
         figures.append(("continual.png", "Continual improvement: success after each round of fine-tuning on the aggregated data."))
@@ -131,6 +139,7 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
         rows=rows,
         seed_header="<th>per seed</th>" if per_seed else "",
         figures=figs,
+        table1=table1.html_table(results),
         settings=html.escape(json.dumps({k: results.get(k) for k in ("stand_ins", "settings", "precision", "seeds", "timings") if k in results}, indent=2, default=float)),
     )
     atomic_write_text(out / "index.html", page)

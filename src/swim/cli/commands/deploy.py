@@ -15,21 +15,25 @@ from swim.cli.robot import add_robot_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from swim.agents.kinds import AGENTS
+
     p = sub.add_parser("deploy", help="plan for the task's goal image through W (GMM + G proposals, CEM), execute, score")
     p.add_argument("--task", required=True, help="task name (see `swim tasks`); on a real robot, the R_D episodes' task label")
-    p.add_argument("--world-model", help="fine-tuned W (output dir of `swim worldmodel finetune`); not for bc_affordance")
+    p.add_argument("--world-model", help="fine-tuned W (output dir of `swim worldmodel finetune`); not for the bc_* agents")
     p.add_argument("--affordance", help="trained G (output dir of `swim affordance train`) for the N affordance proposals")
     p.add_argument("--episodes", required=True, nargs="+", help="robot episode directories R_D (episodes of --task are used)")
     p.add_argument("--trials", type=int, default=25)
     p.add_argument("--seed", type=int, default=0, help="trial i runs in world seed 100000 + 1000 * SEED + i")
-    p.add_argument("--agent", default="swim", choices=("swim", "mbrl_affordance", "bc_affordance"),
-                   help="swim (default); mbrl_affordance = swim over a W fine-tuned without --init; bc_affordance = filtered BC")
+    p.add_argument("--agent", default="swim", choices=AGENTS,
+                   help="swim (default); the baselines of the paper's Table 1 (swim.agents.kinds): mbrl_* = swim over a W "
+                        "fine-tuned without --init (on one task's episodes for *_single), *_pix = grasp and post-grasp pixels "
+                        "uniform in the task's crop instead of G, bc_* = filtered BC without a world model")
     p.add_argument("--closed-loop", action="store_true", help="replan after every executed step (the paper plans once)")
     p.add_argument("--goal", help="goal image (PNG/JPEG of the camera's size) for every trial instead of each world's own; "
                    "on a real robot a photo from its camera at any size (centre-cropped and resized as the frames are)")
     p.add_argument("--image-size", type=int, default=64, help="camera size of the simulated robot (default 64)")
     p.add_argument("--features", default="efficientnet_lite0", choices=("efficientnet_lite0", "r3m"),
-                   help="goal-distance features of bc_affordance")
+                   help="goal-distance features of the bc_* agents")
     p.add_argument("--r3m-weights", help="R3M ResNet18 checkpoint file (with --features r3m)")
     p.add_argument("--out", help="also write the trials as episodes here (they can join R_D)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -40,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _deploy(args: argparse.Namespace) -> int:
     from swim.agents.deploy import DEPLOY_SEED, build_agent, run_trials, task_episodes
+    from swim.agents.kinds import KINDS
     from swim.agents.swim_agent import AgentConfig
     from swim.cli.robot import ask_success, dry_run, robot_from_args
     from swim.data.episodes import EpisodeWriter
@@ -56,14 +61,15 @@ def _deploy(args: argparse.Namespace) -> int:
     if args.closed_loop:
         config = config.with_overrides({"closed_loop": "true"})
     features = None
-    if args.agent == "bc_affordance" or args.features == "r3m":
+    kind = KINDS[args.agent]
+    if not kind.uses_world_model or args.features == "r3m":
         from swim.features import make_backend
 
         features = make_backend(args.features, args.r3m_weights)
     goal = read_image(args.goal, "--goal") if args.goal else None
     episodes = task_episodes(args.episodes, args.task)
     g = None
-    if args.affordance and args.agent != "bc_affordance":
+    if args.affordance and kind.uses_world_model:
         from swim.affordance import load
 
         g = load(args.affordance)

@@ -13,6 +13,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", metavar="S,S,...",
                    help="run once per seed in OUT/seed-S and report their pooled success and spread in OUT/report, "
                         "e.g. --seeds 0,1,2 (instead of --set seed=S)")
+    p.add_argument("--table1", action="store_true",
+                   help="run every agent of the paper's Table 1 (SWIM and -single, MBRL-Affordance single and joint, "
+                        "MBRL-Pix-single, BC-Affordance, BC-Pix); the table goes to OUT/report/table1.md")
     from swim.eval.benchmark import RunConfig
 
     add_config_args(p, default_preset="quick", presets=RunConfig.preset_names())
@@ -25,6 +28,12 @@ def _run(args: argparse.Namespace) -> int:
     from swim.eval.seeds import run_seeds
 
     cfg = config_from_args(RunConfig, args)  # RunConfig.preset also sets its parts' preset fields
+    if args.table1:
+        from swim.agents.kinds import AGENTS
+
+        if any(s.partition("=")[0].strip() == "agents" for s in args.set):
+            raise UserError("give either --table1 (every agent) or --set agents=..., not both")
+        cfg = cfg.with_overrides({"agents": ",".join(AGENTS)})
     if args.seeds is None:
         page = Pipeline(cfg, args.out).run()
     else:
