@@ -1,0 +1,122 @@
+"""The paper's Table 1: the pix agents' action space, the single-task agents' data, the table writer, a debug run."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from swim import actions as A  # noqa: E402
+from swim.agents.kinds import AGENTS, KINDS  # noqa: E402
+from swim.agents.region import RegionConfig, task_region  # noqa: E402
+from swim.agents.sources import CropSource  # noqa: E402
+from swim.agents.swim_agent import affordance_proposals  # noqa: E402
+from swim.eval import table1  # noqa: E402
+from swim.eval.benchmark import Pipeline, RunConfig  # noqa: E402
+from swim.eval.stats import success_summary  # noqa: E402
+
+
+def _in_box(acts, box, pixel):
+    """Every mode-0 pixel inside ``box`` as the sampler snaps it outwards to whole pixels (of size ``pixel``)."""
+    mode0 = acts[..., 0] == A.MODE_AFFORDANCE
+    u, v = acts[..., 3][mode0], acts[..., 4][mode0]
+    lo, hi = np.floor(np.array(box[:2]) / pixel) * pixel, np.ceil(np.array(box[2:]) / pixel) * pixel
+    return mode0.any() and np.all((u >= lo[0]) & (u <= hi[0]) & (v >= lo[1]) & (v <= hi[1]))
+
+
+def test_pix_proposals_lie_in_the_crop_and_cover_it():
+    from swim.sim.env import SwimEnv
+
+    env = SwimEnv("cabinet", detector=True)
+    try:
+        obs, _ = env.reset(seed=3)
+        box = task_region(obs, None, RegionConfig())
+        seqs = affordance_proposals(CropSource(), obs, env.robot_spec, 400, 10, seed=3, box=box).numpy()
+    finally:
+        env.close()
+    assert seqs.shape == (400, 10, 9)
+    assert _in_box(seqs, box, 1 / obs["rgb"].shape[0])
+    A.validate(seqs.reshape(-1, 9), env.robot_spec)
+    # uniform in the crop, not clustered: the grasps spread over most of the box in both directions
+    grasp = seqs[:, 0, 3:5]
+    assert np.ptp(grasp[:, 0]) > 0.8 * (box[2] - box[0]) and np.ptp(grasp[:, 1]) > 0.8 * (box[3] - box[1])
+
+
+def test_table_writer_handles_missing_agents_and_zero_successes(tmp_path):
+    def entry(k, n=25):
+        return {"robot": "franka", **success_summary([i < k for i in range(n)])}
+
+    tasks = {t: entry(10) for t in table1.TASKS}
+    results = {"tasks": tasks, "baselines": {"bc_pix": {t: entry(0) for t in table1.TASKS},
+                                              "mbrl_pix_single": {"cabinet": entry(3)}}}
+    md = table1.markdown(results)
+    measured = md.split("The paper")[0]
+    lines = {line.split(" | ")[0].strip("| "): line for line in measured.splitlines() if line.startswith("| ")}
+    assert "0.40 (0.23-0.59)" in lines["SWIM"] and lines["SWIM"].endswith("**0.40** |")
+    assert lines["BC-Pix"].count("0.00 (0.00-0.13)") == 6 and "**0.00**" in lines["BC-Pix"]
+    assert "incomplete" in lines["MBRL-Pix-single"]  # one task measured: no mean
+    assert lines["SWIM-single"].endswith("| - | - |") and "MBRL-single (not implemented)" in lines
+    assert "0.79" in md  # the paper's SWIM mean beside the measured
+    page = table1.html_table(results)
+    assert "BC-Pix" in page and "SWIM-single" not in page
+    assert table1.plot_joint_vs_single(results, tmp_path / "f.png") is None  # no single/joint pair ran
+    results["baselines"]["swim_single"] = {t: entry(5) for t in table1.TASKS}
+    assert table1.plot_joint_vs_single(results, tmp_path / "f.png").stat().st_size > 1000
+
+
+@pytest.fixture(scope="module")
+def table1_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("table1")
+    cfg = RunConfig.preset("debug").with_overrides({"tasks": "cabinet,knife,drawer", "agents": ",".join(AGENTS),
+                                                     "continual_rounds": "0"})
+    Pipeline(cfg, out, log=lambda s: None).run()
+    return out
+
+
+def _key(run, stage):
+    return json.loads((run / "stages" / stage / "stage.json").read_text())["key"]
+
+
+def test_every_agent_trains_on_its_own_data(table1_run):
+    run = table1_run
+    # one W per task for the -single agents, on that task's episodes only; MBRL ones without the pre-training
+    assert _key(run, "finetune-knife")["roots"] == ["collect-knife"] and _key(run, "finetune-knife")["init"] == "pretrain"
+    assert _key(run, "mbrl-knife")["roots"] == ["collect-knife"] and _key(run, "mbrl-knife")["init"] == "None"
+    assert _key(run, "mbrl-pix-knife")["roots"] == ["collect-pix-knife"] and _key(run, "mbrl-pix-knife")["init"] == "None"
+    # the joint models see every task of their robot
+    assert _key(run, "finetune-franka")["roots"] == ["collect-cabinet", "collect-knife"]
+    assert _key(run, "mbrl-franka")["roots"] == ["collect-cabinet", "collect-knife"] and _key(run, "mbrl-franka")["init"] == "None"
+    for task in ("cabinet", "knife", "drawer"):
+        for kind in KINDS.values():
+            key = _key(run, f"deploy-{kind.name}-{task}")
+            assert key["rd"] == [Pipeline.collection_name(task, kind.actions)]
+            if kind.world_model == "single":
+                assert key["model"] == Pipeline.model_name(kind, task)
+            elif kind.world_model == "joint":
+                assert key["model"] == Pipeline.model_name(kind, "stretch" if task == "drawer" else "franka")
+            else:
+                assert key["model"] == "None"
+
+
+def test_pix_collection_draws_pixels_in_the_crop_not_from_g(table1_run):
+    from swim.data.episodes import EpisodeDataset
+
+    g_eps, pix_eps = (list(EpisodeDataset(table1_run / "stages" / f"collect-{p}cabinet")) for p in ("", "pix-"))
+    assert [e.policy for e in pix_eps] == ["pix"] * len(pix_eps)
+    assert [e.seed for e in pix_eps] == [e.seed for e in g_eps]  # the same worlds, another action space
+    for e in pix_eps:
+        n0 = int((e.actions[:, 0] == A.MODE_AFFORDANCE).sum())
+        assert 3 <= n0 <= 4 and np.all(e.actions[:n0, 0] == A.MODE_AFFORDANCE)
+    assert not np.allclose(g_eps[0].actions[:3], pix_eps[0].actions[:3])
+
+
+def test_table1_report(table1_run):
+    report = table1_run / "report"
+    md = (report / "table1.md").read_text()
+    res = json.loads((report / "results.json").read_text())
+    assert set(res["baselines"]) == set(AGENTS) - {"swim"} and set(res["collection_pix"]) == {"cabinet", "knife", "drawer"}
+    for kind in KINDS.values():
+        assert kind.paper in md
+    assert (report / "joint_vs_single.png").is_file() and 'id="table1"' in (report / "index.html").read_text()
