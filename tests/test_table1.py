@@ -59,6 +59,14 @@ def test_table_writer_handles_missing_agents_and_zero_successes(tmp_path):
     assert "incomplete" in lines["MBRL-Pix-single"]  # one task measured: no mean
     assert lines["SWIM-single"].endswith("| - | - |") and "MBRL-single (not implemented)" in lines
     assert "0.79" in md  # the paper's SWIM mean beside the measured
+    verdicts = {f["claim"]: f["verdict"] for f in table1.findings(results)}
+    assert verdicts[table1.FINDINGS[3][0]] == "not run"  # no BC-Affordance
+    results["baselines"]["bc_affordance"] = {t: entry(4) for t in table1.TASKS}  # 0.16 against SWIM's 0.40
+    verdicts = {f["claim"]: f["verdict"] for f in table1.findings(results)}
+    assert verdicts[table1.FINDINGS[4][0]] == "reproduced" and verdicts[table1.FINDINGS[3][0]] == "reproduced"
+    results["baselines"]["bc_affordance"] = {t: entry(8) for t in table1.TASKS}  # 0.32: not 2x below SWIM
+    assert {f["claim"]: f["verdict"] for f in table1.findings(results)}[table1.FINDINGS[4][0]] == "not reproduced"
+    del results["baselines"]["bc_affordance"]
     page = table1.html_table(results)
     assert "BC-Pix" in page and "SWIM-single" not in page
     assert table1.plot_joint_vs_single(results, tmp_path / "f.png") is None  # no single/joint pair ran

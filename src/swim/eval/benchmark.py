@@ -5,13 +5,16 @@ Stages (each a folder of ``OUT/stages/`` with a ``stage.json`` when finished, :c
 1. ``humanvideo``: synthetic egocentric human videos (EPIC-KITCHENS layout, :mod:`swim.humanvideo`);
 2. ``clips``: affordance clips extracted from them (:mod:`swim.hands`);
 3. ``affordance``: G trained on the clips; 4. ``pretrain``: W pre-trained on the clips (mode 0);
-5. ``collect-<task>``: reward-free robot episodes in each of the six tasks, executing G;
+5. ``collect-<task>``: reward-free robot episodes in each of the six tasks, executing G (``collect-pix-<task>``:
+   the same worlds with pixels uniform in the crop, for the pix agents);
 6. ``rewards-<robot>``: goal-distance labels of every frame (:mod:`swim.agents.rewards`);
 7. ``finetune-<robot>``: one joint W per robot (Franka tasks, Stretch tasks) from the pre-trained W;
-   ``mbrl-<robot>``: the same without human pre-training (MBRL-Affordance);
-8. ``deploy-<agent>-<task>``: ``trials`` trials per task and agent (SWIM, MBRL-Affordance, BC-Affordance);
+   the other agents' W (:mod:`swim.agents.kinds`, :meth:`Pipeline.model_name`): ``mbrl-<robot>`` without human
+   pre-training (MBRL-Affordance-joint), ``finetune-<task>`` / ``mbrl-<task>`` / ``mbrl-pix-<task>`` one per task;
+8. ``deploy-<agent>-<task>``: ``trials`` trials per task and agent (``agents``; ``--table1`` runs all of them);
 9. ``round<k>-*``: continual improvement: the evaluation's episodes join R_D, +50 iterations, evaluate again;
-10. the report (``OUT/report``): results.json, plots, imagined-vs-real rollouts, CEM proposals, index.html.
+10. the report (``OUT/report``): results.json, table1.md (every agent beside the paper's Table 1), plots,
+    imagined-vs-real rollouts, CEM proposals, index.html.
     results.json records the versions of the key packages (``settings.versions``) and what each part's
     precision resolved to (``precision``, from the stages' summaries; :mod:`swim.nn.precision`).
 

@@ -74,7 +74,70 @@ def markdown(results: Mapping[str, Any], title: str = "Table 1") -> str:
     scope = f"{trials} trials per task" + (f", pooled over seeds {', '.join(map(str, seeds))}" if seeds else "")
     return (f"# {title}\n\nMeasured ({scope}; success rate, 95% Wilson interval"
             + (", ± the standard deviation of the seeds' rates" if seeds and len(seeds) > 1 else "") + "; - = not run):\n\n"
-            + measured + "\nThe paper (real robots, 25 trials per task):\n\n" + paper)
+            + measured + "\nThe paper (real robots, 25 trials per task):\n\n" + paper
+            + "\nThe paper's findings on these figures (pooled means over every task's trials, 95% Wilson intervals; "
+              "apart = reproduced or reversed):\n\n" + findings_markdown(results))
+
+
+#: the paper's findings drawn from Table 1: (what it claims, the better agents, the worse agents)
+FINDINGS = (
+    ("a joint world model beats single-task ones", ("swim",), ("swim_single",)),
+    ("human-video pre-training makes the joint model work (without it, joint is worse than single)",
+     ("mbrl_affordance_single",), ("mbrl_affordance",)),
+    ("the affordance action space beats pixels in the crop, with a world model", ("mbrl_affordance_single",), ("mbrl_pix_single",)),
+    ("the affordance action space beats pixels in the crop, in filtered BC", ("bc_affordance",), ("bc_pix",)),
+    ("a world model beats filtered BC by more than 2x", ("swim",), ("bc_affordance",)),
+)
+
+
+def pooled(per_task: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """An agent's successes over all its tasks' trials, with the Wilson interval of that mean."""
+    from swim.eval.stats import wilson_interval
+
+    k, n = sum(int(e["successes"]) for e in per_task.values()), sum(int(e["trials"]) for e in per_task.values())
+    return {"successes": k, "trials": n, "rate": k / n, "ci95": list(wilson_interval(k, n))}
+
+
+def findings(results: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Each of :data:`FINDINGS` judged on the measured agents: ``reproduced`` (the paper's order, 95% intervals of the
+    pooled means apart), ``reversed`` (the other order, apart), ``not reproduced`` (intervals overlap), or ``not run``.
+    The 2x finding also needs the ratio of the means above 2. The continual one: the last round's mean above 0.9."""
+    agents = agents_of(results)
+    tasks = set(results.get("tasks") or {})
+    out = []
+    for claim, better, worse in FINDINGS:
+        if not all(a in agents and set(agents[a]) == tasks for a in better + worse):
+            out.append({"claim": claim, "verdict": "not run"})
+            continue
+        b, w = pooled(agents[better[0]]), pooled(agents[worse[0]])
+        apart = b["ci95"][0] > w["ci95"][1] or w["ci95"][0] > b["ci95"][1]
+        verdict = "not reproduced" if not apart else "reproduced" if b["rate"] > w["rate"] else "reversed"
+        if "2x" in claim and verdict == "reproduced" and b["rate"] < 2 * w["rate"]:
+            verdict = "not reproduced"
+        out.append({"claim": claim, "verdict": verdict, "better": {better[0]: b}, "worse": {worse[0]: w}})
+    rounds = results.get("continual") or []
+    claim = "continual improvement reaches over 0.9"
+    if len(rounds) > 1:
+        out.append({"claim": claim, "verdict": "reproduced" if rounds[-1]["success_rate"] > 0.9 else "not reproduced",
+                    "rounds": [r["success_rate"] for r in rounds]})
+    else:
+        out.append({"claim": claim, "verdict": "not run"})
+    return out
+
+
+def findings_markdown(results: Mapping[str, Any]) -> str:
+    """The findings as a Markdown list with the pooled means and intervals that decide them."""
+    lines = []
+    for f in findings(results):
+        text = f"- **{f['verdict']}**: {f['claim']}"
+        if "better" in f:
+            (bn, b), (wn, w) = next(iter(f["better"].items())), next(iter(f["worse"].items()))
+            text += (f" ({KINDS[bn].paper} {b['rate']:.2f} ({b['ci95'][0]:.2f}-{b['ci95'][1]:.2f}) against {KINDS[wn].paper} "
+                     f"{w['rate']:.2f} ({w['ci95'][0]:.2f}-{w['ci95'][1]:.2f}), {b['trials']} trials each)")
+        elif "rounds" in f:
+            text += " (SWIM's mean per round: " + ", ".join(f"{r:.2f}" for r in f["rounds"]) + ")"
+        lines.append(text)
+    return "\n".join(lines) + "\n"
 
 
 def html_table(results: Mapping[str, Any]) -> str:

@@ -20,11 +20,11 @@ from swim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    import swim.agents.policy  # noqa: F401  (registers the affordance-model policy, `--policy affordance`)
+    import swim.agents.policy  # noqa: F401  (registers `--policy affordance` (G) and `--policy pix` (uniform in the crop))
 
     p = sub.add_parser("collect", help="record episodes of a policy in a simulated task or on a robot (--robot)")
     p.add_argument("--task", required=True, help="task name (see `swim tasks`); on a real robot, the episodes' task label")
-    p.add_argument("--policy", required=True, help="random, oracle, or any policy registered in swim.sim.rollout.POLICIES")
+    p.add_argument("--policy", required=True, help="random, oracle, affordance (G), pix (pixels uniform in the task's crop), or any policy registered in swim.sim.rollout.POLICIES")
     p.add_argument(
         "--policy-arg",
         action="append",
