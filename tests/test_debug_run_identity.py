@@ -1,0 +1,81 @@
+"""The behaviour guard of refactors: ``swim run --preset debug`` gives the same results.json, the same trained
+weights and the same robot episodes as the code the golden file was made with.
+
+Golden: ``tests/data/debug_run.json`` holds the run's results.json without its run-dependent fields (:func:`stable`)
+and the sha256 of every trained checkpoint (``model.safetensors``) and every executed episode (``episode_*.npz``,
+``first_plan.npz``) under ``OUT/stages``. It was made from main's code (commit 1b25d39) with
+
+    PYTHONPATH=src python tests/test_debug_run_identity.py
+
+which runs the debug preset the way the test does and writes the file. Regenerate it that way only where a change
+of behaviour is intended (and say so in the commit), or where the versions recorded in it differ from the installed
+ones (the test skips then, saying so).
+
+Run-dependent, hence left out: wall-clock seconds (``timings``, ``*_seconds*``) and package versions
+(``settings.versions``). Two runs of the same code agree on everything else, byte for byte. What the run pins so that
+this holds on any machine: one torch thread (with two, G's weights differ from one thread's: float sums in another
+order), the CPU (no GPU), and float32 wherever precision is ``auto`` (``SWIM_PRECISION``), without the user's
+precision cache. Another CPU family may still round differently: regenerate the golden there from main's code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+GOLDEN = ROOT / "tests" / "data" / "debug_run.json"
+#: the stage files that must be byte-identical: trained weights and what the robot executed
+ARTIFACTS = ("**/model.safetensors", "**/episode_*.npz", "**/first_plan.npz")
+
+
+def run_debug(out: Path) -> dict[str, Any]:
+    """Run ``swim run --preset debug`` into ``out`` with threads, device and precision pinned; the golden's content."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+           "OMP_NUM_THREADS": "1", "CUDA_VISIBLE_DEVICES": "", "SWIM_PRECISION": "float32",
+           "SWIM_PRECISION_CACHE": str(out.parent / "precision.json"), "SWIM_PROGRESS": "0"}
+    cmd = [sys.executable, "-m", "swim", "run", "--preset", "debug", "--out", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=1800)
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads((out / "report" / "results.json").read_text())
+    stages = out / "stages"
+    files = {str(p.relative_to(stages)): hashlib.sha256(p.read_bytes()).hexdigest()
+             for pattern in ARTIFACTS for p in stages.glob(pattern)}
+    return {"versions": results["settings"]["versions"], "results": stable(results), "files": dict(sorted(files.items()))}
+
+
+def stable(value: Any) -> Any:
+    """``value`` (results.json's content) without the run-dependent fields: ``timings``, every key naming seconds,
+    and ``settings.versions`` (kept beside it in the golden, to tell when it no longer applies)."""
+    if isinstance(value, dict):
+        return {k: stable(v) for k, v in value.items() if k not in ("timings", "versions") and "seconds" not in k}
+    if isinstance(value, list):
+        return [stable(v) for v in value]
+    return value
+
+
+@pytest.mark.slow
+def test_debug_run_matches_the_golden(tmp_path):
+    golden = json.loads(GOLDEN.read_text())
+    now = run_debug(tmp_path / "run")
+    if now["versions"] != golden["versions"]:
+        pytest.skip(f"golden made with {golden['versions']}, installed {now['versions']}: regenerate it from main's code "
+                    f"(`PYTHONPATH=src python {Path(__file__).relative_to(ROOT)}`)")
+    assert now["results"] == golden["results"]
+    assert now["files"] == golden["files"]
+
+
+if __name__ == "__main__":
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
+        GOLDEN.write_text(json.dumps(run_debug(Path(tmp) / "run"), indent=1, sort_keys=True) + "\n")
+    print(f"wrote {GOLDEN}")
