@@ -7,7 +7,7 @@ import tempfile
 import pytest
 
 from swim.eval.report import write_report
-from swim.eval.stats import success_summary, wilson_interval
+from swim.stats import success_summary, wilson_interval
 
 
 def test_wilson_interval_known_values():

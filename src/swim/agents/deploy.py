@@ -21,7 +21,7 @@ from swim.data.episodes import Episode
 from swim.errors import UserError
 from swim.hardware.episode import EpisodeRecorder, record_episode, task_label
 from swim.hardware.robot import Robot
-from swim.eval.stats import success_summary
+from swim.stats import success_summary
 
 #: deployment worlds are seeded away from the collection seeds (0, 1, ...) so no trial replays a training world
 DEPLOY_SEED = 100_000

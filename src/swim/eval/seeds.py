@@ -19,7 +19,7 @@ from swim.errors import UserError
 from swim.eval.benchmark import Pipeline, RunConfig, load_results
 from swim.eval.plotting import pyplot, save_figure
 from swim.eval.report import write_report
-from swim.eval.stats import wilson_interval
+from swim.stats import wilson_interval
 
 
 def folder_of(seed: int) -> str:

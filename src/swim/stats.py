@@ -1,4 +1,4 @@
-"""Success statistics: rates with Wilson 95% intervals."""
+"""Success statistics: rates with Wilson 95% intervals (of trials run by :mod:`swim.agents.deploy`, pooled by :mod:`swim.eval`)."""
 
 from __future__ import annotations
 
