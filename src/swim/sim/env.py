@@ -19,6 +19,7 @@ import numpy as np
 
 from swim import actions as A
 from swim.sim.executor import Executor, StepResult
+from swim.sim.robots.base import SimError
 from swim.sim.tasks.base import Task, get_task
 from swim.sim.world import World
 
@@ -126,12 +127,21 @@ class SwimEnv(gym.Env):
         self.world.close()
 
 
+def reach_goal(world: World) -> None:
+    """Achieve the world's task by running its oracle through the executor; raises :class:`SimError` if it fails."""
+    task, ex = world.task, Executor(world)
+    for action in task.oracle(world):
+        ex.execute(action)
+    if not task.success(world):
+        raise SimError(f"task {task.name}, seed {world.seed}: the oracle did not reach the goal; no goal image for this seed")
+
+
 def render_goal(task: Task, seed: int, image_size: int = 64) -> dict[str, np.ndarray]:
-    """The goal observation of ``task`` at ``seed`` (a fresh world; :meth:`Task.set_goal`)."""
+    """The goal observation of ``task`` at ``seed`` (a fresh world, :func:`reach_goal`)."""
     world = World(task, image_size)
     try:
         world.reset(seed)
-        task.set_goal(world)
+        reach_goal(world)
         return world.observe()
     finally:
         world.close()

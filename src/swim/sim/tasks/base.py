@@ -15,9 +15,8 @@ A :class:`Task` is stateless: it describes a scene and judges a :class:`~swim.si
   bodies a grasp must hold to count as contact with the task's object.
 * ``oracle(world)``: a scripted policy, (T, 9) hybrid actions computed from privileged state at the
   start of the episode, executed open loop by the same :class:`~swim.sim.executor.Executor` that
-  learned policies use.
-* ``set_goal(world)``: put the world in a state where the task is achieved (default: run the oracle
-  through the executor and check :meth:`success`), from which the goal image is rendered.
+  learned policies use (the goal image is the world after the oracle ran:
+  :func:`swim.sim.env.reach_goal`).
 
 Register a task with ``@register_task`` in a module of this package; every module here is imported
 when the registry is first read, so new task modules need no other change.
@@ -98,16 +97,6 @@ class Task(ABC):
             if key in initial and np.max(np.abs(np.asarray(now[key]) - np.asarray(initial[key]))) > self.move_tolerance:
                 return True
         return False
-
-    def set_goal(self, world: World) -> None:
-        """Achieve the task in ``world`` by running the oracle; raises :class:`SimError` if it fails."""
-        from swim.sim.executor import Executor
-
-        ex = Executor(world)
-        for action in self.oracle(world):
-            ex.execute(action)
-        if not self.success(world):
-            raise SimError(f"task {self.name}, seed {world.seed}: the oracle did not reach the goal; no goal image for this seed")
 
     # ---- helpers for oracles ----------------------------------------------------------------------
     @staticmethod
