@@ -14,7 +14,7 @@ from swim.cli.main import main
 from swim.data.clips import ClipDataset, clip_paths
 from swim.data.npz import DataFormatError
 from swim.hands import pipeline
-from swim.hands.detections import detections_path, read_video_detections, write_video_detections
+from swim.video.detections import detections_path, read_video_detections, write_video_detections
 from swim.hands.evaluate import evaluate
 from swim.hands.extract import ExtractionConfig, Rejected, extract_clip
 from swim.video.annotations import AnnotationError, read_annotations

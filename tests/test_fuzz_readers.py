@@ -302,7 +302,7 @@ def test_frames_and_goal_images_damaged(work: Path, data: st.DataObject) -> None
 @FUZZ
 @given(data=st.data())
 def test_detection_pickles_damaged(work: Path, data: st.DataObject) -> None:
-    from swim.hands.detections import (BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState,
+    from swim.video.detections import (BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState,
                                        ObjectDetection, encode_frame, read_video_detections)
 
     hand = HandDetection(BBox(1, 2, 3, 4), 0.9, HandState.PORTABLE_OBJECT, FloatVector(0.1, 0.2), HandSide.RIGHT)

@@ -15,7 +15,7 @@ import pytest
 
 from swim.camera import Extrinsics, Intrinsics, project
 from swim.data.atomic import HOST, is_temporary
-from swim.hands.detections import HandState, detections_path, read_video_detections
+from swim.video.detections import HandState, detections_path, read_video_detections
 from swim.humanvideo import epic
 from swim.humanvideo.config import HumanVideoConfig, NoiseConfig
 from swim.humanvideo.generate import MARKERS, GenerationError, generate

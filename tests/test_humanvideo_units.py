@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from swim.config import ConfigError
-from swim.hands.detections import HandSide, HandState
+from swim.video.detections import HandSide, HandState
 from swim.humanvideo import epic
 from swim.humanvideo.config import HumanVideoConfig, NoiseConfig
 from swim.humanvideo.detector import NoisyDetector, boxes

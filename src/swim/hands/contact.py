@@ -16,7 +16,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from swim.hands.detections import BBox, FrameDetections, HandDetection, ObjectDetection
+from swim.video.detections import BBox, FrameDetections, HandDetection, ObjectDetection
 
 
 @dataclass(frozen=True)

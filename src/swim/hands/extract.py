@@ -27,7 +27,7 @@ import numpy as np
 from swim.config import Config
 from swim.data.clips import AffordanceClip
 from swim.hands.contact import find_grasp, track_hand
-from swim.hands.detections import BBox, FrameDetections
+from swim.video.detections import BBox, FrameDetections
 from swim.hands.homography import FeatureCache, HomographyError, HomographySettings, apply, chain_to_first
 from swim.hands.skin import box_pixels, contact_points, skin_mask
 from swim.video.annotations import EpicAction

@@ -3,7 +3,7 @@
 Needs ``mediapipe==0.10.21``: that build carries the hand model inside the package (``mp.solutions.hands``),
 so nothing is downloaded; the 1.x builds do not. MediaPipe finds hands only: every detection it yields is
 ``NO_CONTACT`` with no object, so extraction needs contact states and object boxes from elsewhere (a 100DoH
-run, :func:`swim.hands.detections.from_raw_100doh`) before it can keep a clip from these frames.
+run, :func:`swim.video.detections.from_raw_100doh`) before it can keep a clip from these frames.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from swim.errors import SwimError
-from swim.hands.detections import BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState
+from swim.video.detections import BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState
 
 INSTALL_HINT = "pip install 'swim[mediapipe]' (mediapipe==0.10.21, which carries its hand model)"
 

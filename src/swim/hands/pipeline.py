@@ -20,7 +20,7 @@ from swim.data.atomic import atomic_write_text, remove_stale_temporaries
 from swim.data.clips import ClipWriter, shard_dir
 from swim.data.lock import claim
 from swim.data.npz import DataFormatError
-from swim.hands.detections import DetectionFormatError, FrameDetections, detections_path, read_video_detections
+from swim.video.detections import DetectionFormatError, FrameDetections, detections_path, read_video_detections
 from swim.hands.extract import REASONS, ExtractionConfig, Rejected, extract_clip
 from swim.progress import progress_bar
 from swim.video.annotations import AnnotationError, EpicAction, find_annotation_files, read_annotations

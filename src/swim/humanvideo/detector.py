@@ -1,6 +1,6 @@
 """A simulated 100DoH hand-object detector: boxes from the renderer's segmentation, contact from the simulator,
 and detector-like noise (box jitter, missed hands and objects, wrong side, missed and false contacts,
-spurious objects), written in the EPIC-KITCHENS-100 detection schema of :mod:`swim.hands.detections`.
+spurious objects), written in the EPIC-KITCHENS-100 detection schema of :mod:`swim.video.detections`.
 """
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from swim.hands.detections import BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState, ObjectDetection
+from swim.video.detections import BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState, ObjectDetection
 from swim.humanvideo.config import NoiseConfig
 from swim.humanvideo.motion import FrameState
 from swim.humanvideo.scene import Scene

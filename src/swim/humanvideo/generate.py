@@ -22,7 +22,7 @@ from swim.camera import Extrinsics, Intrinsics, project
 from swim.data.atomic import atomic_directory, atomic_write_text
 from swim.data.lock import claim
 from swim.errors import SwimError, library_errors
-from swim.hands.detections import detections_path, write_video_detections
+from swim.video.detections import detections_path, write_video_detections
 from swim.humanvideo import epic
 from swim.humanvideo.config import HumanVideoConfig
 from swim.humanvideo.detector import NoisyDetector, SegmentationLabels

@@ -10,7 +10,7 @@ import numpy as np
 
 from swim.data.npz import DataFormatError
 from swim.errors import library_errors
-from swim.hands.detections import HandSide, HandState, detections_path, read_video_detections
+from swim.video.detections import HandSide, HandState, detections_path, read_video_detections
 from swim.humanvideo import epic
 
 _STATE = {HandState.NO_CONTACT: "N", HandState.SELF_CONTACT: "S", HandState.ANOTHER_PERSON: "O",

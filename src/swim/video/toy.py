@@ -19,7 +19,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from swim.hands.detections import (
+from swim.video.detections import (
     BBox,
     FloatVector,
     FrameDetections,

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swim.hands.detections import (
+from swim.video.detections import (
     BBox,
     DetectionFormatError,
     FloatVector,
