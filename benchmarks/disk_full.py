@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from swim.data.atomic import is_temporary
+from swim.atomic import is_temporary
 from swim.errors import OutputError
 from swim.robots.safety import SafetyLimits
 from swim.training import checkpoint as ckpt

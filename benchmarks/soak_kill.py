@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from swim.data.atomic import is_temporary
+from swim.atomic import is_temporary
 from swim.data.lock import LOCK
 
 _STAGE = re.compile(r"^\[stage\] (\S+): (running|done|cached)")

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from swim.cli.main import main
-from swim.data import atomic
-from swim.data.atomic import atomic_directory, atomic_path, is_temporary, remove_stale_temporaries, temporary_name
+from swim import atomic
+from swim.atomic import atomic_directory, atomic_path, is_temporary, remove_stale_temporaries, temporary_name
 from swim.data.lock import LOCK, claim
 from swim.errors import OutputError, SwimError
 
@@ -77,7 +77,7 @@ def test_sigkill_during_a_write_leaves_a_temporary_that_the_next_claim_removes(t
     script = textwrap.dedent(f"""
         import sys, time
         sys.path.insert(0, {_SRC!r})
-        from swim.data.atomic import atomic_directory
+        from swim.atomic import atomic_directory
         from swim.data.lock import claim
         with claim({str(tmp_path)!r}, "test writer"):
             with atomic_directory({str(tmp_path / "checkpoint")!r}) as tmp:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from swim.camera import Extrinsics, Intrinsics, project
-from swim.data.atomic import HOST, is_temporary
+from swim.atomic import HOST, is_temporary
 from swim.video.detections import HandState, detections_path, read_video_detections
 from swim.humanvideo import epic
 from swim.humanvideo.config import HumanVideoConfig, NoiseConfig

@@ -22,6 +22,7 @@ import typing
 from pathlib import Path
 from typing import Any, ClassVar, Mapping, Self
 
+from swim.atomic import atomic_write_text
 from swim.errors import SwimError, reason
 
 PRESET_NAMES = ("debug", "quick", "paper")
@@ -107,8 +108,6 @@ class Config:
 
     def save(self, path: str | Path) -> None:
         """Write the config as JSON (atomically)."""
-        from swim.data.atomic import atomic_write_text
-
         atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=2, sort_keys=True) + "\n")
 
     @classmethod

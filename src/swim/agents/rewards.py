@@ -18,7 +18,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from swim.data.atomic import atomic_path
+from swim.atomic import atomic_path
 from swim.data.episodes import Episode, EpisodeDataset
 from swim.data.npz import DataFormatError
 from swim.errors import reason

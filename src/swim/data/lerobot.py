@@ -440,7 +440,7 @@ def export_lerobot(episodes: list[Episode], out: str | Path, fps: float = 10.0, 
     import pyarrow as pa
     from PIL import Image
 
-    from swim.data.atomic import atomic_directory
+    from swim.atomic import atomic_directory
 
     if not episodes:
         raise DataFormatError("export-lerobot: no episodes to export")

@@ -2,7 +2,7 @@
 
 :func:`claim` takes ``FOLDER/.swim-lock`` with ``fcntl.flock`` (the kernel drops it when its process dies, even
 by SIGKILL), so a second command on the same folder is refused with an error naming the one that holds it.
-Holding the lock, it removes the stale temporaries of dead writers (:func:`swim.data.atomic.remove_stale_temporaries`)
+Holding the lock, it removes the stale temporaries of dead writers (:func:`swim.atomic.remove_stale_temporaries`)
 before the command resumes. The lock file is removed on release; if the command fails and the folder did not exist
 before, the folders it created are removed again when nothing but empty folders is left in them.
 
@@ -18,7 +18,7 @@ import os
 from pathlib import Path
 from typing import Iterator
 
-from swim.data.atomic import HOST, remove_stale_temporaries
+from swim.atomic import HOST, remove_stale_temporaries
 from swim.errors import OutputError
 
 LOCK = ".swim-lock"

@@ -13,7 +13,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from swim.data.atomic import atomic_path, atomic_write_text
+from swim.atomic import atomic_path, atomic_write_text
 from swim.errors import SwimError, reason
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from swim.data.atomic import atomic_path
+from swim.atomic import atomic_path
 
 
 def pyplot() -> Any:

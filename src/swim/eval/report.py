@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from swim.data.atomic import atomic_write_text
+from swim.atomic import atomic_write_text
 from swim.eval.plotting import pyplot, save_figure
 
 

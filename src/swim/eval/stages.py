@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from swim.data.atomic import atomic_write_text
+from swim.atomic import atomic_write_text
 from swim.errors import SwimError
 
 MARKER = "stage.json"

@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from swim.data.atomic import atomic_write_bytes
+from swim.atomic import atomic_write_bytes
 from swim.data.clips import ClipDataset
 
 

@@ -16,7 +16,7 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-from swim.data.atomic import atomic_write_text, remove_stale_temporaries
+from swim.atomic import atomic_write_text, remove_stale_temporaries
 from swim.data.clips import ClipWriter, shard_dir
 from swim.data.lock import claim
 from swim.data.npz import DataFormatError

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from swim.camera import Extrinsics, Intrinsics
-from swim.data.atomic import atomic_write_text
+from swim.atomic import atomic_write_text
 from swim.data.npz import read_format_file
 from swim.errors import UserError
 from swim.hardware.geometry import invert_pose, matrix_to_rpy, pose_matrix, rotation_angle, rpy_to_matrix

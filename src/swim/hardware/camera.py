@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from swim.camera import Extrinsics, Intrinsics
-from swim.data.atomic import atomic_write_bytes, atomic_write_text
+from swim.atomic import atomic_write_bytes, atomic_write_text
 from swim.data.npz import read_format_file
 from swim.hardware.robot import HardwareError, NotConnectedError
 

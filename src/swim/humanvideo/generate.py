@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from swim.camera import Extrinsics, Intrinsics, project
-from swim.data.atomic import atomic_directory, atomic_write_text
+from swim.atomic import atomic_directory, atomic_write_text
 from swim.data.lock import claim
 from swim.errors import SwimError, library_errors
 from swim.video.detections import detections_path, write_video_detections

@@ -27,6 +27,7 @@ from typing import Any, Literal
 import torch
 
 from swim import machine
+from swim.atomic import atomic_write_text
 from swim.errors import UserError
 
 Precision = Literal["auto", "float32", "bfloat16"]
@@ -139,8 +140,6 @@ def cpu_probe() -> dict[str, Any]:
 
     A corrupt or unreadable cache is ignored (and rewritten); an unwritable one only costs the next process
     another probe."""
-    from swim.data.atomic import atomic_write_text
-
     key = f"{machine.cpu_model()} | {cpu_capability()} | torch {torch.__version__}"
     path = cache_path()
     entries = _read_entries(path)

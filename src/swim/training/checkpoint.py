@@ -16,7 +16,7 @@ from safetensors import safe_open
 from safetensors.torch import load_model, save_model
 
 from swim.config import Config
-from swim.data.atomic import atomic_directory
+from swim.atomic import atomic_directory
 from swim.errors import SwimError, reason
 from swim.training.rng import rng_state, set_rng_state
 

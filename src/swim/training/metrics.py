@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import Mapping
 
-from swim.data.atomic import atomic_write_text
+from swim.atomic import atomic_write_text
 from swim.errors import NonFiniteError
 
 

@@ -36,7 +36,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from swim.data.atomic import atomic_write_bytes
+from swim.atomic import atomic_write_bytes
 from swim.errors import SwimError
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from swim.data.atomic import atomic_write_bytes
+from swim.atomic import atomic_write_bytes
 from swim.worldmodel.model import WorldModel
 
 

@@ -118,7 +118,7 @@ def _overlay(args: argparse.Namespace) -> int:
     from swim.affordance.model import load
     from swim.affordance.overlay import draw_proposals
     from swim.affordance.sample import predict, propose
-    from swim.data.atomic import write_with
+    from swim.atomic import write_with
     from swim.video.frames import read_image
 
     model, config = load(args.model)

@@ -47,7 +47,7 @@ def _diagnose(args: argparse.Namespace) -> int:
 
     from swim.cli.common import print_json
     from swim.config import parse_overrides
-    from swim.data.atomic import atomic_write_text
+    from swim.atomic import atomic_write_text
     from swim.eval.benchmark import RunConfig
     from swim.eval.funnel import FunnelConfig, pool, seed_folders, table, task_funnel
 

@@ -101,7 +101,7 @@ def depth_picture(depth: np.ndarray) -> np.ndarray:
 def run_render(args: argparse.Namespace) -> int:
     from PIL import Image
 
-    from swim.data.atomic import atomic_write_bytes
+    from swim.atomic import atomic_write_bytes
     from swim.sim.env import SwimEnv, render_goal
 
     tasks = resolve_tasks(args.task)
