@@ -17,7 +17,8 @@ from swim import actions as A  # noqa: E402
 from swim.camera import Extrinsics, Intrinsics, deproject  # noqa: E402
 from swim.hardware.arm import ArmConfig, ArmRobot  # noqa: E402
 from swim.hardware.backends import RobotConfig, make_robot  # noqa: E402
-from swim.hardware.camera import ReplayCamera, fit_frame, write_frames  # noqa: E402
+from swim.hardware.camera import fit_frame  # noqa: E402
+from swim.hardware.replay import ReplayCamera, write_frames  # noqa: E402
 from swim.hardware.episode import record_episode  # noqa: E402
 from swim.hardware.fake import FakeDriver, FakeJointDriver  # noqa: E402
 from swim.hardware.geometry import rotation_angle, rpy_to_matrix  # noqa: E402

@@ -16,7 +16,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from swim import actions as A  # noqa: E402
 from swim.camera import Extrinsics, Intrinsics, project  # noqa: E402
 from swim.hardware.backends import RobotConfig, make_robot  # noqa: E402
-from swim.hardware.camera import write_frames  # noqa: E402
+from swim.hardware.replay import write_frames  # noqa: E402
 from swim.hardware.geometry import matrix_to_quat_xyzw  # noqa: E402
 from swim.sim.robots.franka import franka_rotation  # noqa: E402
 
@@ -315,7 +315,7 @@ def _realsense_module(calls: list, H: int = 48, W: int = 64) -> types.ModuleType
 
 
 def test_realsense_aligned_frames_and_pixel_convention(monkeypatch, tmp_path) -> None:
-    from swim.hardware.camera import ReplayCamera
+    from swim.hardware.replay import ReplayCamera
     from swim.hardware.realsense import RealSenseCamera
 
     calls: list = []

@@ -223,7 +223,7 @@ def test_export_then_import_round_trip(tmp_path, capsys):
     from swim.data.episodes import EpisodeWriter
     from swim.data.lerobot import export_lerobot
     from swim.hardware.backends import make_robot
-    from swim.hardware.camera import write_frames
+    from swim.hardware.replay import write_frames
     from swim.hardware.episode import record_episode
     from swim.sim.rollout import make_policy
 

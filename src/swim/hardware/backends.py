@@ -18,7 +18,9 @@ from swim.camera import Extrinsics
 from swim.config import Config
 from swim.errors import UserError
 from swim.hardware.arm import ArmConfig, ArmRobot
-from swim.hardware.camera import Camera, ReplayCamera
+from swim.hardware.camera import Camera
+from swim.hardware.realsense import RealSenseCamera
+from swim.hardware.replay import ReplayCamera
 from swim.hardware.robot import Robot
 from swim.hardware.safety import SafetyLimits
 
@@ -80,8 +82,6 @@ def make_camera(kind: str, *, frames: str | Path | None = None, serial: str = ""
             raise UserError("--camera replay needs --frames DIR (a folder of RGB-D frames: `swim robot frames`) or a .bag file")
         return ReplayCamera(frames)
     if kind == "realsense":
-        from swim.hardware.realsense import RealSenseCamera
-
         return RealSenseCamera(serial=serial, width=width, height=height, fps=fps)
     if kind == "sim":
         raise UserError("--camera sim is the simulator's own camera: it goes with --robot sim only")

@@ -63,7 +63,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _frames(args: argparse.Namespace) -> int:
-    from swim.hardware.camera import write_frames
+    from swim.hardware.replay import write_frames
 
     if args.count < 1:
         raise UserError(f"--count = {args.count}: record at least one frame")
