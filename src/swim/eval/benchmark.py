@@ -38,6 +38,10 @@ from swim.machine import package_versions
 from swim.humanvideo.config import HumanVideoConfig
 from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
 
+# The function-local imports below avoid no cycle (tests/test_import_cycles.py counts them as edges) and save no
+# start-up time (building the CLI's parser imports torch and mujoco already): they move to the module's top with the
+# stage functions that replace Pipeline's closures (issue 15).
+
 AGENTS = ("swim", "mbrl_affordance", "bc_affordance")
 
 
