@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 
 from swim.config import parse_overrides
-from swim.hands.extract import ExtractionConfig
-from swim.hands.pipeline import run_extraction
+from swim.extraction.extract import ExtractionConfig
+from swim.extraction.pipeline import run_extraction
 from swim.video.toy import ToySegment, write_toy_epic
 
 

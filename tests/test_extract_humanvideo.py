@@ -13,9 +13,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 @pytest.mark.slow  # renders with MuJoCo: ~6 s of CPU, a minute on a loaded machine
 def test_extract_generated_clips(tmp_path: Path) -> None:
     gen = pytest.importorskip("swim.humanvideo.generate")
-    from swim.hands.evaluate import evaluate
-    from swim.hands.extract import ExtractionConfig
-    from swim.hands.pipeline import run_extraction
+    from swim.extraction.evaluate import evaluate
+    from swim.extraction.extract import ExtractionConfig
+    from swim.extraction.pipeline import run_extraction
     from swim.humanvideo.config import HumanVideoConfig
 
     data = tmp_path / "hv"

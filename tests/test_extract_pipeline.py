@@ -13,10 +13,10 @@ import pytest
 from swim.cli.main import main
 from swim.data.clips import ClipDataset, clip_paths
 from swim.data.npz import DataFormatError
-from swim.hands import pipeline
+from swim.extraction import pipeline
 from swim.video.detections import detections_path, read_video_detections, write_video_detections
-from swim.hands.evaluate import evaluate
-from swim.hands.extract import ExtractionConfig, Rejected, extract_clip
+from swim.extraction.evaluate import evaluate
+from swim.extraction.extract import ExtractionConfig, Rejected, extract_clip
 from swim.video.annotations import AnnotationError, read_annotations
 from swim.video.frames import FrameFolder, frame_path
 from swim.video.toy import ToySegment, write_toy_epic
@@ -70,8 +70,8 @@ def test_compensation_matters_under_camera_motion(toy: Path, tmp_path: Path) -> 
 
 
 def test_homography_chain_matches_truth(toy: Path) -> None:
-    from swim.hands.extract import _chain_homographies
-    from swim.hands.homography import apply
+    from swim.extraction.extract import _chain_homographies
+    from swim.extraction.homography import apply
 
     acts = read_annotations(toy / "EPIC_100_train.csv")
     dets = read_video_detections(detections_path(toy / "hand-objects", "P01_01"))

@@ -160,7 +160,7 @@ def test_sampling_and_shards() -> None:
 
 
 def test_mediapipe_missing_says_what_to_install() -> None:
-    from swim.hands import mediapipe_backend as mb
+    from swim.extraction import mediapipe_backend as mb
 
     try:
         import mediapipe  # noqa: F401

@@ -3,7 +3,7 @@
 Stages (each a folder of ``OUT/stages/`` with a ``stage.json`` when finished, :class:`~swim.eval.stages.StageCache`):
 
 1. ``humanvideo``: synthetic egocentric human videos (EPIC-KITCHENS layout, :mod:`swim.humanvideo`);
-2. ``clips``: affordance clips extracted from them (:mod:`swim.hands`);
+2. ``clips``: affordance clips extracted from them (:mod:`swim.extraction`);
 3. ``affordance``: G trained on the clips; 4. ``pretrain``: W pre-trained on the clips (mode 0);
 5. ``collect-<task>``: reward-free robot episodes in each of the six tasks, executing G;
 6. ``rewards-<robot>``: goal-distance labels of every frame (:mod:`swim.agents.rewards`);
@@ -33,7 +33,7 @@ from swim.affordance.config import AffordanceConfig
 from swim.agents.swim_agent import AgentConfig
 from swim.config import Config
 from swim.eval.stages import StageError
-from swim.hands.extract import ExtractionConfig
+from swim.extraction.extract import ExtractionConfig
 from swim.machine import package_versions
 from swim.humanvideo.config import HumanVideoConfig
 from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
@@ -234,7 +234,7 @@ class Pipeline:
         self.stage("humanvideo", {"clips": c.human_clips, "cfg": c.humanvideo}, gen)
 
         def extract(folder: Path) -> dict:
-            from swim.hands.pipeline import run_extraction
+            from swim.extraction.pipeline import run_extraction
 
             s = run_extraction(self.p("humanvideo"), folder, c.extraction)
             if s["kept"] == 0:

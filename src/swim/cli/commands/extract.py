@@ -45,8 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _extract(args: argparse.Namespace) -> int:
-    from swim.hands.extract import ExtractionConfig
-    from swim.hands.pipeline import run_extraction
+    from swim.extraction.extract import ExtractionConfig
+    from swim.extraction.pipeline import run_extraction
     from swim.video.sampling import parse_shard
 
     if args.epic is None or args.out is None:
@@ -72,7 +72,7 @@ def _extract(args: argparse.Namespace) -> int:
 
 
 def _overlay(args: argparse.Namespace) -> int:
-    from swim.hands.overlay import write_overlay
+    from swim.extraction.overlay import write_overlay
 
     n = write_overlay(args.clips, args.png, max_clips=args.max_clips, columns=args.columns)
     print(f"drew {n} clips -> {args.png}")
@@ -80,7 +80,7 @@ def _overlay(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from swim.hands.evaluate import evaluate
+    from swim.extraction.evaluate import evaluate
 
     print_json(evaluate(args.clips, args.truth))
     return 0

@@ -21,7 +21,7 @@ from swim.data.clips import ClipWriter, shard_dir
 from swim.data.lock import claim
 from swim.data.npz import DataFormatError
 from swim.video.detections import DetectionFormatError, FrameDetections, detections_path, read_video_detections
-from swim.hands.extract import REASONS, ExtractionConfig, Rejected, extract_clip
+from swim.extraction.extract import REASONS, ExtractionConfig, Rejected, extract_clip
 from swim.progress import progress_bar
 from swim.video.annotations import AnnotationError, EpicAction, find_annotation_files, read_annotations
 from swim.video.frames import FrameError, FrameFolder, FrameSource, MissingFrameError

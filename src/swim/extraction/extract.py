@@ -2,10 +2,10 @@
 
 Steps, for the segment's frames ``start..stop`` (1-indexed):
 
-1. contact: the first sustained run of hand-object contact in the detections (:mod:`swim.hands.contact`);
+1. contact: the first sustained run of hand-object contact in the detections (:mod:`swim.extraction.contact`);
    its first frame is ``t1``;
 2. camera motion: ORB homographies between chain frames (hands, skin and the active object masked out),
-   chained back to ``start`` (:mod:`swim.hands.homography`); off with ``compensate_camera = false``;
+   chained back to ``start`` (:mod:`swim.extraction.homography`); off with ``compensate_camera = false``;
 3. grasp points: outline of the skin inside the hand box that lies in the object box, in the first
    ``grasp_frames`` frames of the contact run, each mapped to the first frame; their median is p^g;
 4. post-grasp: the hand is followed by box overlap to its last frame ``t2``; the grasp point, held at its
@@ -26,10 +26,10 @@ import numpy as np
 
 from swim.config import Config
 from swim.data.clips import AffordanceClip
-from swim.hands.contact import find_grasp, track_hand
+from swim.extraction.contact import find_grasp, track_hand
 from swim.video.detections import BBox, FrameDetections
-from swim.hands.homography import FeatureCache, HomographyError, HomographySettings, apply, chain_to_first
-from swim.hands.skin import box_pixels, contact_points, skin_mask
+from swim.extraction.homography import FeatureCache, HomographyError, HomographySettings, apply, chain_to_first
+from swim.extraction.skin import box_pixels, contact_points, skin_mask
 from swim.video.annotations import EpicAction
 from swim.video.frames import FrameSource
 from swim.video.sampling import clip_window
