@@ -22,7 +22,7 @@ import torch
 
 from swim.atomic import is_temporary
 from swim.errors import OutputError
-from swim.robots.safety import SafetyLimits
+from swim.hardware.safety import SafetyLimits
 from swim.training import checkpoint as ckpt
 
 

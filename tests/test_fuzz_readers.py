@@ -195,7 +195,7 @@ def test_reward_labels_damaged(episode_dir: Path, work: Path, data: st.DataObjec
 
 @pytest.fixture(scope="module")
 def checkpoint_dir(work: Path) -> Path:
-    from swim.robots.safety import SafetyLimits
+    from swim.hardware.safety import SafetyLimits
     from swim.training import checkpoint as ckpt
 
     torch.manual_seed(0)
@@ -211,7 +211,7 @@ def checkpoint_dir(work: Path) -> Path:
 @given(data=st.data(), name=st.sampled_from(["model.safetensors", "state.pt", "config.json"]))
 def test_checkpoint_files_damaged(checkpoint_dir: Path, work: Path, data: st.DataObject, name: str) -> None:
     from swim.nn.weights import read_state_dict
-    from swim.robots.safety import SafetyLimits
+    from swim.hardware.safety import SafetyLimits
     from swim.training import checkpoint as ckpt
 
     target = work / "badckpt"
@@ -403,7 +403,7 @@ class _Driver:
                         hnp.arrays(np.float64, (3,), elements=st.floats(allow_nan=True, allow_infinity=True))),
        rotation=hnp.arrays(np.float64, (3,), elements=st.floats(-7, 7)), duration=st.floats(0, 5))
 def test_safety_layer_sends_only_commands_within_its_limits(target: np.ndarray, rotation: np.ndarray, duration: float) -> None:
-    from swim.robots.safety import SafeArm, SafetyError, SafetyLimits
+    from swim.hardware.safety import SafeArm, SafetyError, SafetyLimits
 
     limits = SafetyLimits()
     start = (np.asarray(limits.workspace_low) + np.asarray(limits.workspace_high)) / 2

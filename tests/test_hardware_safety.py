@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from swim.config import ConfigError
-from swim.robots.safety import SafeArm, SafetyError, SafetyLimits
+from swim.hardware.safety import SafeArm, SafetyError, SafetyLimits
 
 
 class RecordingDriver:
