@@ -2,7 +2,7 @@
 free objects (cups, bottles, vegetables, knives), colours with speckle textures, and lights.
 
 World frame: x to the person's right along the counter, y away from the person (the back wall is at +y),
-z up. The person stands at y < 0 facing +y. Every object a hand can manipulate is a :class:`Graspable`.
+z up. The person stands at y < 0 facing +y. Every object a hand can manipulate is a :class:`Manipulable`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ FRONT_Y = 0.05  # front face of the lower cabinet carcasses
 
 
 @dataclass(frozen=True)
-class Graspable:
+class Manipulable:
     """An object the hand can grasp, and how (all vectors in the object body's frame).
 
     ``kind``: ``door`` (hinge joint), ``drawer`` (slide joint), ``lid`` and ``free`` (free joint).
@@ -38,7 +38,7 @@ class Graspable:
 @dataclass
 class Kitchen:
     xml: str
-    graspables: list[Graspable]
+    graspables: list[Manipulable]
     x_range: tuple[float, float]  # extent of the counter along x
 
 
@@ -47,7 +47,7 @@ class _Builder:
     rng: np.random.Generator
     assets: list[str] = field(default_factory=list)
     bodies: list[str] = field(default_factory=list)
-    graspables: list[Graspable] = field(default_factory=list)
+    graspables: list[Manipulable] = field(default_factory=list)
     n_mat: int = 0
     front_face: str | None = None  # material of the textured quads on cupboard fronts
 
@@ -249,7 +249,7 @@ def _door(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float, 
         + _bar(f"{body}_handle", hpos, (0, 0, 1), length, r, (0, 1, 0), standoff, metal)
         + "</body>"
     )
-    b.graspables.append(Graspable(body, noun, "door", f"{body}_hinge", hpos, (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), r,
+    b.graspables.append(Manipulable(body, noun, "door", f"{body}_hinge", hpos, (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), r,
                                   float(rng.uniform(*travel))))
 
 
@@ -288,7 +288,7 @@ def _drawer(b: _Builder, name: str, x: float, w: float, z_lo: float, z_hi: float
         + _box(f"{body}_bottom", (0, depth / 2, -hh + 0.01), (w / 2 - 0.03, depth / 2, 0.006), inner)
         + "</body>"
     )
-    b.graspables.append(Graspable(body, "drawer", "drawer", f"{body}_slide", hpos, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), r,
+    b.graspables.append(Manipulable(body, "drawer", "drawer", f"{body}_slide", hpos, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), r,
                                   float(rng.uniform(0.15, 0.3))))
 
 
@@ -363,7 +363,7 @@ def _free_graspable(b: _Builder, name: str, noun: str, point, radius: float, yaw
     else:
         c, s = np.cos(-yaw), np.sin(-yaw)  # world +y rotated into the body frame
         approach = (float(-s), float(c), 0.0)
-    b.graspables.append(Graspable(name, noun, "free", f"{name}_free", tuple(point), tuple(axis), approach, radius,
+    b.graspables.append(Manipulable(name, noun, "free", f"{name}_free", tuple(point), tuple(axis), approach, radius,
                                   float(b.rng.uniform(0.12, 0.22))))
 
 
@@ -455,5 +455,5 @@ def _pot_with_lid(b: _Builder, name: str, place, metal: str) -> None:
         + _bar(f"{body}_handle", hpos, (1, 0, 0), length, hr, (0, 0, -1), standoff - 0.006, metal)
         + "</body>"
     )
-    b.graspables.append(Graspable(body, "lid", "lid", f"{body}_free", hpos, (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), hr,
+    b.graspables.append(Manipulable(body, "lid", "lid", f"{body}_free", hpos, (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), hr,
                                   float(rng.uniform(0.12, 0.22))))

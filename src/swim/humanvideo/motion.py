@@ -17,7 +17,7 @@ import numpy as np
 from swim.humanvideo import geometry as geo
 from swim.humanvideo.config import HumanVideoConfig
 from swim.humanvideo.hand import PALM_HALF, finger_names
-from swim.humanvideo.kitchen import FRONT_Y, Graspable
+from swim.humanvideo.kitchen import FRONT_Y, Manipulable
 from swim.humanvideo.scene import Pose, Scene
 
 _OPEN = 0.08  # finger closing scalar of a relaxed open hand
@@ -30,7 +30,7 @@ class SegmentTruth:
     """What really happened in one annotated segment (frames are 1-indexed video frame numbers)."""
 
     index: int
-    graspable: Graspable
+    graspable: Manipulable
     intends_grasp: bool
     start_frame: int = 0
     stop_frame: int = 0
@@ -159,7 +159,7 @@ class _Performer:
         z /= np.linalg.norm(z)
         return Pose(pos, np.stack([x, np.cross(z, x), z], axis=1))
 
-    def grasp_pose(self, g: Graspable) -> tuple[Pose, np.ndarray]:
+    def grasp_pose(self, g: Manipulable) -> tuple[Pose, np.ndarray]:
         """Palm pose that puts the handle between palm and fingers, and the approach direction (world)."""
         body = self.scene.body_pose(g.body)
         point = body.apply(g.point)
@@ -290,7 +290,7 @@ class _Performer:
             self.head.go(next_stand)
         yield from self.rest(n(0.6, 0.9), transition=next_stand is not None)
 
-    def move_object(self, g: Graspable, n: int, forward: bool) -> Iterator[FrameState]:
+    def move_object(self, g: Manipulable, n: int, forward: bool) -> Iterator[FrameState]:
         sc, rng = self.scene, self.rng
         body0 = sc.body_pose(g.body)
         hand_in_body = body0.inverse().compose(self.hand)
@@ -317,7 +317,7 @@ class _Performer:
                 yield self.emit()
 
 
-def choose_targets(scene: Scene, rng: np.random.Generator, n: int) -> list[Graspable]:
+def choose_targets(scene: Scene, rng: np.random.Generator, n: int) -> list[Manipulable]:
     """``n`` objects to act on, by kind weights (wall cabinets rarely: they are above the gaze)."""
     gs = [g for g in scene.kitchen.graspables if not (g.kind == "door" and g.body.startswith("w") and rng.random() < 0.85)]
     kinds = [k for k in _KIND_WEIGHTS if any(g.kind == k for g in gs)]

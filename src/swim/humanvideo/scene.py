@@ -14,7 +14,7 @@ import numpy as np
 
 from swim.humanvideo import geometry as geo
 from swim.humanvideo.hand import HandStyle, curl_angles, finger_joints, finger_names, hand_mjcf
-from swim.humanvideo.kitchen import Graspable, Kitchen
+from swim.humanvideo.kitchen import Manipulable, Kitchen
 
 CAMERA = "head"
 
@@ -206,7 +206,7 @@ class Scene:
             prev = float(x)
         return hi
 
-    def graspable(self, body: str) -> Graspable:
+    def graspable(self, body: str) -> Manipulable:
         for g in self.kitchen.graspables:
             if g.body == body:
                 return g
