@@ -3,7 +3,7 @@
     PYTHONPATH=src python benchmarks/affordance_learning_curve.py --work DIR [--clips CLIPS] [--test TEST]
         [--sizes 16,64,256,1000] [--steps 300] [--preset quick]
 
-Without ``--clips`` it writes toy clips (swim.affordance.toy; NOT the synthetic human set) to DIR. For each
+Without ``--clips`` it writes toy clips (swim.synthetic.handles; NOT the synthetic human set) to DIR. For each
 size N it trains G on the first N clips (a sub-directory of links, so the same clips nest) and evaluates on
 the held-out set; reruns resume finished runs. Prints one JSON line per size and a markdown table.
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 
 from swim.affordance import AffordanceConfig, load
 from swim.affordance.evaluate import evaluate
-from swim.affordance.toy import write_toy_clips
+from swim.synthetic.handles import write_toy_clips
 from swim.affordance.train import train
 from swim.data.clips import ClipDataset, shard_dir
 from swim.data.npz import write_format

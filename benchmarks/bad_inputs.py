@@ -4,7 +4,7 @@ whether the command's output path was left as it was.
     PYTHONPATH=src MUJOCO_GL=egl python benchmarks/bad_inputs.py [--json OUT.json]
 
 Prints a markdown table (docs/reliability.md quotes it). Every input is made here, small: synthetic episodes and
-clips (``swim.worldmodel.synthetic``), untrained debug checkpoints, a toy EPIC root (``swim.video.toy``) and
+clips (``swim.synthetic.squares``), untrained debug checkpoints, a toy EPIC root (``swim.synthetic.epic``) and
 LeRobot v2.1 datasets written as LeRobot writes them (the helpers of ``tests/test_lerobot_import.py``).
 Exit code 2 with one line is the expected answer; 1 (a traceback) would be a bug.
 """
@@ -63,7 +63,7 @@ class Bench:
         from swim.training import checkpoint as ckpt
         from swim.worldmodel.config import WorldModelJobConfig
         from swim.worldmodel.model import WorldModel
-        from swim.worldmodel.synthetic import write_clips, write_episodes
+        from swim.synthetic.squares import write_clips, write_episodes
 
         self.tmp = tmp
         self.eps = write_episodes(tmp / "eps", 3, size=32)
@@ -218,7 +218,7 @@ def cases(b: Bench) -> None:
     b.case("collect: into episodes of another run", col + [str(b.fresh(b.eps)), "--episodes", "4"])
     b.case("collect: malformed --policy-arg", col + [str(out), "--episodes", "1", "--policy-arg", "std"], out)
 
-    from swim.video.toy import ToySegment, write_toy_epic
+    from swim.synthetic.epic import ToySegment, write_toy_epic
 
     epic = t / "epic"
     write_toy_epic(epic, [ToySegment(frames=30, contact_at=10)], size=(160, 96))

@@ -21,7 +21,7 @@ from swim.affordance import AffordanceConfig, AffordanceModel, propose
 from swim.affordance.losses import losses
 from swim.affordance.model import parameter_count
 from swim.nn.precision import autocast, choice
-from swim.affordance.toy import toy_clip
+from swim.synthetic.handles import toy_clip
 
 
 def _time(fn, repeats: int) -> float:

@@ -1,6 +1,6 @@
 """Extraction speed given detections, at 456x256: frames per second per core (CPU time of one process).
 
-Writes a toy EPIC-layout set (``swim.video.toy``: ~3 s segments at 50 fps, JPEG frames, release-format
+Writes a toy EPIC-layout set (``swim.synthetic.epic``: ~3 s segments at 50 fps, JPEG frames, release-format
 detections) once, then extracts it serially. Frames/s counts every frame of every annotated segment
 (what `swim extract` covers), divided by the process CPU time, so the figure is per core and less
 sensitive to other load on the machine than wall time (both are printed).
@@ -20,7 +20,7 @@ from pathlib import Path
 from swim.config import parse_overrides
 from swim.extraction.extract import ExtractionConfig
 from swim.extraction.pipeline import run_extraction
-from swim.video.toy import ToySegment, write_toy_epic
+from swim.synthetic.epic import ToySegment, write_toy_epic
 
 
 def main() -> None:

@@ -68,7 +68,7 @@ def main() -> int:
 
     # the same through the CLI: a training run whose first checkpoint does not fit
     from swim.cli.main import main as swim
-    from swim.worldmodel.synthetic import write_clips
+    from swim.synthetic.squares import write_clips
 
     filler.unlink()
     clips = write_clips(folder / "clips", 4, size=16)

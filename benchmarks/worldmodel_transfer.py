@@ -1,5 +1,5 @@
 """Does pre-training on human clips speed up fine-tuning on robot episodes? (paper Fig. "reconstruction in
-early training", in miniature, on the synthetic sets of :mod:`swim.worldmodel.synthetic`).
+early training", in miniature, on the synthetic sets of :mod:`swim.synthetic.squares`).
 
 Pre-trains W on clips, then fine-tunes on episodes twice, from the pre-trained weights and from scratch
 (MBRL-Affordance), and reports the loss curves, the steps each needs to reach a reconstruction loss, and
@@ -21,7 +21,7 @@ from swim.config import parse_overrides
 from swim.training.metrics import read_metrics
 from swim.worldmodel.config import WorldModelJobConfig
 from swim.worldmodel.data import ClipSequences, EpisodeSequences
-from swim.worldmodel.synthetic import write_clips, write_episodes
+from swim.synthetic.squares import write_clips, write_episodes
 from swim.worldmodel.trainer import train
 
 

@@ -13,7 +13,7 @@ from swim.affordance import AffordanceConfig, AffordanceModel, load, predict, pr
 from swim.affordance.data import ClipSamples, augment, resample_waypoints
 from swim.affordance.losses import chamfer, heatmap_kl, losses
 from swim.affordance.model import spatial_softmax
-from swim.affordance.toy import toy_clip, write_toy_clips
+from swim.synthetic.handles import toy_clip, write_toy_clips
 from swim.affordance.train import train
 from swim.data.npz import DataFormatError, write_record
 from swim.training import checkpoint

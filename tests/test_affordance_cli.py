@@ -14,7 +14,7 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 from PIL import Image
 
-from swim.affordance.toy import toy_clip, write_toy_clips
+from swim.synthetic.handles import toy_clip, write_toy_clips
 from swim.cli.main import main
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")

@@ -187,7 +187,7 @@ def _rewrite(path: Path, change) -> None:  # type: ignore[no-untyped-def]
 
 def _episodes(root: Path, n: int = 2, nan_in: int | None = None, task: str = "synthetic") -> Path:
     from swim.data.episodes import episode_paths
-    from swim.worldmodel.synthetic import write_episodes
+    from swim.synthetic.squares import write_episodes
 
     write_episodes(root, n, size=32)
     for i, path in enumerate(episode_paths(root)):

@@ -19,7 +19,7 @@ from swim.extraction.evaluate import evaluate
 from swim.extraction.extract import ExtractionConfig, Rejected, extract_clip
 from swim.video.annotations import AnnotationError, read_annotations
 from swim.video.frames import FrameFolder, frame_path
-from swim.video.toy import ToySegment, write_toy_epic
+from swim.synthetic.epic import ToySegment, write_toy_epic
 
 SEGMENTS = [
     ToySegment(frames=40, contact_at=14),

@@ -76,14 +76,14 @@ def _put(path: Path, data: bytes) -> Path:
 
 @pytest.fixture(scope="module")
 def episode_dir(work: Path) -> Path:
-    from swim.worldmodel.synthetic import write_episodes
+    from swim.synthetic.squares import write_episodes
 
     return write_episodes(work / "episodes", 1, size=16, steps=(1, 2))
 
 
 @pytest.fixture(scope="module")
 def clip_dir(work: Path) -> Path:
-    from swim.worldmodel.synthetic import write_clips
+    from swim.synthetic.squares import write_clips
 
     return write_clips(work / "clips", 1, size=16)
 

@@ -11,7 +11,7 @@ from swim import actions as A
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
 from swim.worldmodel.model import WorldModel, WorldModelInputError
 from swim.worldmodel.rssm import RSSMState
-from swim.worldmodel.synthetic import render
+from swim.synthetic.squares import render
 
 TRAIN = TrainConfig.preset("debug")
 

@@ -39,7 +39,7 @@ def write_clips(root: str | Path, n: int, size: int = 64, seed: int = 0) -> Path
         pts = rng.uniform(0.15, 0.85, (3, 2)).astype(np.float32)
         frames = np.stack([render(p, 0.8, size, fg, bg) for p in pts])
         writer.write(AffordanceClip(f"clip_{i:05d}", frames, pts[1:2], pts[2:3], pts[1:], np.arange(3) * 10,
-                                    {"source": "swim.worldmodel.synthetic"}))
+                                    {"source": "swim.synthetic.squares"}))
     return Path(root)
 
 

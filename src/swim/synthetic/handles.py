@@ -61,12 +61,12 @@ def toy_clip(rng: np.random.Generator, clip_id: str, size: int = 64) -> Affordan
         trajectory=trajectory.astype(np.float32),
         action_pixels=start[None].astype(np.float32),
         keyframe_index=np.array([0, 10], np.int64),
-        meta={"source": "swim.affordance.toy", "verb": "pull", "noun": "drawer" if drawer else "door"},
+        meta={"source": "swim.synthetic.handles", "verb": "pull", "noun": "drawer" if drawer else "door"},
     )
 
 
 def write_toy_clips(root: str | Path, n: int, size: int = 64, seed: int = 0, shard: int = 0) -> list[Path]:
     """Write ``n`` toy clips into the clip directory ``root`` (format ``swim.clips``); returns their paths."""
     rng = np.random.default_rng(seed)
-    writer = ClipWriter(root, shard=shard, source="swim.affordance.toy")
+    writer = ClipWriter(root, shard=shard, source="swim.synthetic.handles")
     return [writer.write(toy_clip(rng, f"toy-{seed}-{i:06d}", size)) for i in range(n)]
