@@ -76,14 +76,14 @@ def _put(path: Path, data: bytes) -> Path:
 
 @pytest.fixture(scope="module")
 def episode_dir(work: Path) -> Path:
-    from swim.worldmodel.synthetic import write_episodes
+    from swim.synthetic.squares import write_episodes
 
     return write_episodes(work / "episodes", 1, size=16, steps=(1, 2))
 
 
 @pytest.fixture(scope="module")
 def clip_dir(work: Path) -> Path:
-    from swim.worldmodel.synthetic import write_clips
+    from swim.synthetic.squares import write_clips
 
     return write_clips(work / "clips", 1, size=16)
 
@@ -195,7 +195,7 @@ def test_reward_labels_damaged(episode_dir: Path, work: Path, data: st.DataObjec
 
 @pytest.fixture(scope="module")
 def checkpoint_dir(work: Path) -> Path:
-    from swim.robots.safety import SafetyLimits
+    from swim.hardware.safety import SafetyLimits
     from swim.training import checkpoint as ckpt
 
     torch.manual_seed(0)
@@ -211,7 +211,7 @@ def checkpoint_dir(work: Path) -> Path:
 @given(data=st.data(), name=st.sampled_from(["model.safetensors", "state.pt", "config.json"]))
 def test_checkpoint_files_damaged(checkpoint_dir: Path, work: Path, data: st.DataObject, name: str) -> None:
     from swim.nn.weights import read_state_dict
-    from swim.robots.safety import SafetyLimits
+    from swim.hardware.safety import SafetyLimits
     from swim.training import checkpoint as ckpt
 
     target = work / "badckpt"
@@ -302,7 +302,7 @@ def test_frames_and_goal_images_damaged(work: Path, data: st.DataObject) -> None
 @FUZZ
 @given(data=st.data())
 def test_detection_pickles_damaged(work: Path, data: st.DataObject) -> None:
-    from swim.hands.detections import (BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState,
+    from swim.video.detections import (BBox, FloatVector, FrameDetections, HandDetection, HandSide, HandState,
                                        ObjectDetection, encode_frame, read_video_detections)
 
     hand = HandDetection(BBox(1, 2, 3, 4), 0.9, HandState.PORTABLE_OBJECT, FloatVector(0.1, 0.2), HandSide.RIGHT)
@@ -403,7 +403,7 @@ class _Driver:
                         hnp.arrays(np.float64, (3,), elements=st.floats(allow_nan=True, allow_infinity=True))),
        rotation=hnp.arrays(np.float64, (3,), elements=st.floats(-7, 7)), duration=st.floats(0, 5))
 def test_safety_layer_sends_only_commands_within_its_limits(target: np.ndarray, rotation: np.ndarray, duration: float) -> None:
-    from swim.robots.safety import SafeArm, SafetyError, SafetyLimits
+    from swim.hardware.safety import SafeArm, SafetyError, SafetyLimits
 
     limits = SafetyLimits()
     start = (np.asarray(limits.workspace_low) + np.asarray(limits.workspace_high)) / 2

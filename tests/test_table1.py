@@ -15,7 +15,7 @@ from swim.agents.sources import CropSource  # noqa: E402
 from swim.agents.swim_agent import affordance_proposals  # noqa: E402
 from swim.eval import table1  # noqa: E402
 from swim.eval.benchmark import Pipeline, RunConfig  # noqa: E402
-from swim.eval.stats import success_summary  # noqa: E402
+from swim.stats import success_summary  # noqa: E402
 
 
 def _in_box(acts, box, pixel):

@@ -3,7 +3,7 @@
 Stages (each a folder of ``OUT/stages/`` with a ``stage.json`` when finished, :class:`~swim.eval.stages.StageCache`):
 
 1. ``humanvideo``: synthetic egocentric human videos (EPIC-KITCHENS layout, :mod:`swim.humanvideo`);
-2. ``clips``: affordance clips extracted from them (:mod:`swim.hands`);
+2. ``clips``: affordance clips extracted from them (:mod:`swim.extraction`);
 3. ``affordance``: G trained on the clips; 4. ``pretrain``: W pre-trained on the clips (mode 0);
 5. ``collect-<task>``: reward-free robot episodes in each of the six tasks, executing G (``collect-pix-<task>``:
    the same worlds with pixels uniform in the crop, for the pix agents);
@@ -37,11 +37,14 @@ from swim.agents.kinds import AGENTS, KINDS, AgentKind
 from swim.agents.swim_agent import AgentConfig
 from swim.config import Config
 from swim.eval.stages import StageError
-from swim.hands.extract import ExtractionConfig
+from swim.extraction.extract import ExtractionConfig
 from swim.machine import package_versions
 from swim.humanvideo.config import HumanVideoConfig
 from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
 
+# The function-local imports below avoid no cycle (tests/test_import_cycles.py counts them as edges) and save no
+# start-up time (building the CLI's parser imports torch and mujoco already): they move to the module's top with the
+# stage functions that replace Pipeline's closures (issue 15).
 
 
 @dataclass(frozen=True)
@@ -233,7 +236,7 @@ class Pipeline:
         self.stage("humanvideo", {"clips": c.human_clips, "cfg": c.humanvideo}, gen)
 
         def extract(folder: Path) -> dict:
-            from swim.hands.pipeline import run_extraction
+            from swim.extraction.pipeline import run_extraction
 
             s = run_extraction(self.p("humanvideo"), folder, c.extraction)
             if s["kept"] == 0:

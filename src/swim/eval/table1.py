@@ -15,6 +15,7 @@ import numpy as np
 
 from swim.agents.kinds import KINDS
 from swim.eval.plotting import pyplot, save_figure
+from swim.stats import wilson_interval
 
 TASKS = ("cabinet", "veggies", "knife", "drawer", "dishwasher", "can")
 #: Table 1 of the paper (25 real-robot trials per task); rows in its order, by the paper's names
@@ -92,8 +93,6 @@ FINDINGS = (
 
 def pooled(per_task: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     """An agent's successes over all its tasks' trials, with the Wilson interval of that mean."""
-    from swim.eval.stats import wilson_interval
-
     k, n = sum(int(e["successes"]) for e in per_task.values()), sum(int(e["trials"]) for e in per_task.values())
     return {"successes": k, "trials": n, "rate": k / n, "ci95": list(wilson_interval(k, n))}
 
