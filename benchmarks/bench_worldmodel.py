@@ -85,6 +85,36 @@ def objective(model: WorldModel, feats: torch.Tensor, goal: torch.Tensor) -> tor
     return (cosine_similarity(goal, feats) + model.reward(feats)).sum(-1)
 
 
+def train_batch(B: int, T: int, size: int = 64) -> dict[str, torch.Tensor]:
+    """A random batch for W's training step: B sequences of T uint8 frames (size x size), every frame valid
+    and labelled with a reward."""
+    return {"images": torch.randint(0, 256, (B, T, 3, size, size), dtype=torch.uint8),
+            "actions": torch.rand(B, T - 1, 9), "mask": torch.ones(B, T, dtype=torch.bool),
+            "reward": torch.rand(B, T), "reward_mask": torch.ones(B, T, dtype=torch.bool)}
+
+
+def trainer(cfg: WorldModelConfig, init: dict[str, torch.Tensor], precision: str,
+            data: dict[str, torch.Tensor]) -> Callable[[], float]:
+    """One training step of a fresh W (weights ``init``) on ``data`` as swim's trainer runs it: forward with
+    sampled posterior noise, backward, clip at 100, fused Adam. Returns the step, which returns the loss.
+    ``data`` is read at each call (update it in place to feed new batches of the same shape)."""
+    net = WorldModel(cfg)
+    net.load_state_dict(init)
+    opt = torch.optim.Adam(net.parameters(), lr=3e-4, eps=1e-5, fused=True)  # as the trainer
+    tc = TrainConfig(precision=precision)
+    gen = torch.Generator().manual_seed(1)
+    B, T = data["images"].shape[:2]
+
+    def step() -> float:
+        loss, metrics = net(data, net.rssm.draw_noise((B, T), gen), tc)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 100.0)
+        opt.step()
+        return float(metrics["loss/total"])
+    return step
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reps", type=int, default=5)
@@ -161,28 +191,9 @@ def main() -> None:
 
     # --- training step, batch 16 x 10 at 64x64: both precisions on copies of one model, interleaved ---
     B, T = 16, 10
-    batch = {"images": torch.randint(0, 256, (B, T, 3, 64, 64), dtype=torch.uint8),
-             "actions": torch.rand(B, T - 1, 9), "mask": torch.ones(B, T, dtype=torch.bool),
-             "reward": torch.rand(B, T), "reward_mask": torch.ones(B, T, dtype=torch.bool)}
+    batch = train_batch(B, T, cfg.image_size)
     init = WorldModel(cfg).state_dict()
-
-    def trainer(precision: str, data: dict[str, torch.Tensor]) -> Callable[[], float]:
-        net = WorldModel(cfg)
-        net.load_state_dict(init)
-        opt = torch.optim.Adam(net.parameters(), lr=3e-4, eps=1e-5, fused=True)  # as the trainer
-        tc = TrainConfig(precision=precision)
-        gen = torch.Generator().manual_seed(1)
-
-        def step() -> float:
-            loss, metrics = net(data, net.rssm.draw_noise((B, T), gen), tc)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 100.0)
-            opt.step()
-            return float(metrics["loss/total"])
-        return step
-
-    steps = {p: trainer(p, batch) for p in ("float32", "bfloat16")}
+    steps = {p: trainer(cfg, init, p, batch) for p in ("float32", "bfloat16")}
     step_flops = flops(steps["float32"])
     ttimes = compare(steps, args.reps)
     results = {}
@@ -205,7 +216,7 @@ def main() -> None:
         curves = {}
         for p in ("float32", "bfloat16"):
             data = dict(pool[0])
-            step = trainer(p, data)
+            step = trainer(cfg, init, p, data)
             curve = []
             for i in range(args.curve_steps):
                 data.update(pool[i % len(pool)])
