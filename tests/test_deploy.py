@@ -107,7 +107,8 @@ def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_
 
 
 def test_deploy_errors(setup, tmp_path):
-    from swim.eval.benchmark import Pipeline, RunConfig
+    from swim.eval.benchmark import Pipeline
+    from swim.eval.run_config import RunConfig
     from swim.features import FeatureError, make_backend
 
     (tmp_path / "empty").mkdir()

@@ -40,7 +40,7 @@ def run(tmp_path_factory):
     """A finished one-task debug run's folder: config, G (untrained), R_D (3 random episodes), W (2 steps)."""
     from swim.affordance import AffordanceModel
     from swim.agents.policy import collect_episodes
-    from swim.eval.benchmark import RunConfig
+    from swim.eval.run_config import RunConfig
     from swim.sim.rollout import make_policy
     from swim.training import checkpoint
     from swim.worldmodel.data import EpisodeSequences

@@ -124,7 +124,7 @@ def test_every_precision_field_speaks_the_same_vocabulary(cls, tmp_path):
 
 def test_old_saved_configs_of_composed_jobs_load(tmp_path):
     from swim.affordance.config import AffordanceConfig
-    from swim.eval.benchmark import RunConfig
+    from swim.eval.run_config import RunConfig
 
     saved = RunConfig.preset("debug").to_dict()
     saved["affordance"]["train"]["precision"] = "bf16"

@@ -13,7 +13,8 @@ import torch
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from swim.eval.benchmark import Pipeline, RunConfig, robots_of  # noqa: E402
+from swim.eval.benchmark import Pipeline  # noqa: E402
+from swim.eval.run_config import RunConfig, robots_of  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,7 +42,7 @@ def test_presets():
 
 
 def test_collection_and_deployment_worlds_are_disjoint():
-    from swim.eval.benchmark import collection_seed, trial_seed
+    from swim.eval.run_config import collection_seed, trial_seed
 
     for seed in (0, 1, 7):
         cfg = RunConfig.preset("quick").with_overrides({"seed": str(seed), "continual_rounds": "2"})

@@ -8,7 +8,7 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from swim.cli.main import main  # noqa: E402
-from swim.eval.benchmark import RunConfig  # noqa: E402
+from swim.eval.run_config import RunConfig  # noqa: E402
 from swim.eval.seeds import aggregate, plot_per_seed, run_seeds  # noqa: E402
 
 

@@ -14,7 +14,8 @@ from swim.agents.region import RegionConfig, task_region  # noqa: E402
 from swim.agents.sources import CropSource  # noqa: E402
 from swim.agents.swim_agent import affordance_proposals  # noqa: E402
 from swim.eval import table1  # noqa: E402
-from swim.eval.benchmark import Pipeline, RunConfig  # noqa: E402
+from swim.eval.benchmark import Pipeline  # noqa: E402
+from swim.eval.run_config import RunConfig  # noqa: E402
 from swim.stats import success_summary  # noqa: E402
 
 

@@ -26,148 +26,19 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, ClassVar, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from swim.affordance.config import AffordanceConfig
 from swim.agents.kinds import AGENTS, KINDS, AgentKind
-from swim.agents.swim_agent import AgentConfig
-from swim.config import Config
+from swim.eval.run_config import RunConfig, collection_seed, robots_of, trial_seed
 from swim.eval.stages import StageError
-from swim.extraction.extract import ExtractionConfig
 from swim.machine import package_versions
-from swim.humanvideo.config import HumanVideoConfig
-from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
 
 # The function-local imports below avoid no cycle (tests/test_import_cycles.py counts them as edges) and save no
 # start-up time (building the CLI's parser imports torch and mujoco already): they move to the module's top with the
 # stage functions that replace Pipeline's closures (issue 15).
-
-
-@dataclass(frozen=True)
-class RunConfig(Config):
-    """Everything ``swim run`` does, composed of the parts' configs. Presets: debug (tests), quick, paper."""
-
-    seed: int = 0
-    tasks: tuple[str, ...] = ("cabinet", "veggies", "knife", "drawer", "dishwasher", "can")
-    human_clips: int = 2000  # annotated segments of synthetic human video
-    humanvideo: HumanVideoConfig = HumanVideoConfig()
-    extraction: ExtractionConfig = ExtractionConfig()
-    affordance: AffordanceConfig = AffordanceConfig()
-    pretrain: WorldModelJobConfig = WorldModelJobConfig()
-    finetune: TrainConfig = TrainConfig(batch_size=24, iterations=300)  # joint model: 300 iterations, batch 24
-    episodes_per_task: int = 50
-    image_size: int = 64  # camera size of the simulated robots
-    features: str = "efficientnet_lite0"  # goal-distance space of the reward labels (and BC): or "r3m"
-    r3m_weights: str = ""
-    feature_input_size: int = 224
-    agent: AgentConfig = AgentConfig()
-    agents: tuple[str, ...] = ("swim", "mbrl_affordance", "bc_affordance")  # all of Table 1: `swim run --table1`
-    trials: int = 25
-    continual_rounds: int = 1
-    continual_iterations: int = 50
-
-    PRESETS: ClassVar = {
-        "debug": {"tasks": ("cabinet", "drawer"), "human_clips": 10, "episodes_per_task": 4, "trials": 2,
-                  "feature_input_size": 64, "agents": ("swim", "bc_affordance"), "continual_iterations": 1},
-        "quick": {"human_clips": 60, "episodes_per_task": 25, "feature_input_size": 128, "agents": ("swim", "bc_affordance"),
-                  "continual_iterations": 2},
-        "paper": {},
-    }
-    #: preset values of nested fields (Config.PRESETS holds only this class's own fields)
-    NESTED: ClassVar[Mapping[str, Mapping[str, Any]]] = {
-        "debug": {"humanvideo.width": "160", "humanvideo.height": "120", "extraction.compensate_camera": "false",
-                  "finetune.iterations": "2", "finetune.batches_per_iteration": "3", "finetune.batch_size": "4",
-                  "finetune.seq_len": "6", "finetune.free_nats": "0", "finetune.pictures": "false", "finetune.precision": "float32",
-                  "pretrain.train.pictures": "false"},
-        "quick": {"humanvideo.width": "160", "humanvideo.height": "128", "extraction.compensate_camera": "false",
-                  "extraction.image_size": "64", "affordance.train.steps": "60", "affordance.train.batch_size": "16",
-                  "affordance.train.checkpoint_every": "20",
-                  "pretrain.train.iterations": "4", "pretrain.train.batches_per_iteration": "25",
-                  "finetune.iterations": "6", "finetune.batches_per_iteration": "25", "finetune.batch_size": "12",
-                  "finetune.seq_len": "10", "finetune.pictures": "false", "pretrain.train.pictures": "false"},
-        "paper": {"finetune.seq_len": "10", "finetune.iterations": "300", "finetune.batch_size": "24"},
-    }
-
-    #: ``medium``: quick's W trained longer on more data, for success in about 15 minutes on 2 cores (docs/run.md). G keeps
-    #: quick's 60 steps: a 600-step G made success worse (seed 0: 0.44 against 0.49; knife 0.16 against 0.32)
-    DERIVED_PRESETS: ClassVar = {
-        "medium": ("quick", {"human_clips": "200", "episodes_per_task": "40",
-                             "pretrain.train.iterations": "24", "finetune.iterations": "20", "continual_iterations": "4"}),
-    }
-
-    @classmethod
-    def preset(cls, name: str) -> "RunConfig":
-        if name in cls.DERIVED_PRESETS:
-            return super().preset(name)
-        return super().preset(name).with_overrides(dict(cls.NESTED.get(name, {})))
-
-    def validate(self) -> None:
-        from swim.sim.tasks.base import task_names
-
-        known = task_names()
-        self.check(len(self.tasks) >= 1 and all(t in known for t in self.tasks), "tasks", f"choose among {', '.join(known)}")
-        self.check(self.human_clips >= 1, "human_clips", "must be >= 1")
-        self.check(1 <= self.episodes_per_task <= COLLECTION_STRIDE, "episodes_per_task",
-                   f"must lie in 1..{COLLECTION_STRIDE} (each task's collection worlds span {COLLECTION_STRIDE} seeds)")
-        self.check(1 <= self.trials and (self.continual_rounds + 1) * self.trials <= 1000, "trials",
-                   "(continual_rounds + 1) x trials must be <= 1000 (each round's trials in fresh worlds 100000 + 1000 s + ...)")
-        self.check(self.continual_rounds >= 0, "continual_rounds", "must be >= 0")
-        self.check(self.continual_iterations >= 1, "continual_iterations", "must be >= 1")
-        self.check(all(a in AGENTS for a in self.agents) and "swim" in self.agents, "agents",
-                   f"choose among {', '.join(AGENTS)}, swim included")
-        self.check(self.features in ("efficientnet_lite0", "r3m"), "features", "efficientnet_lite0 or r3m")
-        self.check(self.features != "r3m" or bool(self.r3m_weights), "r3m_weights",
-                   "features = r3m needs the R3M ResNet18 file: --set r3m_weights=PATH")
-
-    def seeded(self) -> "RunConfig":
-        """The config the stages run: ``seed`` added to the training seeds of G, W's pre-training and fine-tuning,
-        so that one seed changes every random draw of the run (human videos, initial weights, batches, robot
-        data, trials). Seed 0 leaves the parts' seeds as they are."""
-        if self.seed == 0:
-            return self
-        return self.with_overrides({"affordance.train.seed": str(self.affordance.train.seed + self.seed),
-                                    "pretrain.train.seed": str(self.pretrain.train.seed + self.seed),
-                                    "finetune.seed": str(self.finetune.seed + self.seed)})
-
-    def finetune_job(self, iterations: int | None = None) -> WorldModelJobConfig:
-        """The fine-tuning job: the pre-trained model's architecture with the fine-tuning schedule."""
-        train = self.finetune if iterations is None else self.finetune.with_overrides({"iterations": str(iterations)})
-        return WorldModelJobConfig(model=self.pretrain.model, train=train)
-
-
-#: collection worlds of task k (in ``task_names()`` order) start at ``k * COLLECTION_STRIDE + seed``, so the tasks
-#: that share a scene (the play kitchen's three) collect in different worlds; all stay below DEPLOY_SEED
-COLLECTION_STRIDE = 1000
-
-
-def trial_seed(seed: int, round_: int, trials: int) -> int:
-    """World seed of trial 0 of continual round ``round_`` (0: the first evaluation) in a run of ``seed``: each
-    round evaluates in fresh worlds, never in those whose trials joined R_D in an earlier round."""
-    from swim.agents.deploy import DEPLOY_SEED
-
-    return DEPLOY_SEED + 1000 * seed + round_ * trials
-
-
-def collection_seed(task: str, seed: int) -> int:
-    """World seed of episode 0 of ``task``'s collection in a run of ``seed`` (episode i: this + i)."""
-    from swim.sim.tasks.base import task_names
-
-    return task_names().index(task) * COLLECTION_STRIDE + seed
-
-
-def robots_of(tasks: tuple[str, ...]) -> dict[str, list[str]]:
-    """Tasks grouped by robot (one joint model per robot), in the given order."""
-    from swim.sim.tasks.base import TASKS, task_names
-
-    task_names()
-    out: dict[str, list[str]] = {}
-    for t in tasks:
-        out.setdefault(TASKS[t].robot_name, []).append(t)
-    return out
 
 
 class Pipeline:

@@ -217,7 +217,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     from swim.agents.deploy import task_episodes
     from swim.agents.view import WorldModelView
     from swim.agents.swim_agent import SwimAgent
-    from swim.eval.benchmark import RunConfig, robots_of, trial_seed
+    from swim.eval.run_config import RunConfig, robots_of, trial_seed
     from swim.sim.env import SwimEnv
     from swim.worldmodel.trainer import load_model
 

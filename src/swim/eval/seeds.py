@@ -16,7 +16,8 @@ import numpy as np
 
 from swim.data.lock import claim
 from swim.errors import UserError
-from swim.eval.benchmark import Pipeline, RunConfig, load_results
+from swim.eval.benchmark import Pipeline, load_results
+from swim.eval.run_config import RunConfig
 from swim.eval.plotting import pyplot, save_figure
 from swim.eval.report import write_report
 from swim.stats import wilson_interval

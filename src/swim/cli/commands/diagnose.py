@@ -48,7 +48,7 @@ def _diagnose(args: argparse.Namespace) -> int:
     from swim.cli.common import print_json
     from swim.config import parse_overrides
     from swim.atomic import atomic_write_text
-    from swim.eval.benchmark import RunConfig
+    from swim.eval.run_config import RunConfig
     from swim.eval.funnel import FunnelConfig, pool, seed_folders, table, task_funnel
 
     config = FunnelConfig(trials=args.trials, top=args.top, random=args.random)

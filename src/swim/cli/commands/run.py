@@ -16,7 +16,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--table1", action="store_true",
                    help="run every agent of the paper's Table 1 (SWIM and -single, MBRL-Affordance single and joint, "
                         "MBRL-Pix-single, BC-Affordance, BC-Pix); the table goes to OUT/report/table1.md")
-    from swim.eval.benchmark import RunConfig
+    from swim.eval.run_config import RunConfig
 
     add_config_args(p, default_preset="quick", presets=RunConfig.preset_names())
     p.set_defaults(func=_run)
@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from swim.errors import UserError
-    from swim.eval.benchmark import Pipeline, RunConfig
+    from swim.eval.benchmark import Pipeline
+    from swim.eval.run_config import RunConfig
     from swim.eval.seeds import run_seeds
 
     cfg = config_from_args(RunConfig, args)  # RunConfig.preset also sets its parts' preset fields
