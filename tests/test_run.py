@@ -13,6 +13,8 @@ import torch
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from swim.agents.kinds import KINDS  # noqa: E402
+from swim.eval import stage_names as names  # noqa: E402
 from swim.eval.benchmark import Pipeline  # noqa: E402
 from swim.eval.run_config import RunConfig, robots_of  # noqa: E402
 
@@ -55,6 +57,16 @@ def test_collection_and_deployment_worlds_are_disjoint():
             assert all(not w & v for u, v in worlds.items() if u != t)  # the kitchen's tasks collect in different worlds
     with pytest.raises(ValueError, match="episodes_per_task"):
         RunConfig.preset("debug").with_overrides({"episodes_per_task": "1001"})
+
+
+def test_stage_names_are_those_of_existing_run_folders():
+    """Run folders resume from cache only while the stages keep their names."""
+    assert names.collection("can", "affordance") == "collect-can" and names.collection("can", "pix") == "collect-pix-can"
+    assert names.labels(Path("round1-deploy-swim-can") / "episodes") == "rewards-round1-deploy-swim-can-episodes"
+    assert [names.model(KINDS[a], "stretch") for a in ("swim", "mbrl_affordance")] == ["finetune-stretch", "mbrl-stretch"]
+    assert names.model(KINDS["mbrl_pix_single"], "can") == "mbrl-pix-can"
+    assert names.model(KINDS["swim"], "franka", 2) == "round2-finetune-franka"
+    assert names.deploy("bc_pix", "can") == "deploy-bc_pix-can" and names.deploy("swim", "can", 1) == "round1-deploy-swim-can"
 
 
 def test_stage_cache_resumes_after_failure(tmp_path):

@@ -14,6 +14,7 @@ from swim.agents.region import RegionConfig, task_region  # noqa: E402
 from swim.agents.sources import CropSource  # noqa: E402
 from swim.agents.swim_agent import affordance_proposals  # noqa: E402
 from swim.eval import table1  # noqa: E402
+from swim.eval import stage_names as names  # noqa: E402
 from swim.eval.benchmark import Pipeline  # noqa: E402
 from swim.eval.run_config import RunConfig  # noqa: E402
 from swim.stats import success_summary  # noqa: E402
@@ -99,12 +100,12 @@ def test_every_agent_trains_on_its_own_data(table1_run):
     assert _key(run, "mbrl-franka")["roots"] == ["collect-cabinet", "collect-knife"] and _key(run, "mbrl-franka")["init"] == "None"
     for task in ("cabinet", "knife", "drawer"):
         for kind in KINDS.values():
-            key = _key(run, f"deploy-{kind.name}-{task}")
-            assert key["rd"] == [Pipeline.collection_name(task, kind.actions)]
+            key = _key(run, names.deploy(kind.name, task))
+            assert key["rd"] == [names.collection(task, kind.actions)]
             if kind.world_model == "single":
-                assert key["model"] == Pipeline.model_name(kind, task)
+                assert key["model"] == names.model(kind, task)
             elif kind.world_model == "joint":
-                assert key["model"] == Pipeline.model_name(kind, "stretch" if task == "drawer" else "franka")
+                assert key["model"] == names.model(kind, "stretch" if task == "drawer" else "franka")
             else:
                 assert key["model"] == "None"
 

@@ -9,7 +9,7 @@ Stages (each a folder of ``OUT/stages/`` with a ``stage.json`` when finished, :c
    the same worlds with pixels uniform in the crop, for the pix agents);
 6. ``rewards-<robot>``: goal-distance labels of every frame (:mod:`swim.agents.rewards`);
 7. ``finetune-<robot>``: one joint W per robot (Franka tasks, Stretch tasks) from the pre-trained W;
-   the other agents' W (:mod:`swim.agents.kinds`, :meth:`Pipeline.model_name`): ``mbrl-<robot>`` without human
+   the other agents' W (:mod:`swim.agents.kinds`, :func:`swim.eval.stage_names.model`): ``mbrl-<robot>`` without human
    pre-training (MBRL-Affordance-joint), ``finetune-<task>`` / ``mbrl-<task>`` / ``mbrl-pix-<task>`` one per task;
 8. ``deploy-<agent>-<task>``: ``trials`` trials per task and agent (``agents``; ``--table1`` runs all of them);
 9. ``round<k>-*``: continual improvement: the evaluation's episodes join R_D, +50 iterations, evaluate again;
@@ -31,7 +31,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from swim.agents.kinds import AGENTS, KINDS, AgentKind
+from swim.agents.kinds import AGENTS, KINDS
+from swim.eval import stage_names as names
 from swim.eval.run_config import RunConfig, collection_seed, robots_of, trial_seed
 from swim.eval.stages import StageError
 from swim.machine import package_versions
@@ -104,25 +105,25 @@ class Pipeline:
             s = generate(folder, c.human_clips, c.seed, c.humanvideo)
             return {k: s[k] for k in s if isinstance(s[k], (int, float, str))}
 
-        self.stage("humanvideo", {"clips": c.human_clips, "cfg": c.humanvideo}, gen)
+        self.stage(names.HUMANVIDEO, {"clips": c.human_clips, "cfg": c.humanvideo}, gen)
 
         def extract(folder: Path) -> dict:
             from swim.extraction.pipeline import run_extraction
 
-            s = run_extraction(self.p("humanvideo"), folder, c.extraction)
+            s = run_extraction(self.p(names.HUMANVIDEO), folder, c.extraction)
             if s["kept"] == 0:
                 raise StageError(f"extraction kept no clip of {s['clips']} ({s['rejected']}); generate more human video")
             return {"kept": s["kept"], "clips": s["clips"], "rejected": s["rejected"]}
 
-        self.stage("clips", {"cfg": c.extraction}, extract)
+        self.stage(names.CLIPS, {"cfg": c.extraction}, extract)
 
     def train_affordance(self) -> None:
         def fn(folder: Path) -> dict:
             from swim.affordance.train import train
 
-            return train(self.p("clips"), folder, self.cfg.affordance, log=self.log)
+            return train(self.p(names.CLIPS), folder, self.cfg.affordance, log=self.log)
 
-        self.stage("affordance", {"cfg": self.cfg.affordance}, fn)
+        self.stage(names.AFFORDANCE, {"cfg": self.cfg.affordance}, fn)
 
     def pretrain(self) -> None:
         def fn(folder: Path) -> dict:
@@ -130,10 +131,10 @@ class Pipeline:
             from swim.worldmodel.trainer import train
 
             job = self.cfg.pretrain
-            r = train(job, ClipSequences(str(self.p("clips")), job.model.image_size, job.train.clip_depth_range), folder)
+            r = train(job, ClipSequences(str(self.p(names.CLIPS)), job.model.image_size, job.train.clip_depth_range), folder)
             return {"step": r.step, **r.metrics, "precision": r.precision}
 
-        self.stage("pretrain", {"cfg": self.cfg.pretrain}, fn)
+        self.stage(names.PRETRAIN, {"cfg": self.cfg.pretrain}, fn)
 
     def collect(self, actions: str = "affordance") -> dict[str, dict]:
         """Each task's reward-free episodes with G's proposals (``collect-<task>``) or, for the ``pix`` agents,
@@ -150,7 +151,7 @@ class Pipeline:
                 if actions == "pix":
                     policy = CropPolicy(c.affordance.sample, region=c.agent.region)
                 else:
-                    g = g or load(self.p("affordance"))
+                    g = g or load(self.p(names.AFFORDANCE))
                     policy = AffordancePolicy(g, region=c.agent.region)
                 s = collect_episodes(task, policy, c.episodes_per_task, folder, seed=collection_seed(task, c.seed),
                                      image_size=c.image_size)
@@ -161,24 +162,14 @@ class Pipeline:
                    "region": c.agent.region}
             if actions == "pix":
                 key.update(policy="pix", sample=c.affordance.sample)
-            out[task] = self.stage(self.collection_name(task, actions), key, fn)
+            out[task] = self.stage(names.collection(task, actions), key, fn)
         return out
-
-    @staticmethod
-    def collection_name(task: str, actions: str) -> str:
-        return f"collect-{task}" if actions == "affordance" else f"collect-{actions}-{task}"
-
-    @staticmethod
-    def model_name(kind: AgentKind, key: str) -> str:
-        """The W stage of an agent: ``finetune-`` (pre-trained) or ``mbrl-`` (from scratch), ``pix-`` for the crop's
-        action space, then the robot (joint) or the task (single): finetune-franka, mbrl-pix-can."""
-        return ("finetune" if kind.pretrained else "mbrl") + ("-pix" if kind.actions == "pix" else "") + f"-{key}"
 
     def labels(self, roots: list[Path]) -> list[Path]:
         """Reward labels of each episode directory (one stage per directory, so a later round reuses them)."""
         out = []
         for root in roots:
-            name = "rewards-" + "-".join(root.relative_to(self.cache.root).parts)
+            name = names.labels(root.relative_to(self.cache.root))
 
             def fn(folder: Path, root: Path = root) -> dict:
                 from swim.agents.rewards import compute_labels
@@ -263,18 +254,18 @@ class Pipeline:
         kinds = [KINDS[a] for a in c.agents]
         collected = self.collect()
         collected_pix = self.collect("pix") if any(k.actions == "pix" for k in kinds) else None
-        g = load(self.p("affordance"))
+        g = load(self.p(names.AFFORDANCE))
         robots = robots_of(c.tasks)
         robot_of = {t: r for r, ts in robots.items() for t in ts}
-        rd = {a: {t: [self.p(self.collection_name(t, a))] for t in c.tasks} for a in ("affordance", "pix")}
+        rd = {a: {t: [self.p(names.collection(t, a))] for t in c.tasks} for a in ("affordance", "pix")}
         models: dict[str, dict[str, Path]] = {}
         for kind in (k for k in kinds if k.uses_world_model):
             groups = robots if kind.world_model == "joint" else {t: [t] for t in c.tasks}
             for key, tasks in groups.items():
                 roots = [r for t in tasks for r in rd[kind.actions][t]]
                 self.labels(roots)
-                models.setdefault(kind.name, {})[key] = self.finetune(self.model_name(kind, key), roots,
-                                                                      self.p("pretrain") if kind.pretrained else None)
+                models.setdefault(kind.name, {})[key] = self.finetune(names.model(kind, key), roots,
+                                                                      self.p(names.PRETRAIN) if kind.pretrained else None)
         results: dict[str, dict[str, dict]] = {}
         for kind in kinds:
             for t in c.tasks:
@@ -282,21 +273,20 @@ class Pipeline:
                 if kind.uses_world_model:
                     model = models[kind.name][robot_of[t] if kind.world_model == "joint" else t]
                 results.setdefault(kind.name, {})[t] = {"robot": robot_of[t], **self.deploy(
-                    f"deploy-{kind.name}-{t}", kind.name, t, model, rd[kind.actions][t], g)}
+                    names.deploy(kind.name, t), kind.name, t, model, rd[kind.actions][t], g)}
         rd = rd["affordance"]
         continual = [self._round_summary(0, results["swim"])]
         for k in range(1, c.continual_rounds + 1):
-            prev = "deploy" if k == 1 else f"round{k - 1}-deploy"
             for t in c.tasks:
-                rd[t] = rd[t] + [self.p(f"{prev}-swim-{t}") / "episodes"]
+                rd[t] = rd[t] + [self.p(names.deploy("swim", t, k - 1)) / "episodes"]
             round_results = {}
             for robot, tasks in robots.items():
                 roots = [r for t in tasks for r in rd[t]]
                 self.labels(roots)
-                models["swim"][robot] = self.finetune(f"round{k}-finetune-{robot}", roots, models["swim"][robot],
+                models["swim"][robot] = self.finetune(names.model(KINDS["swim"], robot, k), roots, models["swim"][robot],
                                                       c.continual_iterations)
                 for t in tasks:
-                    round_results[t] = {"robot": robot, **self.deploy(f"round{k}-deploy-swim-{t}", "swim", t, models["swim"][robot], rd[t], g, k)}
+                    round_results[t] = {"robot": robot, **self.deploy(names.deploy("swim", t, k), "swim", t, models["swim"][robot], rd[t], g, k)}
             continual.append(self._round_summary(k, {t: round_results[t] for t in c.tasks}))
         return self.report(results, continual, collected, models, time.perf_counter() - start, collected_pix)
 
@@ -318,13 +308,13 @@ class Pipeline:
         robots = robots_of(c.tasks)
         for robot, tasks in robots.items():
             t = tasks[0]
-            eps = list(EpisodeDataset(self.p(f"deploy-swim-{t}") / "episodes"))[:3]
+            eps = list(EpisodeDataset(self.p(names.deploy("swim", t)) / "episodes"))[:3]
             goals = [self.goals()(t, e.seed, c.image_size) for e in eps]
-            path = imagined_vs_real(load_model(self.p(f"finetune-{robot}")), eps, goals, pics_dir / f"rollouts_{robot}.png")
+            path = imagined_vs_real(load_model(self.p(names.model(KINDS["swim"], robot))), eps, goals, pics_dir / f"rollouts_{robot}.png")
             pictures[path.name] = (path, f"{robot} / {t}: real frames of 3 trials with the goal image last (odd rows) and W's "
                                          "open-loop imagination of the executed plan from the first frame, then W's "
                                          "reconstruction of the goal (even rows).")
-            fp = self.p(f"deploy-swim-{t}") / "first_plan.npz"
+            fp = self.p(names.deploy("swim", t)) / "first_plan.npz"
             if fp.exists():
                 with np.load(fp, allow_pickle=False) as z:
                     path = proposals_on_frame(z["frame"], z["proposals"], z["scores"], z["plan"], pics_dir / f"proposals_{t}.png",
@@ -359,11 +349,11 @@ class Pipeline:
     def _precisions(self) -> dict[str, Any]:
         """What each part's precision resolved to, from the summaries of the stages that ran it (None: a stage
         made before precisions were recorded)."""
-        parts = {"affordance_training": "affordance", "worldmodel_pretraining": "pretrain",
-                 "worldmodel_finetuning": f"finetune-{next(iter(robots_of(self.cfg.tasks)))}",
-                 "planning": f"deploy-swim-{self.cfg.tasks[0]}"}
+        parts = {"affordance_training": names.AFFORDANCE, "worldmodel_pretraining": names.PRETRAIN,
+                 "worldmodel_finetuning": names.model(KINDS["swim"], next(iter(robots_of(self.cfg.tasks)))),
+                 "planning": names.deploy("swim", self.cfg.tasks[0])}
         if "bc_affordance" in self.cfg.agents:
-            parts["bc_features"] = f"deploy-bc_affordance-{self.cfg.tasks[0]}"
+            parts["bc_features"] = names.deploy("bc_affordance", self.cfg.tasks[0])
         return {part: (self.cache.done(stage) or {}).get("summary", {}).get("precision") for part, stage in parts.items()}
 
     def _preset_name(self) -> str:

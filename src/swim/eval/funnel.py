@@ -31,8 +31,10 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 import torch
 
+from swim.agents.kinds import KINDS
 from swim.config import Config
 from swim.errors import UserError
+from swim.eval import stage_names as names
 
 #: proposal sources: R_D's GMM, GMM samples re-anchored on G's grasps, G's own proposals
 SOURCES = ("gmm", "anchored", "affordance")
@@ -229,12 +231,13 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     if robot is None:
         raise UserError(f"task {task!r} is not one of the run's tasks ({', '.join(cfg.tasks)})")
     stages = run / "stages"
-    for need in ("affordance", f"finetune-{robot}", f"collect-{task}"):
+    collection, model = names.collection(task, "affordance"), names.model(KINDS["swim"], robot)
+    for need in (names.AFFORDANCE, model, collection):
         if not (stages / need / "stage.json").is_file():
             raise FileNotFoundError(f"{stages / need}: stage not finished; run `swim run` on {run} to the end first")
-    episodes = task_episodes([str(stages / f"collect-{task}")], task)
-    g = load(stages / "affordance")
-    view = WorldModelView(load_model(stages / f"finetune-{robot}"), cfg.agent.planning.precision, compile=cfg.agent.planning.compile)
+    episodes = task_episodes([str(stages / collection)], task)
+    g = load(stages / names.AFFORDANCE)
+    view = WorldModelView(load_model(stages / model), cfg.agent.planning.precision, compile=cfg.agent.planning.compile)
     agents = {}  # the agent `swim run` deploys, once per scoring variant, all over one view of W
     for name, over in variants.items():
         agent_cfg = cfg.agent.with_overrides(dict(base or {})).with_overrides(dict(over))

@@ -1,0 +1,41 @@
+"""The names of ``swim run``'s stages, each a folder of ``OUT/stages/``: written here once for the runner, the report
+and the tools that read a finished run (``swim diagnose``). Round 0, the first evaluation, names its stages without a
+prefix (``finetune-franka``, ``deploy-swim-cabinet``); continual round k >= 1 prefixes ``round<k>-``
+(``round1-finetune-franka``, ``round1-deploy-swim-cabinet``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from swim.agents.kinds import AgentKind
+
+HUMANVIDEO = "humanvideo"  # synthetic egocentric human videos
+CLIPS = "clips"  # the affordance clips extracted from them
+AFFORDANCE = "affordance"  # G
+PRETRAIN = "pretrain"  # W pre-trained on the clips
+
+
+def _round(round_: int) -> str:
+    return "" if round_ == 0 else f"round{round_}-"
+
+
+def collection(task: str, actions: str) -> str:
+    """The reward-free episodes of ``task`` in an action space: ``collect-cabinet`` (G), ``collect-pix-cabinet``."""
+    return f"collect-{task}" if actions == "affordance" else f"collect-{actions}-{task}"
+
+
+def labels(root: Path) -> str:
+    """The reward labels of the episode folder ``root`` (relative to the stages): ``rewards-collect-cabinet``,
+    ``rewards-deploy-swim-cabinet-episodes``."""
+    return "rewards-" + "-".join(root.parts)
+
+
+def model(kind: AgentKind, key: str, round_: int = 0) -> str:
+    """The W of an agent: ``finetune-`` (pre-trained) or ``mbrl-`` (from scratch), ``pix-`` for the crop's action
+    space, then the robot (joint) or the task (single): finetune-franka, mbrl-pix-can, round1-finetune-franka."""
+    return _round(round_) + ("finetune" if kind.pretrained else "mbrl") + ("-pix" if kind.actions == "pix" else "") + f"-{key}"
+
+
+def deploy(agent: str, task: str, round_: int = 0) -> str:
+    """The trials of ``agent`` in ``task``: deploy-swim-cabinet, round1-deploy-swim-cabinet."""
+    return f"{_round(round_)}deploy-{agent}-{task}"
