@@ -107,8 +107,8 @@ def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_
 
 
 def test_deploy_errors(setup, tmp_path):
-    from swim.eval.benchmark import Pipeline
     from swim.eval.run_config import RunConfig
+    from swim.eval.run_state import RunContext
     from swim.features import FeatureError, make_backend
 
     (tmp_path / "empty").mkdir()
@@ -124,7 +124,7 @@ def test_deploy_errors(setup, tmp_path):
         make_backend("r3m", tmp_path / "r3m.pt")
     cfg = RunConfig.preset("debug").with_overrides({"features": "r3m", "r3m_weights": str(tmp_path / "r3m.pt")})
     with pytest.raises(FeatureError, match="r3m.pt: no such file"):
-        Pipeline(cfg, tmp_path / "run")
+        RunContext(cfg, tmp_path / "run")
 
 
 def test_deploy_cli_end_to_end(setup, tmp_path):

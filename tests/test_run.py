@@ -15,8 +15,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from swim.agents.kinds import KINDS  # noqa: E402
 from swim.eval import stage_names as names  # noqa: E402
-from swim.eval.benchmark import Pipeline  # noqa: E402
+from swim.eval.benchmark import round_agents, round_data  # noqa: E402
 from swim.eval.run_config import RunConfig, robots_of  # noqa: E402
+from swim.eval.run_stages import collect, train_affordance  # noqa: E402
+from swim.eval.run_state import Done, Round, RunContext, RunState  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,6 +71,22 @@ def test_stage_names_are_those_of_existing_run_folders():
     assert names.deploy("bc_pix", "can") == "deploy-bc_pix-can" and names.deploy("swim", "can", 1) == "round1-deploy-swim-can"
 
 
+def test_each_round_plans_on_the_collection_and_every_earlier_round_of_swim_trials():
+    stages = Path("stages")
+    state = RunState(stages / "humanvideo", stages / "clips", stages / "affordance", stages / "pretrain",
+                     collections={a: {"can": Done(stages / names.collection("can", a), {})} for a in ("affordance", "pix")})
+    for k in range(2):  # rounds 0 and 1 ran: SWIM's and a baseline's trials
+        state.rounds.append(Round(k, round_data(state, k), trials={
+            a: {"can": Done(stages / names.deploy(a, "can", k), {})} for a in ("swim", "bc_affordance")}))
+    rd = round_data(state, 2)
+    assert rd["affordance"]["can"] == [stages / "collect-can", stages / "deploy-swim-can" / "episodes",
+                                       stages / "round1-deploy-swim-can" / "episodes"]
+    assert rd["pix"]["can"] == [stages / "collect-pix-can"] and state.rounds[0].rd["affordance"]["can"] == [stages / "collect-can"]
+    cfg = RunConfig.preset("debug").with_overrides({"agents": "swim,bc_affordance,mbrl_pix_single"})
+    assert [a.name for a in round_agents(cfg, 0)] == ["swim", "bc_affordance", "mbrl_pix_single"]
+    assert [a.name for a in round_agents(cfg, 1)] == ["swim"]
+
+
 def test_stage_cache_resumes_after_failure(tmp_path):
     from swim.affordance import AffordanceModel
     from swim.data.episodes import EpisodeDataset
@@ -82,25 +100,25 @@ def test_stage_cache_resumes_after_failure(tmp_path):
         return {"untrained": True}
 
     logs = []
-    pipe = Pipeline(cfg, tmp_path, log=logs.append, fail_at="collect-drawer")
-    pipe.stage("affordance", {"cfg": cfg.affordance.to_dict()}, untrained_g)  # the key train_affordance uses
+    ctx = RunContext(cfg, tmp_path, log=logs.append, fail_at="collect-drawer")
+    g = ctx.stage(names.AFFORDANCE, {"cfg": cfg.affordance.to_dict()}, untrained_g).path  # the key train_affordance uses
     with pytest.raises(RuntimeError, match="injected failure in stage collect-drawer"):
-        pipe.collect()
+        collect(ctx, g)
     assert len(EpisodeDataset(tmp_path / "stages" / "collect-drawer")) == 2  # the work done is on disk
-    assert pipe.cache.done("collect-drawer") is None  # ... but the stage is not marked finished
+    assert ctx.cache.done("collect-drawer") is None  # ... but the stage is not marked finished
 
     written = {p: p.stat().st_mtime_ns for p in (tmp_path / "stages" / "collect-drawer").glob("episode_*.npz")}
     logs.clear()
-    again = Pipeline(cfg, tmp_path, log=logs.append)
-    again.train_affordance()  # finished stage: not rerun (it would train G for real)
+    again = RunContext(cfg, tmp_path, log=logs.append)
+    assert train_affordance(again, tmp_path / "stages" / names.CLIPS).path == g  # finished: not rerun (it would train G)
     assert any("affordance: cached" in m for m in logs)
-    summary = again.collect()["drawer"]
+    summary = collect(again, g)["drawer"].summary
     assert summary["episodes"] == 2 and "new" not in summary  # the stage's result, not one invocation's count
     assert {p: p.stat().st_mtime_ns for p in written} == written  # resumed: nothing recollected
     assert again.cache.done("collect-drawer") is not None
-    bigger = Pipeline(cfg.with_overrides({"episodes_per_task": "3"}), tmp_path, log=logs.append)
+    bigger = RunContext(cfg.with_overrides({"episodes_per_task": "3"}), tmp_path, log=logs.append)
     with pytest.raises(Exception, match="other settings"):
-        bigger.collect()
+        collect(bigger, g)
 
 
 @pytest.mark.slow

@@ -14,8 +14,7 @@ from swim.agents.region import RegionConfig, task_region  # noqa: E402
 from swim.agents.sources import CropSource  # noqa: E402
 from swim.agents.swim_agent import affordance_proposals  # noqa: E402
 from swim.eval import table1  # noqa: E402
-from swim.eval import stage_names as names  # noqa: E402
-from swim.eval.benchmark import Pipeline  # noqa: E402
+from swim.eval import benchmark, stage_names as names  # noqa: E402
 from swim.eval.run_config import RunConfig  # noqa: E402
 from swim.stats import success_summary  # noqa: E402
 
@@ -81,7 +80,7 @@ def table1_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("table1")
     cfg = RunConfig.preset("debug").with_overrides({"tasks": "cabinet,knife,drawer", "agents": ",".join(AGENTS),
                                                      "continual_rounds": "0"})
-    Pipeline(cfg, out, log=lambda s: None).run()
+    benchmark.run(cfg, out, log=lambda s: None)
     return out
 
 

@@ -16,10 +16,11 @@ import numpy as np
 
 from swim.data.lock import claim
 from swim.errors import UserError
-from swim.eval.benchmark import Pipeline, load_results
+from swim.eval.benchmark import run
 from swim.eval.run_config import RunConfig
 from swim.eval.plotting import pyplot, save_figure
 from swim.eval.report import write_report
+from swim.eval.results import load_results
 from swim.stats import wilson_interval
 
 
@@ -123,7 +124,7 @@ def _run_seeds(config: RunConfig, seeds: list[int], out: Path, log: Callable[[st
     per_seed = {}
     for s in seeds:
         log(f"=== seed {s} ({seeds.index(s) + 1} of {len(seeds)}): {out / folder_of(s)}")
-        Pipeline(config.with_overrides({"seed": str(s)}), out / folder_of(s), log).run()
+        run(config.with_overrides({"seed": str(s)}), out / folder_of(s), log)
         per_seed[s] = load_results(out / folder_of(s))
     results = aggregate(per_seed)
     picture = plot_per_seed(results, out / "pictures" / "success_per_seed.png")

@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from swim.errors import UserError
-    from swim.eval.benchmark import Pipeline
+    from swim.eval.benchmark import run
     from swim.eval.run_config import RunConfig
     from swim.eval.seeds import run_seeds
 
@@ -36,7 +36,7 @@ def _run(args: argparse.Namespace) -> int:
             raise UserError("give either --table1 (every agent) or --set agents=..., not both")
         cfg = cfg.with_overrides({"agents": ",".join(AGENTS)})
     if args.seeds is None:
-        page = Pipeline(cfg, args.out).run()
+        page = run(cfg, args.out)
     else:
         if any(s.partition("=")[0].strip() == "seed" for s in args.set):
             raise UserError("give the seeds with --seeds only, not also --set seed=...")

@@ -1,0 +1,110 @@
+"""What the report of one ``swim run`` shows, from the run's state (:class:`RunState`): ``results.json``'s content
+(:func:`run_results`) and the pictures of deployment (:func:`run_pictures`); :func:`load_results` reads it back."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swim.agents.kinds import AGENTS
+from swim.data.episodes import EpisodeDataset
+from swim.errors import library_errors
+from swim.eval.pictures import imagined_vs_real, proposals_on_frame
+from swim.eval.run_config import RunConfig, collection_seed, robots_of
+from swim.eval.run_state import Done, RunContext, RunState
+from swim.eval.stages import StageError
+from swim.machine import package_versions
+from swim.worldmodel.trainer import load_model
+
+
+def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, Any]:
+    """results.json of a finished run: every agent's round-0 success per task, the continual rounds, the collections,
+    the settings and seeds, what each part's precision resolved to, the stages' times (``seconds``: this invocation's)."""
+    c = ctx.config
+    robot_of = {t: r for r, ts in robots_of(c.tasks).items() for t in ts}
+    results = {agent: {t: {"robot": robot_of[t], **done.summary} for t, done in per_task.items()}
+               for agent, per_task in state.rounds[0].trials.items()}
+    swim = results["swim"]
+    return {
+        "title": f"swim run ({_preset_name(ctx.spec)}): SWIM on the simulated benchmark",
+        "summary": (f"SWIM mean success over {len(swim)} tasks: {np.mean([r['success_rate'] for r in swim.values()]):.2f} "
+                    f"({c.trials} trials each); baselines: " + ", ".join(
+                        f"{k} {np.mean([r['success_rate'] for r in v.values()]):.2f}" for k, v in results.items() if k != "swim")
+                    + f". G's crop: {c.agent.region.describe()['what']}."),
+        "tasks": swim,
+        "baselines": {k: v for k, v in results.items() if k != "swim"},
+        "continual": [_round_summary(r.index, r.trials["swim"]) for r in state.rounds],
+        "collection": {t: done.summary for t, done in state.collections["affordance"].items()},
+        **({"collection_pix": {t: done.summary for t, done in state.collections["pix"].items()}}
+           if "pix" in state.collections else {}),
+        "settings": {**ctx.spec.to_dict(), "versions": package_versions()},
+        "precision": _precisions(ctx, state),
+        "stand_ins": {"region": c.agent.region.describe()},
+        "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": f"100000 + 1000 * seed + round * {c.trials} + i",
+                  "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
+                               "finetune": c.finetune.seed}},
+        "timings": {**ctx.cache.timings, "total_this_invocation": seconds},
+    }
+
+
+def run_pictures(ctx: RunContext, state: RunState) -> dict[str, tuple[Path, str]]:
+    """Per robot, on its first task: W's imagination beside the real trials, and the first plan's CEM proposals
+    (file name -> (PNG, caption)), written to ``OUT/pictures``."""
+    c, first = ctx.config, state.rounds[0]
+    pics_dir = ctx.out / "pictures"
+    pictures = {}
+    for robot, tasks in robots_of(c.tasks).items():
+        t = tasks[0]
+        trials = first.trials["swim"][t].path
+        eps = list(EpisodeDataset(trials / "episodes"))[:3]
+        goals = [ctx.goals()(t, e.seed, c.image_size) for e in eps]
+        path = imagined_vs_real(load_model(first.models["swim"][robot]), eps, goals, pics_dir / f"rollouts_{robot}.png")
+        pictures[path.name] = (path, f"{robot} / {t}: real frames of 3 trials with the goal image last (odd rows) and W's "
+                                     "open-loop imagination of the executed plan from the first frame, then W's "
+                                     "reconstruction of the goal (even rows).")
+        fp = trials / "first_plan.npz"
+        if fp.exists():
+            with np.load(fp, allow_pickle=False) as z:
+                path = proposals_on_frame(z["frame"], z["proposals"], z["scores"], z["plan"], pics_dir / f"proposals_{t}.png",
+                                          title=f"{t}: first mode-0 pixel of each CEM proposal (colour = score), chosen plan in white")
+                count = len(z["proposals"])
+            pictures[path.name] = (path, f"{t}: the {count} initial CEM proposals (GMM + G) on the first frame of "
+                                         "trial 0, coloured by their score through W; the executed plan's mode-0 pixels in white.")
+    return pictures
+
+
+def load_results(out: str | Path) -> dict:
+    """``OUT/report/results.json`` of a finished run."""
+    path = Path(out) / "report" / "results.json"
+    with library_errors(StageError, path, f"rerun `swim run` on {out} to rewrite it"):
+        return json.loads(path.read_text())
+
+
+def _round_summary(k: int, trials: dict[str, Done]) -> dict[str, Any]:
+    return {"round": k, "success_rate": float(np.mean([d.summary["success_rate"] for d in trials.values()])),
+            "per_task": {t: d.summary["success_rate"] for t, d in trials.items()}}
+
+
+def _precisions(ctx: RunContext, state: RunState) -> dict[str, Any]:
+    """What each part's precision resolved to, as the stage records (``stage.json``) of the stages that ran it hold
+    it (None: a stage made before precisions were recorded)."""
+    first, task = state.rounds[0], ctx.config.tasks[0]
+    stages = {"affordance_training": state.affordance, "worldmodel_pretraining": state.pretrain,
+              "worldmodel_finetuning": next(iter(first.models["swim"].values())),
+              "planning": first.trials["swim"][task].path}
+    if "bc_affordance" in first.trials:
+        stages["bc_features"] = first.trials["bc_affordance"][task].path
+    return {part: (ctx.cache.done(path.name) or {}).get("summary", {}).get("precision") for part, path in stages.items()}
+
+
+def _preset_name(spec: RunConfig) -> str:
+    for name in RunConfig.preset_names():
+        preset = RunConfig.preset(name)
+        if preset == spec:
+            return name
+        if preset.with_overrides({"agents": ",".join(AGENTS)}) == spec:
+            return f"{name}, --table1"
+    return "custom"

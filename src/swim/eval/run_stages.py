@@ -1,0 +1,162 @@
+"""The stages of ``swim run``, one function per kind of stage. Each takes the run's context (:class:`RunContext`) and
+its inputs' folders, names its stage (:mod:`swim.eval.stage_names`) and the key that caches it, and returns the
+finished stage (:class:`Done`: folder and summary). The work runs in a module-level body ``_<stage>(..., folder)``
+only when the stage is not cached; :func:`swim.eval.benchmark.run_stages` calls them in order."""
+
+from __future__ import annotations
+
+import shutil
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swim.affordance.train import train as train_g
+from swim.agents.deploy import build_agent, run_trials
+from swim.agents.kinds import AgentKind
+from swim.agents.policy import AffordancePolicy, CropPolicy, collect_episodes
+from swim.agents.rewards import compute_labels, load_labels, reward_fn
+from swim.agents.sources import CropSource
+from swim.data.episodes import EpisodeDataset, EpisodeWriter
+from swim.eval import stage_names as names
+from swim.eval.run_config import collection_seed, trial_seed
+from swim.eval.run_state import Done, RunContext
+from swim.eval.stages import StageError
+from swim.extraction.pipeline import run_extraction
+from swim.humanvideo.generate import generate
+from swim.worldmodel.data import ClipSequences, EpisodeSequences
+from swim.worldmodel.trainer import train as train_w
+
+
+def human_video(ctx: RunContext) -> Done:
+    """Synthetic egocentric human videos in the EPIC-KITCHENS layout."""
+    c = ctx.config
+    return ctx.stage(names.HUMANVIDEO, {"clips": c.human_clips, "cfg": c.humanvideo}, partial(_human_video, ctx))
+
+
+def _human_video(ctx: RunContext, folder: Path) -> dict[str, Any]:
+    c = ctx.config
+    s = generate(folder, c.human_clips, c.seed, c.humanvideo)
+    return {k: s[k] for k in s if isinstance(s[k], (int, float, str))}
+
+
+def extract_clips(ctx: RunContext, videos: Path) -> Done:
+    """The affordance clips extracted from the human videos in ``videos``."""
+    return ctx.stage(names.CLIPS, {"cfg": ctx.config.extraction}, partial(_extract_clips, ctx, videos))
+
+
+def _extract_clips(ctx: RunContext, videos: Path, folder: Path) -> dict[str, Any]:
+    s = run_extraction(videos, folder, ctx.config.extraction)
+    if s["kept"] == 0:
+        raise StageError(f"extraction kept no clip of {s['clips']} ({s['rejected']}); generate more human video")
+    return {"kept": s["kept"], "clips": s["clips"], "rejected": s["rejected"]}
+
+
+def train_affordance(ctx: RunContext, clips: Path) -> Done:
+    """G trained on the clips."""
+    return ctx.stage(names.AFFORDANCE, {"cfg": ctx.config.affordance}, partial(_train_affordance, ctx, clips))
+
+
+def _train_affordance(ctx: RunContext, clips: Path, folder: Path) -> dict[str, Any]:
+    return train_g(clips, folder, ctx.config.affordance, log=ctx.log)
+
+
+def pretrain(ctx: RunContext, clips: Path) -> Done:
+    """W pre-trained on the clips (mode 0)."""
+    return ctx.stage(names.PRETRAIN, {"cfg": ctx.config.pretrain}, partial(_pretrain, ctx, clips))
+
+
+def _pretrain(ctx: RunContext, clips: Path, folder: Path) -> dict[str, Any]:
+    job = ctx.config.pretrain
+    r = train_w(job, ClipSequences(str(clips), job.model.image_size, job.train.clip_depth_range), folder)
+    return {"step": r.step, **r.metrics, "precision": r.precision}
+
+
+def collect(ctx: RunContext, affordance: Path, actions: str = "affordance") -> dict[str, Done]:
+    """Each task's reward-free episodes with G's proposals (``actions`` "affordance"; G in ``affordance``) or, for the
+    ``pix`` agents, with pixels uniform in the crop, in the same worlds: one stage per task."""
+    c = ctx.config
+    out = {}
+    for task in c.tasks:
+        key = {"episodes": c.episodes_per_task, "image_size": c.image_size, "seed0": collection_seed(task, c.seed),
+               "region": c.agent.region}
+        if actions == "pix":
+            key.update(policy="pix", sample=c.affordance.sample)
+        out[task] = ctx.stage(names.collection(task, actions), key, partial(_collect, ctx, task, actions, affordance))
+    return out
+
+
+def _collect(ctx: RunContext, task: str, actions: str, affordance: Path, folder: Path) -> dict[str, Any]:
+    c = ctx.config
+    if actions == "pix":
+        policy = CropPolicy(c.affordance.sample, region=c.agent.region)
+    else:
+        policy = AffordancePolicy(ctx.affordance(affordance), region=c.agent.region)
+    s = collect_episodes(task, policy, c.episodes_per_task, folder, seed=collection_seed(task, c.seed), image_size=c.image_size)
+    return {k: v for k, v in s.items() if k != "new"}  # "new" counts one invocation's episodes: a resumed
+    # stage would report fewer, and results.json would differ from an uninterrupted run's
+
+
+def label(ctx: RunContext, root: Path) -> Done:
+    """Reward labels of the episodes in ``root``: one stage per episode folder, so that a later round reuses them."""
+    c = ctx.config
+    key = {"root": ctx.rel(root), "features": c.features, "input": c.feature_input_size}
+    return ctx.stage(names.labels(root.relative_to(ctx.cache.root)), key, partial(_label, ctx, root))
+
+
+def _label(ctx: RunContext, root: Path, folder: Path) -> dict[str, Any]:
+    compute_labels([root], ctx.backend(), folder, ctx.goals(), ctx.log)
+    return {"episodes": len(list(root.glob("episode_*.npz")))}
+
+
+def finetune(ctx: RunContext, kind: AgentKind, key: str, round_: int, roots: list[Path], labels: list[Path],
+             init: Path | None, iterations: int | None = None) -> Done:
+    """The W of agent ``kind`` for ``key`` (a robot or a task) in round ``round_``: trained from ``init`` (None:
+    from scratch) on the episodes in ``roots``, labelled in ``labels`` (one per root), for ``iterations`` (None:
+    the fine-tuning schedule's)."""
+    job = ctx.config.finetune_job(iterations)
+    return ctx.stage(names.model(kind, key, round_), {"cfg": job, "roots": [ctx.rel(r) for r in roots], "init": ctx.rel(init)},
+                     partial(_finetune, ctx, roots, labels, init, iterations))
+
+
+def _finetune(ctx: RunContext, roots: list[Path], labels: list[Path], init: Path | None, iterations: int | None,
+              folder: Path) -> dict[str, Any]:
+    job = ctx.config.finetune_job(iterations)
+    rewards = [r for root, lab in zip(roots, labels) for r in load_labels(lab, [root])]
+    src = EpisodeSequences([str(r) for r in roots], job.model.image_size, job.train.seq_len, reward_fn(rewards))
+    r = train_w(job, src, folder, init=init)
+    return {"step": r.step, **r.metrics, "precision": r.precision}
+
+
+def deploy(ctx: RunContext, kind: AgentKind, task: str, round_: int, model: Path | None, rd: list[Path],
+           affordance: Path) -> Done:
+    """The trials of agent ``kind`` in ``task`` in round ``round_`` (each round in fresh worlds), planning through the
+    W in ``model`` (None: a BC agent) over the episodes in ``rd``, with G from ``affordance``."""
+    c = ctx.config
+    seed0 = trial_seed(c.seed, round_, c.trials)
+    key = {"kind": kind.name, "task": task, "model": ctx.rel(model), "rd": [ctx.rel(r) for r in rd], "trials": c.trials,
+           "agent": c.agent, "seed0": seed0}
+    return ctx.stage(names.deploy(kind.name, task, round_), key, partial(_deploy, ctx, kind, task, seed0, model, rd, affordance))
+
+
+def _deploy(ctx: RunContext, kind: AgentKind, task: str, seed0: int, model: Path | None, rd: list[Path],
+            affordance: Path, folder: Path) -> dict[str, Any]:
+    c = ctx.config
+    episodes = list(EpisodeDataset(*rd))
+    shutil.rmtree(folder / "episodes", ignore_errors=True)  # trials of an interrupted attempt are redone
+    source = CropSource(c.affordance.sample) if kind.actions == "pix" else ctx.affordance(affordance)
+    agent = build_agent(kind.name, episodes, c.agent, world_model=None if model is None else str(model), affordance=source,
+                        features=None if kind.uses_world_model else ctx.backend())
+    if kind.uses_world_model:
+        agent = agent.keep_pictures()
+    writer = EpisodeWriter(folder / "episodes")
+    res = run_trials(agent, task, c.trials, seed=seed0, image_size=c.image_size, closed_loop=c.agent.closed_loop,
+                     on_trial=lambda i, ep: writer.append(ep))
+    s = res.summary()
+    s["prepare_seconds"] = agent.prepare_seconds
+    p = res.first_plan
+    if p is not None and p.proposals is not None:
+        np.savez(folder / "first_plan.npz", proposals=p.proposals, scores=p.scores, plan=p.actions,
+                 frame=res.episodes[0].rgb[0], goal=ctx.goals()(task, res.episodes[0].seed, c.image_size))
+    return s
