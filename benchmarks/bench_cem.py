@@ -35,9 +35,8 @@ from swim.worldmodel import WorldModel, WorldModelConfig  # noqa: E402
 def step_flops(model: WorldModel) -> int:
     """FLOPs (2 per multiply-add) of one imagined step of one sequence plus its reward head, from the weights
     :meth:`WorldModel.imagine` multiplies (so they follow the config)."""
-    w = model._weights(torch.float32)
-    # the Gaussian prior's mean rows (w_pm) are what imagining with the mean multiplies, not all of w_po
-    mats = [w[k] for k in ("w_in_a", "w_in_s", "w_x", "w_h", "w_ph", "w_pm")]
+    r = model.rssm
+    mats = [m.weight for m in (r.in_action, r.in_stoch, r.gru.linear, r.prior_hidden, r.prior_out)]
     mats += [m.weight for m in model.reward_head if isinstance(m, torch.nn.Linear)]
     return 2 * sum(int(w.shape[0] * w.shape[1]) for w in mats)
 

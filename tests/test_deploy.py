@@ -145,7 +145,7 @@ def test_deploy_cli_end_to_end(setup, tmp_path):
 def test_planning_compile_option_reaches_the_world_model(setup):
     """PlanningConfig.compile (on in the paper preset) makes the agent's W run compiled rollouts; debug stays eager."""
     assert not _agent(setup).view.model._compiled
-    assert set(_agent(setup, **{"planning.compile": "true"}).view.model._compiled) == {"mean", "gru", "reward"}
+    assert set(_agent(setup, **{"planning.compile": "true"}).view.model._compiled) == {"step", "reward"}
 
 
 def test_summary_counts_success_by_plan_source():

@@ -12,12 +12,11 @@ No method changes its inputs.
 
 from __future__ import annotations
 
+import copy
 import math
-
 from typing import Any, Iterator
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
 from swim import actions as A
@@ -36,56 +35,11 @@ class WorldModelInputError(SwimError, ValueError):
 
 
 
-def _gru_step(w: dict[str, Tensor | None], act: Tensor, stoch: Tensor, deter: Tensor, eps: float) -> tuple[Tensor, Tensor]:
-    """One prior step on :meth:`WorldModel._weights`' layout ``w``: act (N, 9) normalised actions,
-    stoch (N or 1, S), deter (N or 1, D) -> (deter (N, D), hidden of the prior head (N, hidden))."""
-    D = deter.shape[-1]
-    fuse = torch.compiler.is_compiling()
-    if stoch.shape[0] != act.shape[0]:  # one shared start state: its GEMMs run on one row and broadcast
-        x = F.elu(torch.addmm(w["b_in"], act, w["w_in_a"].t()) + stoch @ w["w_in_s"].t())
-        pre = x @ w["w_x"].t() + deter @ w["w_h"].t()
-        pre = pre if w["b_gru"] is None else pre + w["b_gru"]
-    else:
-        # [z, a] in one GEMM, then one GEMM over [x, h] (K = hidden + deter) rather than two accumulated ones;
-        # compiled, bias adds stay outside the GEMMs so that inductor fuses them into the elementwise kernels
-        za = torch.cat([stoch, act], -1)
-        x = F.elu(za @ w["w_za"].t() + w["b_in"] if fuse else torch.addmm(w["b_in"], za, w["w_za"].t()))
-        xh = torch.cat([x, deter], -1)
-        pre = xh @ w["w_gru"].t() if w["b_gru"] is None else torch.addmm(w["b_gru"], xh, w["w_gru"].t())
-    if fuse:
-        # LayerNorm as row statistics applied to each gate's column block, and one-exp sigmoid/tanh: inductor
-        # then runs the gates as one loop over (N, D) reading the GEMM output once, instead of writing the
-        # normalised (N, 3D) and gate (N, 2D) values out in float32 (measured 1.1-1.3x faster per step)
-        p = pre.float()
-        norm = w["ln_w"] is not None
-        if norm:
-            mu = p.mean(-1, keepdim=True)
-            rstd = torch.rsqrt((p - mu).square().mean(-1, keepdim=True) + eps)
-            lw, lb = w["ln_w"].float(), w["ln_b"].float()
-
-        def block(i: int) -> Tensor:
-            x, cols = p[:, i * D : (i + 1) * D], slice(i * D, (i + 1) * D)
-            return (x - mu) * rstd * lw[cols] + lb[cols] if norm else x
-
-        reset = torch.reciprocal(1.0 + torch.exp(-block(0)))
-        update = torch.reciprocal(1.0 + torch.exp(-block(1)))  # its -1 is in the bias
-        cand = 2.0 * torch.reciprocal(1.0 + torch.exp(-2.0 * reset * block(2))) - 1.0  # tanh
-        h = deter.float()
-        new = (h + update * (cand - h)).to(deter.dtype)
-        return new, F.elu(new @ w["w_ph"].t() + w["b_ph"])
-    if w["ln_w"] is not None:
-        pre = F.layer_norm(pre, (3 * D,), w["ln_w"], w["ln_b"], eps)
-    gates = torch.sigmoid(pre[:, : 2 * D])
-    cand = torch.tanh(gates[:, :D] * pre[:, 2 * D :])
-    new = torch.lerp(deter.expand_as(cand), cand, gates[:, D:])
-    return new, F.elu(torch.addmm(w["b_ph"], new, w["w_ph"].t()))
-
-
-def _mean_step(w: dict[str, Tensor | None], act: Tensor, stoch: Tensor, deter: Tensor, eps: float) -> tuple[Tensor, Tensor, Tensor]:
-    """:func:`_gru_step` then the Gaussian prior's mean -> (deter (N, D), stoch (N, S), feature (N, D + S) float32)."""
-    deter, hid = _gru_step(w, act, stoch, deter, eps)
-    stoch = hid @ w["w_pm"].t() + w["b_pm"] if torch.compiler.is_compiling() else torch.addmm(w["b_pm"], hid, w["w_pm"].t())
-    return deter, stoch, torch.cat([deter, stoch], -1).float()
+def _imagine_step(rssm: RSSM, state: RSSMState, action_proj: Tensor, noise: Tensor | None) -> tuple[RSSMState, Tensor]:
+    """One step of :meth:`WorldModel.imagine`, the unit :meth:`WorldModel.compile_imagine` compiles: the prior
+    step of ``rssm`` and the new state's feature (N, F) in float32."""
+    state = rssm.prior_step(state, action_proj, noise)
+    return state, state.feature.float()
 
 
 class WorldModel(nn.Module):
@@ -108,7 +62,7 @@ class WorldModel(nn.Module):
         self.register_buffer("action_offset", torch.tensor(cfg.action_offset, dtype=torch.float32), persistent=False)
         self.register_buffer("action_scale", torch.tensor(cfg.action_scale, dtype=torch.float32), persistent=False)
         self._compiled: dict[str, Any] = {}  # see compile_imagine()
-        self._weight_cache: dict[torch.dtype, tuple[tuple[tuple[int, int], ...], dict[str, Tensor | None]]] = {}
+        self._rssm_copies: dict[torch.dtype, tuple[tuple[tuple[int, int], ...], RSSM]] = {}
 
     @property
     def device(self) -> torch.device:
@@ -264,25 +218,14 @@ class WorldModel(nn.Module):
         N, H, _ = action_seqs.shape
         a = self.normalise_actions(action_seqs, "action_seqs")
         noise = self.rssm.draw_noise((H, N), generator).to(self.device) if sample else None
-        mean_only = noise is None and self.cfg.stoch_kind == "gaussian"
-        D = self.cfg.deter
+        rssm = self._rssm_in(dtype)
         with torch.inference_mode():
-            w = self._weights(dtype)
-            a = a.transpose(0, 1).to(dtype).contiguous()  # (H, N, 9): each step reads a block
-            deter = state.deter.reshape(1, D).to(dtype)
-            stoch = state.stoch.reshape(1, -1).to(dtype)
-            eps = self.rssm.gru.norm.eps if w["ln_w"] is not None else 0.0
+            proj = rssm.in_action(a.transpose(0, 1).to(dtype))  # (H, N, hidden): every action in one GEMM
+            state = state.map(lambda x: x.reshape(1, -1).to(dtype))  # one row, shared by the first step's N actions
             feats = []
             for t in range(H):
-                # t = 0 (one shared start state, other shapes) runs eagerly
-                compiled = self._compiled if t else {}
-                if mean_only:
-                    deter, stoch, f = compiled.get("mean", _mean_step)(w, a[t], stoch, deter, eps)
-                else:
-                    deter, hid = compiled.get("gru", _gru_step)(w, a[t], stoch, deter, eps)
-                    stats = self.rssm._stats(torch.addmm(w["b_po"], hid, w["w_po"].t()))
-                    stoch = self.rssm._sample(stats, None if noise is None else noise[t].to(dtype))
-                    f = torch.cat([deter, stoch], -1).float()
+                step = self._compiled.get("step", _imagine_step) if t else _imagine_step  # t = 0 (one row): eager
+                state, f = step(rssm, state, proj[t], None if noise is None else noise[t].to(dtype))
                 feats.append(f)
             return torch.stack(feats, 1)
 
@@ -294,42 +237,23 @@ class WorldModel(nn.Module):
         The first call per (dtype, shape) compiles (tens of seconds on 2 cores; inductor
         caches the code on disk, so later processes start in seconds). Results equal the eager path
         to float rounding. Returns ``self``."""
-        self._compiled = {"mean": torch.compile(_mean_step, dynamic=False), "gru": torch.compile(_gru_step, dynamic=False),
+        self._compiled = {"step": torch.compile(_imagine_step, dynamic=False),
                           "reward": torch.compile(self.reward_head, dynamic=False)} if enable else {}
         return self
 
-    def _weights(self, dtype: torch.dtype) -> dict[str, Tensor | None]:
-        """The prior's weights rearranged for :meth:`imagine`, in ``dtype``: the GRU GEMM split into its x
-        and h parts, gate rows ordered [reset, update, cand] with the update's -1 folded into the bias,
-        the Gaussian mean rows of the output layer apart. Cached until a parameter changes."""
-        r = self.rssm
-        norm = r.gru.norm if isinstance(r.gru.norm, nn.LayerNorm) else None
-        params = [p for p in r.parameters()]
+    def _rssm_in(self, dtype: torch.dtype) -> RSSM:
+        """The RSSM with its parameters in ``dtype``: the module itself in its own dtype, else a copy (bf16 GEMMs
+        without casting every weight at every step), cached until a parameter changes."""
+        params = list(self.rssm.parameters())
+        if params[0].dtype == dtype:
+            return self.rssm
         key = tuple((id(p), p._version) for p in params)
-        cached = self._weight_cache.get(dtype)
-        if cached is not None and cached[0] == key:
-            return cached[1]
-        D = self.cfg.deter
-        order = torch.cat([torch.arange(0, D), torch.arange(2 * D, 3 * D), torch.arange(D, 2 * D)])
-        shift = torch.zeros(3 * D)
-        shift[D : 2 * D] = -1.0
-        with torch.no_grad():
-            w_gru = r.gru.linear.weight[order]
-            hidden = r.in_stoch.out_features
-            bias = (norm.bias if norm is not None else r.gru.linear.bias)[order] + shift
-            out = {
-                "w_in_s": r.in_stoch.weight, "b_in": r.in_stoch.bias, "w_in_a": r.in_action.weight,
-                "w_za": torch.cat([r.in_stoch.weight, r.in_action.weight], 1),
-                "w_gru": w_gru, "w_x": w_gru[:, :hidden], "w_h": w_gru[:, hidden:],
-                "ln_w": norm.weight[order] if norm is not None else None, "ln_b": bias if norm is not None else None,
-                "b_gru": bias if norm is None else None,
-                "w_ph": r.prior_hidden.weight, "b_ph": r.prior_hidden.bias,
-                "w_po": r.prior_out.weight, "b_po": r.prior_out.bias,
-                "w_pm": r.prior_out.weight[: self.cfg.stoch], "b_pm": r.prior_out.bias[: self.cfg.stoch],
-            }
-            out = {k: None if v is None else v.detach().to(dtype).contiguous() for k, v in out.items()}
-        self._weight_cache[dtype] = (key, out)
-        return out
+        cached = self._rssm_copies.get(dtype)
+        if cached is None or cached[0] != key:
+            with torch.no_grad():
+                cached = (key, copy.deepcopy(self.rssm).requires_grad_(False).to(dtype))
+            self._rssm_copies[dtype] = cached
+        return cached[1]
 
     # --- training --------------------------------------------------------------------------------
     def forward(self, batch: dict[str, Tensor], noise: Tensor | None, train: TrainConfig,

@@ -81,7 +81,12 @@ class FusedGRU(nn.Module):
         return update * cand + (1.0 - update) * h
 
     def forward(self, x: Tensor, h: Tensor) -> Tensor:
-        return self.gates(self.linear(torch.cat([x, h], -1)), h)
+        """The new h (N, H) from x (N, inp) and h (N, H), or from one h (1, H) that every row of x shares
+        (a rollout's common start state: the h part of the GEMM then runs on one row)."""
+        if h.shape[:-1] == x.shape[:-1]:
+            return self.gates(self.linear(torch.cat([x, h], -1)), h)
+        w, inp = self.linear.weight, x.shape[-1]
+        return self.gates(F.linear(x, w[:, :inp]) + F.linear(h, w[:, inp:], self.linear.bias), h)
 
 
 class RSSM(nn.Module):
@@ -172,7 +177,8 @@ class RSSM(nn.Module):
         return RSSMState(z(self.cfg.deter), z(self.cfg.stoch_size), z(stat_size))
 
     def prior_step(self, prev: RSSMState, action_proj: Tensor, noise: Tensor | None = None) -> RSSMState:
-        """s_t ~ p(. | s_{t-1}, a_{t-1}); ``action_proj`` = in_action(a_{t-1}), shape (B, hidden)."""
+        """s_t ~ p(. | s_{t-1}, a_{t-1}); ``action_proj`` = in_action(a_{t-1}), shape (B, hidden). ``prev`` has
+        leading shape (B,), or (1,) for one state shared by the B actions."""
         x = F.elu(self.in_stoch(prev.stoch) + action_proj)
         deter = self.gru(x, prev.deter)
         stats = self._stats(self.prior_out(F.elu(self.prior_hidden(deter))))
