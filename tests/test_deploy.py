@@ -89,6 +89,9 @@ def test_trials_open_and_closed_loop(setup):
     closed = run_trials(_agent(setup, closed_loop="true"), "cabinet", 1, seed=11, closed_loop=True)
     assert len(closed.plan_seconds) == agent.config.plan_length  # one plan per executed step
     assert closed.episodes[0].actions.shape == (agent.config.plan_length, A.DIM)
+    # the closed-loop episode records what the open-loop one does (the task's outcome, the final privileged state)
+    assert closed.episodes[0].info.keys() == res.episodes[0].info.keys() >= {"target_moved", "holding", "contact", "final",
+                                                                             "image_size"}
 
 
 def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_cpu):

@@ -55,7 +55,7 @@ def closed_loop_episode(robot: Robot, agent: Any, seed: int, goal: np.ndarray | 
         p = agent.plan(obs, goal, robot.robot_spec, seed=seed, history=(rec.rgb, rec.actions))
         plans.append(p)
         obs, _ = rec.step(p.actions[0])
-    return rec.finish(f"{agent.name}-closed-loop", info={"image_size": robot.image_size}), plans
+    return rec.finish(f"{agent.name}-closed-loop"), plans
 
 
 @dataclass

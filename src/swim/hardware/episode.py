@@ -57,12 +57,12 @@ class EpisodeRecorder:
         self._keep(self.obs)
         return self.obs, result
 
-    def finish(self, policy: str, info: dict[str, Any] | None = None) -> Episode:
-        """The recorded :class:`Episode`; ``info`` replaces the robot's own (:meth:`Robot.outcome`) where given."""
+    def finish(self, policy: str) -> Episode:
+        """The recorded :class:`Episode`, with the robot's outcome and info (:meth:`Robot.outcome`)."""
         if self.obs is None or not self.actions:
             raise A.ActionError(f"episode of policy {policy!r}: no action was executed; an episode needs T >= 1 actions")
-        success, own = self.robot.outcome()
-        info = dict(own if info is None else info)
+        success, info = self.robot.outcome()
+        info = dict(info)
         if self.robot.backend != "sim":
             info = {"hardware": self.robot.backend, **info}
         return Episode(
