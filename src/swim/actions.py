@@ -37,6 +37,11 @@ ROTATION = slice(1, 3)
 PIXEL = slice(3, 5)
 DEPTH = slice(5, 6)
 DELTA = slice(6, 9)
+#: pixel and depth together, (u, v, d): what deprojects to a 3-D point (u = (p, d) in the paper's eq. 1)
+PIXEL_DEPTH = slice(PIXEL.start, DEPTH.stop)
+#: the columns of the scalar entries, for indexing that drops the last axis (``actions[..., MODE_COLUMN]``)
+MODE_COLUMN = MODE.start
+DEPTH_COLUMN = DEPTH.start
 
 MODE_AFFORDANCE = 0
 MODE_CARTESIAN = 1
@@ -111,10 +116,10 @@ def encode(mode: Any, rotation: Any = 0.0, pixel: Any = 0.0, depth: Any = 0.0, d
         delta.shape[:-1] if delta.ndim else (),
     )
     out = np.zeros(batch + (DIM,), dtype=np.float32)
-    out[..., 0] = mode
+    out[..., MODE_COLUMN] = mode
     out[..., ROTATION] = rotation
     out[..., PIXEL] = pixel
-    out[..., 5] = depth
+    out[..., DEPTH_COLUMN] = depth
     out[..., DELTA] = delta
     return canonicalize(out)
 
@@ -134,27 +139,36 @@ def decode(actions: Any) -> HybridAction:
     if actions.shape[-1] != DIM:
         raise ActionError(f"actions have shape {tuple(actions.shape)}; the last dimension must be {DIM} ({', '.join(NAMES)})")
     return HybridAction(
-        mode=actions[..., 0],
+        mode=actions[..., MODE_COLUMN],
         rotation=actions[..., ROTATION],
         pixel=actions[..., PIXEL],
-        depth=actions[..., 5],
+        depth=actions[..., DEPTH_COLUMN],
         delta=actions[..., DELTA],
     )
+
+
+def mode_columns(rotation_mask: Any = (True, True)) -> np.ndarray:
+    """(2, 9) bool: row m holds the entries an action of mode m uses (the mode entry included); ``rotation_mask``
+    (2,) restricts the rotation axes of mode 0 to a robot's."""
+    cols = np.zeros((2, DIM), dtype=bool)
+    cols[:, MODE] = True
+    cols[MODE_AFFORDANCE, ROTATION] = rotation_mask
+    cols[MODE_AFFORDANCE, PIXEL_DEPTH] = True
+    cols[MODE_CARTESIAN, DELTA] = True
+    return cols
 
 
 def mode_mask(modes: Any, spec: RobotActionSpec | None = None) -> np.ndarray:
     """(..., 9) bool mask of the entries an action of each mode uses (``spec`` restricts rotation axes)."""
     modes = np.asarray(modes)
-    rot = spec.rotation_mask if spec is not None else np.ones(2, dtype=bool)
-    m0 = np.array([True, *rot, True, True, True, False, False, False])
-    m1 = np.array([True, False, False, False, False, False, True, True, True])
+    m0, m1 = mode_columns(spec.rotation_mask if spec is not None else (True, True))
     return np.where((modes == MODE_AFFORDANCE)[..., None], m0, m1)
 
 
 def canonicalize(actions: np.ndarray, spec: RobotActionSpec | None = None) -> np.ndarray:
     """Zero the entries each action's mode does not use (returns a new array)."""
     actions = np.asarray(actions, dtype=np.float32)
-    modes = np.rint(actions[..., 0])
+    modes = np.rint(actions[..., MODE_COLUMN])
     return np.where(mode_mask(modes, spec), actions, np.float32(0.0)).astype(np.float32)
 
 
@@ -184,7 +198,7 @@ def validate(actions: Any, spec: RobotActionSpec | None = None, *, name: str = "
         return int(idx[0]) if idx.size else None
 
     # vectorised checks (proposal batches of thousands pass through here); the first offender is reported
-    mode = flat[:, 0]
+    mode = flat[:, MODE_COLUMN]
     i = first(~np.isin(mode, MODES))
     if i is not None:
         raise ActionError(f"{where(i)}: mode = {mode[i]!r}; the mode must be 0 (affordance) or 1 (Cartesian)")
@@ -200,7 +214,7 @@ def validate(actions: Any, spec: RobotActionSpec | None = None, *, name: str = "
         u, v = uv[i]
         raise ActionError(f"{where(i)}: pixel (u, v) = ({u:.4f}, {v:.4f}) is off the image; normalised pixels lie in 0..1")
     lo, hi = spec.depth_range if spec is not None else (0.0, math.inf)
-    depth = flat[:, 5]
+    depth = flat[:, DEPTH_COLUMN]
     i = first(aff & ~((depth > 0.0) & (depth >= lo) & (depth <= hi)))
     if i is not None:
         raise ActionError(f"{where(i)}: depth = {depth[i]:.4f} m outside ({lo}, {hi}) m")

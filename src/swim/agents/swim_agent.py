@@ -194,7 +194,7 @@ def affordance_grasps(affordance: Source, obs: dict[str, np.ndarray], spec: A.Ro
     """(n, 3) base-frame points of ``n`` grasps G (or the uniform crop) proposes on the view (in ``box``), deprojected
     with ``view``."""
     grasps = propose_from(affordance, obs, spec, n, np.random.default_rng([seed, 13]), waypoints=0, box=box)[:, 0]
-    return deproject(grasps[:, 3:5], grasps[:, 5], view.intrinsics, view.extrinsics)
+    return deproject(grasps[:, A.PIXEL], grasps[:, A.DEPTH_COLUMN], view.intrinsics, view.extrinsics)
 
 
 class BCAffordanceAgent:

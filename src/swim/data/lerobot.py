@@ -308,24 +308,24 @@ def map_actions(raw: np.ndarray, cfg: LeRobotImportConfig, where: str) -> tuple[
     out = np.zeros((raw.shape[0], A.DIM), dtype=np.float32)
     for ours, src in index.items():
         out[:, ours] = raw[:, src]
-    mode = out[:, 0]
+    mode = out[:, A.MODE_COLUMN]
     if not np.all(np.isin(mode, A.MODES)):
         bad = sorted(set(np.unique(mode).tolist()) - set(A.MODES))
-        raise DataFormatError(f"{where}: mode entry (source index {index[0]}) holds {bad[:5]}; modes must be 0 or 1. Fix --action-map")
+        raise DataFormatError(f"{where}: mode entry (source index {index[A.MODE_COLUMN]}) holds {bad[:5]}; modes must be 0 or 1. Fix --action-map")
     aff = mode == A.MODE_AFFORDANCE
     values = np.asarray(A.ROTATION_VALUES, dtype=np.float32)
-    rot = out[:, 1:3]
+    rot = out[:, A.ROTATION]
     snapped = values[np.abs(rot[..., None] - values).argmin(-1)]
     n_snapped = int((np.abs(snapped - rot) > 1e-4)[aff].sum())
-    out[:, 1:3] = snapped
-    out[aff & (out[:, 5] <= 0), 5] = cfg.depth_placeholder
-    pix = out[aff, 3:5]
+    out[:, A.ROTATION] = snapped
+    out[aff & (out[:, A.DEPTH_COLUMN] <= 0), A.DEPTH_COLUMN] = cfg.depth_placeholder
+    pix = out[aff, A.PIXEL]
     if pix.size and (pix.min() < -1e-3 or pix.max() > 1 + 1e-3):
         raise DataFormatError(
             f"{where}: pixel entries span {pix.min():.3f}..{pix.max():.3f}; normalised pixels lie in 0..1. "
             "Check --action-map (are u, v at other indices, or in pixel units?)"
         )
-    out[:, 3:5] = out[:, 3:5].clip(0, 1)
+    out[:, A.PIXEL] = out[:, A.PIXEL].clip(0, 1)
     out = A.canonicalize(out, A.spec_for(cfg.robot))
     return out, n_snapped
 

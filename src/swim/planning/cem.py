@@ -37,12 +37,8 @@ from swim.planning.config import PlanningConfig
 
 Objective = Callable[[Tensor], Tensor]
 
-# entries each mode uses (rotation columns are further restricted to the robot's axes)
-_MODE0_COLS = (1, 2, 3, 4, 5)
-_MODE1_COLS = (6, 7, 8)
-_ROT_COLS = (1, 2)
 # continuous entries whose refitted std gets the floor ``min_std``; rotations are discrete and inherited
-_FLOOR_COLS = (3, 4, 5, 6, 7, 8)
+_FLOORED = (A.PIXEL, A.DEPTH, A.DELTA)
 
 
 class PlanningError(SwimError, ValueError):
@@ -68,18 +64,15 @@ class ActionBounds:
         """Per-entry lower and upper bounds (9,) (rotations are snapped separately: unbounded here)."""
         inf = float("inf")
         d = self.max_delta
-        lo = torch.tensor([0.0, -inf, -inf, 0.0, 0.0, self.depth_range[0], -d, -d, -d], dtype=dtype, device=device)
-        hi = torch.tensor([1.0, inf, inf, 1.0, 1.0, self.depth_range[1], d, d, d], dtype=dtype, device=device)
+        lo = torch.full((A.DIM,), -inf, dtype=dtype, device=device)
+        hi = torch.full((A.DIM,), inf, dtype=dtype, device=device)
+        for part, low, high in ((A.MODE, 0.0, 1.0), (A.PIXEL, 0.0, 1.0), (A.DEPTH, *self.depth_range), (A.DELTA, -d, d)):
+            lo[part], hi[part] = low, high
         return lo, hi
 
     def used_mask(self, modes: Tensor) -> Tensor:
         """(..., 9) bool: entries that actions of ``modes`` (...,) in {0, 1} use (the mode entry included)."""
-        m0 = torch.zeros(A.DIM, dtype=torch.bool, device=modes.device)
-        m0[list(_MODE0_COLS)] = True
-        m0[list(_ROT_COLS)] = torch.tensor(self.rotation_mask, device=modes.device)
-        m1 = torch.zeros(A.DIM, dtype=torch.bool, device=modes.device)
-        m1[list(_MODE1_COLS)] = True
-        m0[0] = m1[0] = True
+        m0, m1 = torch.from_numpy(A.mode_columns(self.rotation_mask)).to(modes.device)
         return torch.where((modes == A.MODE_AFFORDANCE)[..., None], m0, m1)
 
 
@@ -90,10 +83,10 @@ def project(seqs: Tensor, bounds: ActionBounds) -> Tensor:
         raise PlanningError(f"action sequences have shape {tuple(seqs.shape)}; the last dimension must be {A.DIM}")
     lo, hi = bounds.limits(seqs.dtype, seqs.device)
     out = torch.maximum(torch.minimum(seqs, hi), lo)  # one pass for mode, pixels, depth, deltas
-    out[..., 0] = out[..., 0].round()
+    out[..., A.MODE_COLUMN] = out[..., A.MODE_COLUMN].round()
     values = torch.tensor(bounds.rotation_values, dtype=out.dtype, device=out.device)
-    out[..., 1:3] = values[(seqs[..., 1:3, None] - values).abs().argmin(dim=-1)]
-    return torch.where(bounds.used_mask(out[..., 0]), out, torch.zeros((), dtype=out.dtype, device=out.device))
+    out[..., A.ROTATION] = values[(seqs[..., A.ROTATION, None] - values).abs().argmin(dim=-1)]
+    return torch.where(bounds.used_mask(out[..., A.MODE_COLUMN]), out, torch.zeros((), dtype=out.dtype, device=out.device))
 
 
 @dataclass
@@ -152,10 +145,11 @@ def refit(elites: Tensor, bounds: ActionBounds, min_std: float) -> tuple[Tensor,
     (no sample is drawn there, as samples copy an elite's mode pattern) and for entries mode m does not use.
     Rotation entries are fitted too (for diagnostics) but samples inherit them from their parent.
     """
-    modes = elites[..., 0].round()
+    modes = elites[..., A.MODE_COLUMN].round()
     means, stds = [], []
     floor = torch.zeros(A.DIM, dtype=elites.dtype, device=elites.device)
-    floor[list(_FLOOR_COLS)] = min_std
+    for part in _FLOORED:
+        floor[part] = min_std
     for m in A.MODES:
         w = (modes == m).to(elites.dtype)[..., None]  # (K, L, 1)
         count = w.sum(0).clamp_min(1.0)
@@ -195,14 +189,14 @@ def sample(
         mu, sigma = mean[modes, steps], std[modes, steps]
     noise = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
     seqs = mu + sigma * noise
-    seqs[..., 0] = modes.to(seqs.dtype)
-    rot = elites[parents][..., 1:3].clone()
+    seqs[..., A.MODE_COLUMN] = modes.to(seqs.dtype)
+    rot = elites[parents][..., A.ROTATION].clone()
     if rotation_explore > 0:
         values = torch.tensor(bounds.rotation_values, dtype=rot.dtype, device=rot.device)
         redraw = torch.rand(rot.shape, generator=generator, device=rot.device) < rotation_explore
         pick = values[torch.randint(len(values), rot.shape, generator=generator, device=rot.device)]
         rot = torch.where(redraw, pick, rot)
-    seqs[..., 1:3] = rot
+    seqs[..., A.ROTATION] = rot
     return project(seqs, bounds), parents
 
 

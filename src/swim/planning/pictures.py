@@ -25,13 +25,14 @@ def draw_proposals(image: np.ndarray, proposals: Tensor, num_gmm: int, plan: Ten
     groups = ((props[:num_gmm], GMM_COLOUR), (props[num_gmm:], AFFORDANCE_COLOUR))
     for seqs, colour in groups:
         for seq in seqs[:max_points]:
-            aff = np.flatnonzero(seq[:, 0] == A.MODE_AFFORDANCE)
+            aff = np.flatnonzero(seq[:, A.MODE_COLUMN] == A.MODE_AFFORDANCE)
             if aff.size:
-                u, v = seq[aff[0], 3] * W, seq[aff[0], 4] * H
+                u, v = seq[aff[0], A.PIXEL]
+                u, v = u * W, v * H
                 draw.ellipse((u - 1.5, v - 1.5, u + 1.5, v + 1.5), fill=colour)
     if plan is not None:
         p = plan.detach().cpu().numpy()
-        pts = [(a[3] * W, a[4] * H) for a in p if a[0] == A.MODE_AFFORDANCE]
+        pts = [(u * W, v * H) for u, v in p[p[:, A.MODE_COLUMN] == A.MODE_AFFORDANCE][:, A.PIXEL]]
         if len(pts) > 1:
             draw.line(pts, fill=PLAN_COLOUR, width=2)
         for u, v in pts:

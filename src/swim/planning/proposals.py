@@ -90,8 +90,9 @@ def to_base_frame(seqs: np.ndarray, views: Sequence[View]) -> np.ndarray:
     deprojected with sequence k's view ``views[k]``."""
     out = np.array(seqs, dtype=np.float64)
     for k, view in enumerate(views):
-        m0 = out[k, :, 0] == A.MODE_AFFORDANCE
-        out[k, m0, 3:6] = deproject(out[k, m0, 3:5], out[k, m0, 5], view.intrinsics, view.extrinsics)
+        m0 = out[k, :, A.MODE_COLUMN] == A.MODE_AFFORDANCE
+        out[k, m0, A.PIXEL_DEPTH] = deproject(out[k, m0, A.PIXEL], out[k, m0, A.DEPTH_COLUMN], view.intrinsics,
+                                              view.extrinsics)
     return out
 
 
@@ -99,15 +100,15 @@ def to_view(seqs: np.ndarray, view: View, depth_range: tuple[float, float]) -> n
     """Inverse of :func:`to_base_frame` for one camera: mode-0 base-frame points (x, y, z) -> (u, v, depth),
     points off the image moved onto its border and depths into ``depth_range`` (valid actions)."""
     out = np.array(seqs, dtype=np.float64)
-    m0 = out[..., 0].round() == A.MODE_AFFORDANCE
+    m0 = out[..., A.MODE_COLUMN].round() == A.MODE_AFFORDANCE
     T = view.extrinsics.T_cam_base
-    cam = out[m0, 3:6] @ T[:3, :3].T + T[:3, 3]
+    cam = out[m0, A.PIXEL_DEPTH] @ T[:3, :3].T + T[:3, 3]
     z = np.clip(cam[:, 2], *depth_range)
     intr = view.intrinsics
     u = (cam[:, 0] / z * intr.fx + intr.cx) / intr.width
     v = (cam[:, 1] / z * intr.fy + intr.cy) / intr.height
     edge = np.nextafter(1.0, 0.0)  # a pixel exactly on the right / bottom border would index past the image
-    out[m0, 3:6] = np.stack([np.clip(u, 0.0, edge), np.clip(v, 0.0, edge), z], -1)
+    out[m0, A.PIXEL_DEPTH] = np.stack([np.clip(u, 0.0, edge), np.clip(v, 0.0, edge), z], -1)
     return out
 
 
@@ -116,9 +117,9 @@ def anchor(seqs: np.ndarray, points: np.ndarray) -> np.ndarray:
     grasp) is at ``points[i]`` (n, 3); its later mode-0 waypoints move by the same offset, deltas stay."""
     out = np.array(seqs, dtype=np.float64)
     for seq, point in zip(out, np.asarray(points, np.float64)):
-        m0 = np.flatnonzero(seq[:, 0] == A.MODE_AFFORDANCE)
+        m0 = np.flatnonzero(seq[:, A.MODE_COLUMN] == A.MODE_AFFORDANCE)
         if len(m0):
-            seq[m0, 3:6] += point - seq[m0[0], 3:6]
+            seq[m0, A.PIXEL_DEPTH] += point - seq[m0[0], A.PIXEL_DEPTH]
     return out
 
 
@@ -140,7 +141,7 @@ class TrajectoryGMM:
             raise PlanningError(f"GMM: {len(views)} views for {len(seqs)} sequences")
         self.length, self.in_base = seqs.shape[1], views is not None
         data = to_base_frame(seqs, views) if views is not None else seqs
-        patterns = seqs[..., 0].round().astype(np.int64)
+        patterns = seqs[..., A.MODE_COLUMN].round().astype(np.int64)
         self.groups = []  # (count, weights (c,), means (c, L*9), stds (c, L*9))
         for pattern in np.unique(patterns, axis=0):
             members = data[(patterns == pattern).all(1)].reshape(-1, self.length * A.DIM)
@@ -170,7 +171,7 @@ class TrajectoryGMM:
             comp = rng.choice(len(weights), size=len(rows), p=weights / weights.sum())
             flat[rows] = means[comp] + stds[comp] * rng.standard_normal((len(rows), means.shape[1]))
         seqs = flat.reshape(n, self.length, A.DIM)
-        seqs[..., 0] = seqs[..., 0].round()
+        seqs[..., A.MODE_COLUMN] = seqs[..., A.MODE_COLUMN].round()
         if anchors is not None and len(anchors):
             if not self.in_base:
                 raise PlanningError("anchoring a GMM sample on a grasp point needs the base frame: fit with views")
@@ -250,7 +251,7 @@ def complete_with_cartesian(seqs: Tensor, length: int, generator: torch.Generato
         out = seqs[:, :length].clone()
     else:
         tail = torch.zeros(n, length - k, A.DIM, dtype=seqs.dtype, device=seqs.device)
-        tail[..., 0] = float(A.MODE_CARTESIAN)
-        tail[..., 6:9] = std * torch.randn(n, length - k, 3, generator=generator, dtype=seqs.dtype, device=seqs.device)
+        tail[..., A.MODE_COLUMN] = float(A.MODE_CARTESIAN)
+        tail[..., A.DELTA] = std * torch.randn(n, length - k, 3, generator=generator, dtype=seqs.dtype, device=seqs.device)
         out = torch.cat([seqs, tail], dim=1)
     return project(out, bounds or ActionBounds())

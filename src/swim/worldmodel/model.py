@@ -104,8 +104,8 @@ class WorldModel(nn.Module):
         if k == 0:
             return out
         freq = math.pi * 2.0 ** torch.arange(k, device=actions.device, dtype=torch.float32)
-        angles = actions[..., 3:5, None] * freq  # (..., 2, k): u and v
-        pixel = (actions[..., :1] == A.MODE_AFFORDANCE).float()  # Cartesian actions have no pixel
+        angles = actions[..., A.PIXEL, None] * freq  # (..., 2, k): u and v
+        pixel = (actions[..., A.MODE] == A.MODE_AFFORDANCE).float()  # Cartesian actions have no pixel
         return torch.cat([out, torch.cat([angles.sin(), angles.cos()], -1).flatten(-2) * pixel], -1)
 
     def _check_sequence(self, images: Tensor, actions: Tensor, mask: Tensor | None) -> Tensor:
