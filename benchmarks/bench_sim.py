@@ -21,15 +21,16 @@ import time
 
 import swim.sim  # noqa: F401  (MUJOCO_GL before mujoco)
 
-from swim.sim.env import SwimEnv
-from swim.sim.rollout import OraclePolicy, RandomPolicy, run_episode
+from swim.hardware.episode import record_episode
+from swim.hardware.sim import SimRobot
+from swim.sim.rollout import OraclePolicy, RandomPolicy
 from swim.sim.tasks.base import task_names
 
 
-def time_episodes(env: SwimEnv, policy, seeds: list[int]) -> tuple[float, float, float, int]:
+def time_episodes(robot: SimRobot, policy, seeds: list[int]) -> tuple[float, float, float, int]:
     """(median wall s/episode, median CPU s/episode (this process, GL threads included), median wall
     s rendering/episode, steps of the last episode)."""
-    world = env.world
+    world = robot.env.world
     render = world.renderer.render
     spent = [0.0]
 
@@ -45,7 +46,7 @@ def time_episodes(env: SwimEnv, policy, seeds: list[int]) -> tuple[float, float,
         for seed in seeds:
             spent[0] = 0.0
             t, c = time.perf_counter(), time.process_time()
-            ep = run_episode(env, policy, seed)
+            ep = record_episode(robot, policy, seed)
             totals.append(time.perf_counter() - t)
             cpus.append(time.process_time() - c)
             renders.append(spent[0])
@@ -67,14 +68,11 @@ def main() -> None:
     rows = []
     for task in tasks:
         for size in sizes:
-            env = SwimEnv(task, image_size=size)
-            try:
-                run_episode(env, OraclePolicy(), 999)  # warm-up: GL context, caches
+            with SimRobot(task, image_size=size) as robot:
+                record_episode(robot, OraclePolicy(), 999)  # warm-up: GL context, caches
                 seeds = list(range(args.episodes))
-                r_total, r_cpu, r_render, r_steps = time_episodes(env, RandomPolicy(n_affordance=4, n_cartesian=10), seeds)
-                o_total, o_cpu, o_render, o_steps = time_episodes(env, OraclePolicy(), seeds)
-            finally:
-                env.close()
+                r_total, r_cpu, r_render, r_steps = time_episodes(robot, RandomPolicy(n_affordance=4, n_cartesian=10), seeds)
+                o_total, o_cpu, o_render, o_steps = time_episodes(robot, OraclePolicy(), seeds)
             rows.append(
                 {
                     "task": task,

@@ -164,18 +164,15 @@ def test_summary_counts_success_by_plan_source():
 
 
 def test_trials_through_the_robot_interface_equal_the_simulators_episodes(setup):
-    """run_trials drives swim.hardware's SimRobot; its episodes are run_episode's on the SwimEnv, bit for bit."""
+    """run_trials drives swim.hardware's SimRobot; its episodes are the agent's as a policy on the simulator, bit for bit."""
     from swim.agents.deploy import AgentPolicy
-    from swim.sim.env import SwimEnv
-    from swim.sim.rollout import run_episode
+    from swim.hardware.episode import record_episode
+    from swim.hardware.sim import SimRobot
 
     got = run_trials(_agent(setup), "cabinet", 2, seed=21).episodes
     agent = _agent(setup)
-    env = SwimEnv("cabinet", detector=agent.needs_detector)
-    try:
-        want = [run_episode(env, AgentPolicy(agent), 21 + i) for i in range(2)]
-    finally:
-        env.close()
+    with SimRobot("cabinet", detector=agent.needs_detector) as robot:
+        want = [record_episode(robot, AgentPolicy(agent), 21 + i) for i in range(2)]
     for a, b in zip(got, want):
         assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth) and np.array_equal(a.actions, b.actions)
         assert (a.step_outcomes, a.success, a.info, a.seed) == (b.step_outcomes, b.success, b.info, b.seed)

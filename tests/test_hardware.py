@@ -28,21 +28,25 @@ from swim.hardware.sim import SimRobot  # noqa: E402
 from swim.sim.robots.franka import franka_rotation  # noqa: E402
 
 
-def _same_episode(a, b) -> None:
-    for f in ("rgb", "depth", "actions"):
-        assert np.array_equal(getattr(a, f), getattr(b, f)), f
-    assert a.intrinsics == b.intrinsics and np.array_equal(a.extrinsics.T_base_cam, b.extrinsics.T_base_cam)
-    assert (a.robot, a.task, a.seed, a.success, a.step_outcomes, a.policy, a.info) == (b.robot, b.task, b.seed, b.success, b.step_outcomes, b.policy, b.info)
-
-
 @pytest.mark.parametrize("task", ["veggies", "drawer"])
 def test_sim_backend_records_the_simulators_episode_bit_for_bit(task: str) -> None:
     from swim.sim.env import SwimEnv
-    from swim.sim.rollout import make_policy, run_episode
+    from swim.sim.rollout import make_policy, policy_rng
+
+    def direct(env: SwimEnv, policy, seed: int) -> tuple[np.ndarray, np.ndarray, list[str], bool]:
+        """The simulator stepped by hand: frames, actions, outcomes, success."""
+        obs, _ = env.reset(seed=seed)
+        actions = policy.plan(env, obs, policy_rng(seed, policy.name))
+        rgb, outcomes = [obs["rgb"]], []
+        for a in actions:
+            obs, _, _, _, info = env.step(a)
+            rgb.append(obs["rgb"])
+            outcomes.append(info["outcome"])
+        return np.stack(rgb), np.asarray(actions, np.float32), outcomes, bool(info["success"])
 
     env = SwimEnv(task)
     try:
-        expected = [run_episode(env, make_policy(p), s) for p, s in (("random", 3), ("oracle", 4))]
+        expected = [direct(env, make_policy(p), s) for p, s in (("random", 3), ("oracle", 4))]
     finally:
         env.close()
     robot = SimRobot(task)
@@ -54,8 +58,9 @@ def test_sim_backend_records_the_simulators_episode_bit_for_bit(task: str) -> No
         obs = robot.observe()
         assert obs["proprioception"].shape == robot.features["proprioception"].shape
     assert not robot.is_connected
-    for a, b in zip(expected, got):
-        _same_episode(a, b)
+    for (rgb, actions, outcomes, success), ep in zip(expected, got):
+        assert np.array_equal(rgb, ep.rgb) and np.array_equal(actions, ep.actions)
+        assert (outcomes, success) == (ep.step_outcomes, ep.success)
     assert got[1].success  # the oracle through the interface still solves the task
 
 

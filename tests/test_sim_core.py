@@ -16,7 +16,9 @@ from swim.camera import deproject, project
 from swim.sim import mjcf
 from swim.sim.env import SwimEnv
 from swim.sim.rendering import Renderer
-from swim.sim.rollout import make_policy, run_episode
+from swim.hardware.episode import record_episode
+from swim.hardware.sim import SimRobot
+from swim.sim.rollout import make_policy
 from swim.sim.tasks.base import get_task, task_names
 
 
@@ -25,6 +27,12 @@ def env() -> SwimEnv:
     e = SwimEnv("veggies", image_size=64)
     yield e
     e.close()
+
+
+@pytest.fixture(scope="module")
+def robot() -> SimRobot:
+    with SimRobot("veggies", image_size=64) as r:
+        yield r
 
 
 def test_mjcf_scene_compiles_with_joints_cameras_and_lights() -> None:
@@ -136,23 +144,19 @@ def test_grasp_on_empty_counter_fails_and_holds_nothing(env: SwimEnv) -> None:
 
 
 def test_same_seed_same_episode_bitwise_and_reset_forgets_history() -> None:
-    e1, e2 = SwimEnv("knife"), SwimEnv("knife")
-    try:
+    with SimRobot("knife") as r1, SimRobot("knife") as r2:
         policy = make_policy("random")
-        run_episode(e1, policy, 11)  # some history in e1
-        a, b = run_episode(e1, policy, 5), run_episode(e2, policy, 5)
+        record_episode(r1, policy, 11)  # some history in r1
+        a, b = record_episode(r1, policy, 5), record_episode(r2, policy, 5)
         for field in ("rgb", "depth", "actions"):
             assert np.array_equal(getattr(a, field), getattr(b, field)), field
         assert a.step_outcomes == b.step_outcomes and a.info == b.info
-        c = run_episode(e2, policy, 6)
+        c = record_episode(r2, policy, 6)
         assert not np.array_equal(a.rgb[0], c.rgb[0])
-    finally:
-        e1.close()
-        e2.close()
 
 
-def test_random_policy_follows_the_paper_structure(env: SwimEnv) -> None:
-    ep = run_episode(env, make_policy("random"), 2)
+def test_random_policy_follows_the_paper_structure(robot: SimRobot) -> None:
+    ep = record_episode(robot, make_policy("random"), 2)
     modes = ep.actions[:, 0]
     n0 = int((modes == 0).sum())
     assert 3 <= n0 <= 4 and np.all(modes[:n0] == 0) and np.all(modes[n0:] == 1)
@@ -160,13 +164,13 @@ def test_random_policy_follows_the_paper_structure(env: SwimEnv) -> None:
     assert ep.rgb.shape == (len(modes) + 1, 64, 64, 3) and ep.depth.shape == (len(modes) + 1, 64, 64)
     # the grasp's depth is the depth image's value at its pixel, plus the robot's grasp offset behind the surface
     row, col = int(ep.actions[0, 4] * 64), int(ep.actions[0, 3] * 64)
-    want = ep.depth[0, row, col] + env.robot_spec.grasp_depth_offset
+    want = ep.depth[0, row, col] + robot.action_spec.grasp_depth_offset
     assert ep.actions[0, 5] == pytest.approx(float(np.clip(want, 0.05, 3.0)), abs=1e-5)
     assert set(ep.step_outcomes) <= {"ok", "unreachable", "blocked", "grasp_failed"}
 
 
-def test_random_policy_pixel_box(env: SwimEnv) -> None:
-    ep = run_episode(env, make_policy("random", pixel_box=(0.4, 0.5, 0.6, 0.7)), 4)
+def test_random_policy_pixel_box(robot: SimRobot) -> None:
+    ep = record_episode(robot, make_policy("random", pixel_box=(0.4, 0.5, 0.6, 0.7)), 4)
     first = ep.actions[ep.actions[:, 0] == 0]
     assert np.all((first[:, 3] >= 0.4) & (first[:, 3] <= 0.6) & (first[:, 4] >= 0.5) & (first[:, 4] <= 0.7))
     with pytest.raises(A.ActionError, match="pixel box"):

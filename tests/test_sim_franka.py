@@ -15,7 +15,9 @@ from swim.sim import mjcf
 from swim.sim.env import SwimEnv, render_goal
 from swim.sim.robots.base import Graspable
 from swim.sim.robots.franka import FLANGE_D, PANDA_DH, TCP_OFFSET, Franka
-from swim.sim.rollout import make_policy, run_episode
+from swim.hardware.episode import record_episode
+from swim.hardware.sim import SimRobot
+from swim.sim.rollout import make_policy
 from swim.sim.tasks.base import get_task
 
 
@@ -104,19 +106,17 @@ def test_grasp_succeeds_only_with_the_object_between_the_fingers(arm) -> None:
 
 @pytest.mark.parametrize("name", ["cabinet", "veggies", "knife"])
 def test_task_reset_step_success_and_oracle(name: str) -> None:
-    env = SwimEnv(name)
-    try:
+    with SimRobot(name) as robot:
+        env = robot.env
         for seed in (0, 1):
             obs, info = env.reset(seed=seed)
             assert not info["success"] and not info["target_moved"]
             assert "target_pos" in info["privileged"]
-            ep = run_episode(env, make_policy("oracle"), seed)
+            ep = record_episode(robot, make_policy("oracle"), seed)
             assert ep.success, (name, seed, ep.step_outcomes)
-            assert env.task.target_moved(env.world)
+            assert env.task.target_moved(env.world) and ep.info["target_moved"]
             modes = ep.actions[:, 0]
             assert 3 <= (modes == 0).sum() <= 4 and 6 <= (modes == 1).sum() <= 10
-    finally:
-        env.close()
 
 
 def test_randomisation_changes_poses_colours_and_camera() -> None:

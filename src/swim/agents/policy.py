@@ -84,8 +84,8 @@ def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, 
     next index, giving the episodes an uninterrupted run gives. Returns ``new`` (episodes recorded now) and
     the outcomes of all of them (:meth:`~swim.data.episodes.EpisodeDataset.outcomes`)."""
     from swim.data.episodes import EpisodeDataset, EpisodeWriter
-    from swim.sim.env import SwimEnv
-    from swim.sim.rollout import run_episode
+    from swim.hardware.episode import record_episode
+    from swim.hardware.sim import SimRobot
 
     writer = EpisodeWriter(out)
     done = len(writer)
@@ -95,10 +95,7 @@ def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, 
             raise UserError(f"{out}: holds episodes of another run (task {meta.get('task')!r}, policy {meta.get('policy')!r}, "
                              f"last seed {meta.get('seed')}); use another folder")
     if done < episodes:
-        env = SwimEnv(task, image_size=image_size, detector=getattr(policy, "needs_detector", False))
-        try:
+        with SimRobot(task, image_size=image_size, detector=getattr(policy, "needs_detector", False)) as robot:
             for i in range(done, episodes):
-                writer.append(run_episode(env, policy, seed + i))
-        finally:
-            env.close()
+                writer.append(record_episode(robot, policy, seed + i))
     return {"new": max(0, episodes - done), **EpisodeDataset(out).outcomes()}

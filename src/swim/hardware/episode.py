@@ -1,10 +1,10 @@
 """Episodes on any :class:`~swim.hardware.robot.Robot`, recorded in the simulator's episode format (:mod:`swim.data.episodes`).
 
-:func:`record_episode` is :func:`swim.sim.rollout.run_episode` over the robot interface: reset, plan every
-action from the first observation (the policy's ``plan(env, obs, rng)``, with ``env = robot.policy_env()``),
-execute them open loop, one observation before each action and one after the last. On the simulator backend
-the two give the same episode bit for bit. :class:`EpisodeRecorder` is the loop's bookkeeping, shared with
-closed-loop deployment; an exception or Ctrl-C while a step runs stops the robot (holding still) before it
+:func:`record_episode` runs a policy (:mod:`swim.sim.rollout`) on any robot, the simulator included
+(:class:`swim.hardware.sim.SimRobot`): reset, plan every action from the first observation (the policy's
+``plan(env, obs, rng)``, with ``env = robot.policy_env()``), execute them open loop, one observation before each
+action and one after the last. :class:`EpisodeRecorder` is the loop's bookkeeping, shared with closed-loop
+deployment; an exception or Ctrl-C while a step runs stops the robot (holding still) before it
 propagates. Episodes of real robots carry ``info["hardware"]`` (the backend) so they are never mistaken for
 simulated ones.
 """

@@ -1,8 +1,8 @@
 """The MuJoCo world as a :class:`~swim.hardware.robot.Robot`: ``--robot sim`` (``--camera sim``: the world's own camera).
 
-:class:`SimRobot` wraps :class:`swim.sim.env.SwimEnv` and adds nothing to what the simulator does: the episode
-recorded through it (:func:`swim.hardware.episode.record_episode`) equals :func:`swim.sim.rollout.run_episode`'s
-bit for bit, and ``success`` is the task's predicate. Policies get the env itself (the oracle reads privileged
+:class:`SimRobot` wraps :class:`swim.sim.env.SwimEnv` and adds nothing to what the simulator does: the episodes of
+``swim collect``, ``swim sim`` and ``swim run`` are recorded through it (:func:`swim.hardware.episode.record_episode`),
+and ``success`` is the task's predicate. Policies get the env itself (the oracle reads privileged
 state through it, the goal image comes from it).
 """
 
@@ -88,7 +88,9 @@ class SimRobot(Robot):
         """Nothing moves between actions in the simulator."""
 
     def outcome(self) -> tuple[bool, dict[str, Any]]:
-        """The task's predicate, and what :func:`swim.sim.rollout.run_episode` records in ``info``."""
+        """The task's predicate, and the episode's ``info``: ``target_moved``, ``holding``, ``contact`` (the gripper
+        held the task's object at some step), ``final`` (the privileged state at the end, as lists) and
+        ``image_size``: nothing that varies between runs, so a seed's episode is reproducible bit for bit."""
         info = self._info
         return bool(info["success"]), {
             "target_moved": bool(info["target_moved"]),

@@ -1,11 +1,10 @@
-"""Episodes: a policy plans hybrid actions from the first observation, the env runs them open loop.
+"""Policies: a policy plans an episode's hybrid actions from its first observation, run open loop.
 
 A policy is anything with a ``name`` and ``plan(env, obs, rng) -> (T, 9) actions``: it sees the
 first observation of the episode (and, for the oracle, the privileged simulator state through the
-env) and returns every action at once; :func:`run_episode` executes them one by one, recording one
-observation before each action and one after the last, the per-step outcomes, and success at the end.
-This is the paper's protocol: "the robots run open loop trajectories" of 3-4 mode-0 actions then
-6-10 mode-1 actions.
+env) and returns every action at once; :func:`swim.hardware.episode.record_episode` executes them one by
+one on a robot (the simulator: :class:`swim.hardware.sim.SimRobot`) and records the episode. This is the
+paper's protocol: "the robots run open loop trajectories" of 3-4 mode-0 actions then 6-10 mode-1 actions.
 
 Policies are looked up by name in :data:`POLICIES` (``make_policy("random")``); a new one (the
 affordance model's) registers a factory with :func:`register_policy` and ``swim collect --policy``
@@ -19,8 +18,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from swim import actions as A
-from swim.camera import Extrinsics, Intrinsics, pixel_index
-from swim.data.episodes import Episode
+from swim.camera import Intrinsics, pixel_index
 from swim.errors import UserError
 from swim.sim.env import SwimEnv
 
@@ -121,44 +119,3 @@ def policy_rng(seed: int, policy: str) -> np.random.Generator:
     salt = int.from_bytes(policy.encode()[:8].ljust(8, b"\0"), "little")
     return np.random.default_rng(np.random.SeedSequence([int(seed), salt]))
 
-
-def run_episode(env: SwimEnv, policy: Policy, seed: int) -> Episode:
-    """Reset ``env`` with ``seed``, plan with ``policy``, execute open loop; the recorded :class:`Episode`.
-
-    ``info`` holds ``target_moved``, ``holding``, ``contact`` (the gripper held the task's object at some
-    step), ``final`` (the privileged state at the end, as lists) and ``image_size``: nothing that varies
-    between runs, so a seed's episode is reproducible bit for bit.
-    """
-    obs, info = env.reset(seed=seed)
-    actions = np.asarray(policy.plan(env, obs, policy_rng(seed, policy.name)), dtype=np.float32)
-    if actions.ndim != 2 or actions.shape[1] != A.DIM or len(actions) == 0:
-        raise A.ActionError(f"policy {policy.name!r} planned actions of shape {actions.shape}; expected (T >= 1, {A.DIM})")
-    rgb, depth, outcomes = [obs["rgb"]], [obs["depth"]], []
-    targets, contact = set(env.task.targets()), False
-    for a in actions:
-        obs, _, _, _, info = env.step(a)
-        rgb.append(obs["rgb"])
-        depth.append(obs["depth"])
-        outcomes.append(info["outcome"])
-        contact |= info["holding"] in targets
-    w = env.world
-    return Episode(
-        rgb=np.stack(rgb),
-        depth=np.stack(depth).astype(np.float32),
-        actions=actions,
-        intrinsics=w.intrinsics(),
-        extrinsics=Extrinsics(np.asarray(obs["extrinsics"])),
-        robot=w.robot.name,
-        task=env.task.name,
-        seed=int(seed),
-        success=bool(info["success"]),
-        step_outcomes=outcomes,
-        policy=policy.name,
-        info={
-            "target_moved": bool(info["target_moved"]),
-            "holding": info["holding"],
-            "contact": contact,
-            "final": {k: np.asarray(v).tolist() for k, v in info["privileged"].items()},
-            "image_size": w.image_size,
-        },
-    )

@@ -46,27 +46,25 @@ def resolve_tasks(name: str) -> list[str]:
 
 def oracle_stats(task: str, episodes: int, seed: int, image_size: int = 64) -> dict:
     """Run the oracle of ``task`` on seeds ``seed .. seed+episodes-1``; success rate and timing."""
-    from swim.sim.env import SwimEnv
-    from swim.sim.rollout import OraclePolicy, run_episode
+    from swim.hardware.episode import record_episode
+    from swim.hardware.sim import SimRobot
+    from swim.sim.rollout import OraclePolicy
 
     if episodes < 1:
         raise UserError(f"--episodes = {episodes}: run at least one episode")
-    env = SwimEnv(task, image_size=image_size)
     policy = OraclePolicy()
     successes, failed, seconds = 0, [], 0.0
-    try:
+    with SimRobot(task, image_size=image_size) as robot:
         for i in range(episodes):
             t0 = time.perf_counter()
-            ep = run_episode(env, policy, seed + i)
+            ep = record_episode(robot, policy, seed + i)
             seconds += time.perf_counter() - t0
             successes += ep.success
             if not ep.success:
                 failed.append(seed + i)
-    finally:
-        env.close()
     return {
         "task": task,
-        "robot": env.world.robot.name,
+        "robot": robot.name,
         "episodes": episodes,
         "seed": seed,
         "successes": successes,
