@@ -68,6 +68,15 @@ def _check_rgb(rgb: np.ndarray) -> None:
         raise ValueError(f"rgb of shape {rgb.shape}: expected (H, W, 3) uint8")
 
 
+def _check_proposal_inputs(rgb: np.ndarray, depth: np.ndarray, n: int) -> None:
+    """What drawing ``n`` proposals on an RGB-D view needs: an (H, W, 3) image, depth registered to it, n >= 1."""
+    _check_rgb(rgb)
+    if depth.shape != rgb.shape[:2]:
+        raise UserError(f"depth of shape {depth.shape} does not match rgb {rgb.shape[:2]}; register depth to the colour image")
+    if n < 1:
+        raise UserError(f"n = {n}: ask for at least one proposal")
+
+
 @torch.no_grad()
 def _encode(model: AffordanceModel, crop: np.ndarray, precision: str):
     device = next(model.parameters()).device
@@ -156,11 +165,7 @@ def propose(
     without noise and with rotation 0 (the "top proposal"). Every action passes ``actions.validate(.., spec)``.
     ``precision``: G's autocast (``auto`` resolved for the model's device, :mod:`swim.nn.precision`).
     """
-    _check_rgb(rgb)
-    if depth.shape != rgb.shape[:2]:
-        raise UserError(f"depth of shape {depth.shape} does not match rgb {rgb.shape[:2]}; register depth to the colour image")
-    if n < 1:
-        raise UserError(f"n = {n}: ask for at least one proposal")
+    _check_proposal_inputs(rgb, depth, n)
     crop, box = _snap(rgb, box)
     model.eval()
     enc = _encode(model, crop, precision)
@@ -214,10 +219,6 @@ def propose_in_crop(rgb: np.ndarray, depth: np.ndarray, spec: RobotActionSpec, n
     """N proposals (n, 1 + config.waypoints, 9) like :func:`propose`'s, without G: the grasp and every post-grasp
     pixel drawn uniformly in the crop ``box`` (the paper's MBRL-Pix and BC-Pix action space); depths and rotation
     as :func:`pixel_actions` makes them."""
-    _check_rgb(rgb)
-    if depth.shape != rgb.shape[:2]:
-        raise UserError(f"depth of shape {depth.shape} does not match rgb {rgb.shape[:2]}; register depth to the colour image")
-    if n < 1:
-        raise UserError(f"n = {n}: ask for at least one proposal")
+    _check_proposal_inputs(rgb, depth, n)
     _, box = _snap(rgb, box)
     return pixel_actions(rng.random((n, 1 + config.waypoints, 2)), box, depth, spec, rng, config)
