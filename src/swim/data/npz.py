@@ -105,14 +105,20 @@ def check_format(root: Path, name: str, version: int) -> dict[str, Any]:
     return read_format_file(path, name, version)
 
 
-def read_format_file(path: Path, name: str, version: int) -> dict[str, Any]:
-    """The JSON object in ``path``, checked to say ``"format": name`` and ``"version": version``."""
+def read_json_object(path: Path) -> dict[str, Any]:
+    """The JSON object in ``path``; a :class:`DataFormatError` if it is unreadable, not JSON or not an object."""
     try:
         info = json.loads(path.read_text())
     except (OSError, ValueError) as exc:  # unreadable, not UTF-8, not JSON
         raise DataFormatError(f"{path}: invalid JSON ({reason(exc)})") from exc
     if not isinstance(info, dict):
         raise DataFormatError(f"{path}: holds a {type(info).__name__}, expected a JSON object")
+    return info
+
+
+def read_format_file(path: Path, name: str, version: int) -> dict[str, Any]:
+    """The JSON object in ``path``, checked to say ``"format": name`` and ``"version": version``."""
+    info = read_json_object(path)
     if info.get("format") != name:
         raise DataFormatError(f"{path}: format is {info.get('format')!r}, expected {name!r}")
     if info.get("version") != version:

@@ -8,13 +8,12 @@ waypoint error is that of the last waypoint (p^pg, the second action). Medians a
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from swim.data.clips import ClipDataset
-from swim.data.npz import DataFormatError
+from swim.data.npz import DataFormatError, read_json_object
 
 
 def _err(a: np.ndarray, b: np.ndarray, aspect: float) -> float:
@@ -30,12 +29,7 @@ def load_truth(root: str | Path) -> dict[str, dict]:
         raise DataFormatError(f"{folder}: no ground-truth files (<narration_id>.json); pass the folder `swim humanvideo generate` wrote")
     out = {}
     for f in files:
-        try:
-            t = json.loads(f.read_text())
-        except (OSError, ValueError) as e:  # unreadable, not UTF-8, not JSON
-            raise DataFormatError(f"{f}: invalid JSON ({e})") from None
-        if not isinstance(t, dict):
-            raise DataFormatError(f"{f}: ground truth is a JSON {type(t).__name__}, expected an object")
+        t = read_json_object(f)
         for key in ("grasp", "hand_path", "image_size"):
             if key not in t:
                 raise DataFormatError(f"{f}: ground truth lacks field {key!r}")
