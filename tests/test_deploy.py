@@ -89,6 +89,9 @@ def test_trials_open_and_closed_loop(setup):
     closed = run_trials(_agent(setup, closed_loop="true"), "cabinet", 1, seed=11, closed_loop=True)
     assert len(closed.plan_seconds) == agent.config.plan_length  # one plan per executed step
     assert closed.episodes[0].actions.shape == (agent.config.plan_length, A.DIM)
+    # the closed-loop episode records what the open-loop one does (the task's outcome, the final privileged state)
+    assert closed.episodes[0].info.keys() == res.episodes[0].info.keys() >= {"target_moved", "holding", "contact", "final",
+                                                                             "image_size"}
 
 
 def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_cpu):
@@ -146,7 +149,7 @@ def test_deploy_cli_end_to_end(setup, tmp_path):
 def test_planning_compile_option_reaches_the_world_model(setup):
     """PlanningConfig.compile (on in the paper preset) makes the agent's W run compiled rollouts; debug stays eager."""
     assert not _agent(setup).view.model._compiled
-    assert set(_agent(setup, **{"planning.compile": "true"}).view.model._compiled) == {"mean", "gru", "reward"}
+    assert set(_agent(setup, **{"planning.compile": "true"}).view.model._compiled) == {"step", "reward"}
 
 
 def test_summary_counts_success_by_plan_source():
@@ -162,18 +165,15 @@ def test_summary_counts_success_by_plan_source():
 
 
 def test_trials_through_the_robot_interface_equal_the_simulators_episodes(setup):
-    """run_trials drives swim.hardware's SimRobot; its episodes are run_episode's on the SwimEnv, bit for bit."""
+    """run_trials drives swim.hardware's SimRobot; its episodes are the agent's as a policy on the simulator, bit for bit."""
     from swim.agents.deploy import AgentPolicy
-    from swim.sim.env import SwimEnv
-    from swim.sim.rollout import run_episode
+    from swim.hardware.episode import record_episode
+    from swim.hardware.sim import SimRobot
 
     got = run_trials(_agent(setup), "cabinet", 2, seed=21).episodes
     agent = _agent(setup)
-    env = SwimEnv("cabinet", detector=agent.needs_detector)
-    try:
-        want = [run_episode(env, AgentPolicy(agent), 21 + i) for i in range(2)]
-    finally:
-        env.close()
+    with SimRobot("cabinet", detector=agent.needs_detector) as robot:
+        want = [record_episode(robot, AgentPolicy(agent), 21 + i) for i in range(2)]
     for a, b in zip(got, want):
         assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth) and np.array_equal(a.actions, b.actions)
         assert (a.step_outcomes, a.success, a.info, a.seed) == (b.step_outcomes, b.success, b.info, b.seed)

@@ -1,10 +1,10 @@
 """Episodes on any :class:`~swim.hardware.robot.Robot`, recorded in the simulator's episode format (:mod:`swim.data.episodes`).
 
-:func:`record_episode` is :func:`swim.sim.rollout.run_episode` over the robot interface: reset, plan every
-action from the first observation (the policy's ``plan(env, obs, rng)``, with ``env = robot.policy_env()``),
-execute them open loop, one observation before each action and one after the last. On the simulator backend
-the two give the same episode bit for bit. :class:`EpisodeRecorder` is the loop's bookkeeping, shared with
-closed-loop deployment; an exception or Ctrl-C while a step runs stops the robot (holding still) before it
+:func:`record_episode` runs a policy (:mod:`swim.sim.rollout`) on any robot, the simulator included
+(:class:`swim.hardware.sim.SimRobot`): reset, plan every action from the first observation (the policy's
+``plan(env, obs, rng)``, with ``env = robot.policy_env()``), execute them open loop, one observation before each
+action and one after the last. :class:`EpisodeRecorder` is the loop's bookkeeping, shared with closed-loop
+deployment; an exception or Ctrl-C while a step runs stops the robot (holding still) before it
 propagates. Episodes of real robots carry ``info["hardware"]`` (the backend) so they are never mistaken for
 simulated ones.
 """
@@ -57,12 +57,12 @@ class EpisodeRecorder:
         self._keep(self.obs)
         return self.obs, result
 
-    def finish(self, policy: str, info: dict[str, Any] | None = None) -> Episode:
-        """The recorded :class:`Episode`; ``info`` replaces the robot's own (:meth:`Robot.outcome`) where given."""
+    def finish(self, policy: str) -> Episode:
+        """The recorded :class:`Episode`, with the robot's outcome and info (:meth:`Robot.outcome`)."""
         if self.obs is None or not self.actions:
             raise A.ActionError(f"episode of policy {policy!r}: no action was executed; an episode needs T >= 1 actions")
-        success, own = self.robot.outcome()
-        info = dict(own if info is None else info)
+        success, info = self.robot.outcome()
+        info = dict(info)
         if self.robot.backend != "sim":
             info = {"hardware": self.robot.backend, **info}
         return Episode(
