@@ -38,7 +38,7 @@ class AffordancePolicy:
             if not path.exists():
                 raise UserError(f"--affordance {path}: no such directory; train G first with `swim affordance train --out DIR`")
             self.source: Source = load(path)
-        else:  # an already loaded (model, config) pair
+        else:  # an already loaded (model, config) pair, or a CropSource (CropPolicy)
             self.source = affordance
         self.delta_std = float(delta_std)
         self.precision = canonical(precision, "AffordancePolicy precision")

@@ -25,11 +25,6 @@ class CropSource:
 Source = Union[tuple[Any, Any], CropSource]
 
 
-def source_name(source: Source) -> str:
-    """``affordance`` (G) or ``pix`` (uniform in the crop): the policy name recorded in collected episodes."""
-    return "pix" if isinstance(source, CropSource) else "affordance"
-
-
 def propose_from(source: Source, obs: dict[str, np.ndarray], spec: RobotActionSpec, n: int, rng: np.random.Generator, *,
                  waypoints: int, box: Box | None, precision: str = "auto") -> np.ndarray:
     """(n, 1 + waypoints, 9) mode-0 proposals on the view ``obs`` (rgb, depth), inside ``box`` when given."""

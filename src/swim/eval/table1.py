@@ -64,13 +64,14 @@ def markdown(results: Mapping[str, Any], title: str = "Table 1") -> str:
     """The measured table (rate, 95% Wilson interval, ± the seeds' spread) and the paper's, as Markdown."""
     head = "| agent | " + " | ".join(TASKS) + " | mean |\n|---|" + "---|" * (len(TASKS) + 1) + "\n"
     measured, paper = head, head
-    for r in rows(results):
+    table = rows(results)
+    for r in table:
         name = r["paper"] + ("" if r["agent"] else " (not implemented)")
         ran = any(e is not None for e in r["entries"])
         mean = f"**{r['mean']:.2f}**" if r["mean"] is not None else ("-" if not ran else "incomplete")
         measured += f"| {name} | " + " | ".join(_cell(e) for e in r["entries"]) + f" | {mean} |\n"
         paper += f"| {r['paper']} | " + " | ".join(f"{v:.2f}" for v in r["paper_rates"]) + f" | {r['paper_mean']:.2f} |\n"
-    trials = next((e["trials"] for r in rows(results) for e in r["entries"] if e is not None), None)
+    trials = next((e["trials"] for r in table for e in r["entries"] if e is not None), None)
     seeds = (results.get("seeds") or {}).get("runs")
     scope = f"{trials} trials per task" + (f", pooled over seeds {', '.join(map(str, seeds))}" if seeds else "")
     return (f"# {title}\n\nMeasured ({scope}; success rate, 95% Wilson interval"
