@@ -82,7 +82,7 @@ def naive_imagine(model: WorldModel, state: RSSMState, acts: torch.Tensor) -> to
 
 def objective(model: WorldModel, feats: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
     """The planner's score of each sequence: summed cosine to the goal feature plus the reward head."""
-    return (cosine_similarity(goal, feats) + model.reward(feats)).sum(-1)
+    return (cosine_similarity(goal, feats) + model.reward(feats, goal)).sum(-1)
 
 
 def train_batch(B: int, T: int, size: int = 64) -> dict[str, torch.Tensor]:
@@ -90,7 +90,8 @@ def train_batch(B: int, T: int, size: int = 64) -> dict[str, torch.Tensor]:
     and labelled with a reward."""
     return {"images": torch.randint(0, 256, (B, T, 3, size, size), dtype=torch.uint8),
             "actions": torch.rand(B, T - 1, 9), "mask": torch.ones(B, T, dtype=torch.bool),
-            "reward": torch.rand(B, T), "reward_mask": torch.ones(B, T, dtype=torch.bool)}
+            "reward": torch.rand(B, T), "reward_mask": torch.ones(B, T, dtype=torch.bool),
+            "goal": torch.randint(0, 256, (B, 3, size, size), dtype=torch.uint8)}
 
 
 def trainer(cfg: WorldModelConfig, init: dict[str, torch.Tensor], precision: str,
@@ -163,12 +164,12 @@ def main() -> None:
         "compiled_bfloat16": lambda: compiled.imagine(start, acts, precision="bfloat16"),
     }, args.reps)
     f32 = model.imagine(start, acts, precision="float32")
-    r32, s32 = model.reward(f32), objective(model, f32, goal)
+    r32, s32 = model.reward(f32, goal), objective(model, f32, goal)
     k = min(200, args.proposals)
     elite32 = set(s32.topk(k).indices.tolist())
 
     def accuracy(f: torch.Tensor) -> dict[str, object]:
-        r, s_ = model.reward(f), objective(model, f, goal)
+        r, s_ = model.reward(f, goal), objective(model, f, goal)
         rank = torch.corrcoef(torch.stack([s32.argsort().argsort().float(), s_.argsort().argsort().float()]))[0, 1]
         return {"feature_rel_err": float((f - f32).norm() / f32.norm()), "feature_max_abs_err": float((f - f32).abs().max()),
                 "reward_max_abs_err": float((r - r32).abs().max()), "reward_std": float(r32.std()),

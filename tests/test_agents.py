@@ -124,13 +124,17 @@ def test_reward_labels_measure_progress(mixed_rd, backend, tmp_path):
     path = compute_labels(mixed_rd, backend, tmp_path)
     labels = load_labels(path, mixed_rd)
     data = EpisodeDataset(*mixed_rd)
-    assert [len(r) for r in labels] == [data[i].rgb.shape[0] for i in range(len(data))]
-    oracle = labels[3]
+    assert [len(r.distance) for r in labels] == [data[i].rgb.shape[0] for i in range(len(data))]
+    oracle = labels[3].distance
     assert data[3].success and oracle[-1] < 0.05 < oracle[0]  # the oracle ends at the goal image of its own world
-    assert all(r.min() >= 0 for r in labels)
+    assert all(r.distance.min() >= 0 for r in labels)
+    # each label's goal image is the one of its episode's world: the oracle's last frame, and not another world's
+    last = data[3].rgb[-1].astype(float)
+    assert np.abs(labels[3].goal - last).mean() < 0.5 * np.abs(labels[0].goal - last).mean()
     src = EpisodeSequences([str(r) for r in mixed_rd], 16, 6, reward_fn(labels))
     batch = collate([src.load(i, np.random.default_rng(i)) for i in range(4)])
     assert batch["reward"].shape == batch["mask"].shape and batch["reward_mask"].any()
+    assert batch["goal"].shape == (4, 3, 16, 16)
     with pytest.raises(ValueError, match="not the"):
         load_labels(path, mixed_rd[:1])
 

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     """R_D (3 random cabinet episodes), an untrained debug G on disk, a debug W fine-tuned for 2 steps with reward labels."""
-    from swim.agents.rewards import reward_fn
+    from swim.agents.rewards import EpisodeLabels, reward_fn
     from swim.sim.rollout import make_policy
     from swim.worldmodel.config import WorldModelJobConfig
     from swim.worldmodel.data import EpisodeSequences
@@ -38,7 +38,7 @@ def setup(tmp_path_factory):
     checkpoint.save(root / "G", config=gcfg, model=AffordanceModel(gcfg.model))
     job = WorldModelJobConfig.preset("debug").with_overrides({"train.iterations": "1", "train.batches_per_iteration": "2"})
     rd = task_episodes([str(root / "rd")], "cabinet")
-    labels = [np.linspace(1.0, 0.5, len(e.rgb)).astype(np.float32) for e in rd]
+    labels = [EpisodeLabels(np.linspace(1.0, 0.5, len(e.rgb)).astype(np.float32), e.rgb[-1]) for e in rd]
     train(job, EpisodeSequences([str(root / "rd")], job.model.image_size, job.train.seq_len, reward_fn(labels)), root / "W")
     return root
 

@@ -38,7 +38,7 @@ class PointWorld:
         p = images[:, :3, 0, 0].float() / 255.0  # (N, 3, H, W)
         return torch.cat([p, torch.ones_like(p[:, :1])], dim=-1)
 
-    def reward(self, features: torch.Tensor) -> torch.Tensor:
+    def reward(self, features: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         if self.head_goal is None:
             return torch.zeros(features.shape[:-1])
         return (features[..., :3] - self.head_goal).norm(dim=-1)

@@ -34,6 +34,7 @@ def batch(B: int = 3, T: int = 4, S: int = 16, seed: int = 0) -> dict[str, torch
         "mask": mask,
         "reward": torch.rand(B, T, generator=g),
         "reward_mask": torch.rand(B, T, generator=g) > 0.3,
+        "goal": torch.randint(0, 256, (B, 3, S, S), dtype=torch.uint8, generator=g),
     }
 
 
@@ -49,7 +50,8 @@ def test_shapes(over: dict[str, str]) -> None:
     torch.testing.assert_close(start.deter[1], states.deter[1, 1])  # the last valid frame of the short one
     feats = m.imagine(start[0], torch.rand(7, 5, 9))
     assert feats.shape == (7, 5, F) and feats.dtype == torch.float32
-    assert m.reward(feats).shape == (7, 5)
+    goal = m.features(b["images"][:1, 0])[0]
+    assert m.reward(feats, goal).shape == (7, 5)
     assert m.features(b["images"][:, 0]).shape == (3, F)
     # channels-last frames (as environments give them) are the same images
     torch.testing.assert_close(m.features(b["images"][:, 0].movedim(1, -1)), m.features(b["images"][:, 0]))
@@ -174,7 +176,9 @@ def test_never_mutates_inputs() -> None:
     acts_copy = acts.clone()
     feats = m.imagine(start, acts)
     feats_copy = feats.clone()
-    m.reward(feats)
+    goal = feats[0, 0].clone()
+    m.reward(feats, goal)
+    assert torch.equal(goal, feats_copy[0, 0])
     m.decode(feats)
     floats = b["images"].float() / 255
     floats_copy = floats.clone()
@@ -273,12 +277,12 @@ def test_compiled_imagine_equals_eager() -> None:
     acts = torch.rand(5, 6, 9)
     eager = {p: m.imagine(start, acts, precision=p) for p in ("float32", "bfloat16")}
     feats = eager["float32"]
-    reward = m.reward(feats)
+    reward = m.reward(feats, feats[0, 0])
     sampled = lambda: m.imagine(start, acts, precision="float32", sample=True, generator=torch.Generator().manual_seed(3))  # noqa: E731
     eager_sampled = sampled()
     m.compile_imagine()
     torch.testing.assert_close(m.imagine(start, acts, precision="float32"), eager["float32"], atol=1e-5, rtol=1e-5)
-    torch.testing.assert_close(m.reward(feats), reward, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(m.reward(feats, feats[0, 0]), reward, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(sampled(), eager_sampled, atol=1e-5, rtol=1e-5)
     assert (m.imagine(start, acts, precision="bfloat16") - eager["bfloat16"]).abs().max() < 0.05
     m.compile_imagine(False)
@@ -296,3 +300,42 @@ def test_checkpoints_with_the_unsplit_posterior_layer_load() -> None:
     fresh.load_state_dict(old)
     b = batch()
     assert torch.equal(fresh.observe(b["images"], b["actions"], b["mask"]).feature, m.observe(b["images"], b["actions"], b["mask"]).feature)
+
+
+def test_goal_conditioned_reward_head_tells_goals_apart() -> None:
+    """The same frames labelled with two goals' distances (tasks sharing a scene): a head that sees the goal's
+    features fits both labellings; a head of f_t alone can only average them."""
+    base = batch(B=4, T=3, seed=5)
+    base["mask"][:] = True
+    base["reward_mask"][:] = True
+    goals = torch.randint(0, 256, (2, 3, 16, 16), dtype=torch.uint8, generator=torch.Generator().manual_seed(9))
+    b = {k: torch.cat([v, v]) for k, v in base.items() if k != "goal"}  # each sequence twice
+    b["goal"] = goals.repeat_interleave(4, 0)  # first copy to goal 0, second to goal 1
+    b["reward"] = torch.cat([torch.zeros(4, 3), torch.ones(4, 3)])
+    errors = {}
+    for conditioned in (True, False):
+        torch.manual_seed(0)
+        m = make(reward_goal=str(conditioned).lower())
+        opt = torch.optim.Adam(m.parameters(), lr=3e-3)
+        for _ in range(150):
+            loss, met = m(b, None, TRAIN)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        feats = m.observe(b["images"], b["actions"], b["mask"]).feature
+        goal_feats = m.features(b["goal"])
+        pred = torch.stack([m.reward(feats[i], goal_feats[i]) for i in range(8)])
+        errors[conditioned] = (pred - b["reward"]).abs().mean().item()
+    assert errors[True] < 0.15 and errors[False] > 0.35
+
+
+def test_reward_head_without_goal_conditioning_loads_from_old_configs() -> None:
+    """A config saved before ``reward_goal`` existed describes a head of f_t alone."""
+    old = {k: v for k, v in make().cfg.to_dict().items() if k != "reward_goal"}
+    cfg = WorldModelConfig.from_dict(old)
+    assert cfg.reward_goal is False and cfg.reward_input_size == cfg.feature_size
+    m = WorldModel(cfg)
+    feats = torch.rand(2, m.cfg.feature_size)
+    assert m.reward(feats).shape == (2,)
+    with pytest.raises(WorldModelInputError, match="goal-conditioned"):
+        make().reward(feats)

@@ -71,7 +71,7 @@ def test_streamed_from_disk(data: dict[str, Path], tmp_path: Path) -> None:
 def test_episode_windows_rewards_and_padding(data: dict[str, Path]) -> None:
     def reward_fn(i: int, ep):  # type: ignore[no-untyped-def]
         r = np.arange(ep.rgb.shape[0], dtype=np.float32)
-        return r, r > 1
+        return r, r > 1, ep.rgb[-1]
 
     src = EpisodeSequences([str(data["episodes"])], 16, seq_len=4, reward_fn=reward_fn)
     item = src.load(0, np.random.default_rng(3))
@@ -84,6 +84,12 @@ def test_episode_windows_rewards_and_padding(data: dict[str, Path]) -> None:
     assert b["images"].shape == (2, 4, 3, 16, 16) and b["actions"].shape == (2, 3, 9)
     assert b["mask"].tolist() == [[True] * 4, [True, True, False, False]]
     assert b["reward_mask"][1].sum() == 0 and torch.equal(b["reward"][0], torch.from_numpy(item.reward))
+    # the goal image travels beside the labels, at the model's size; the clip without labels gets none
+    assert b["goal"].shape == (2, 3, 16, 16) and torch.equal(b["goal"][0], torch.from_numpy(item.goal).permute(2, 0, 1))
+    assert not b["goal"][1].any()
+    unlabelled_goal = dict(vars(item), goal=None)
+    with pytest.raises(DataFormatError, match="without a goal image"):
+        collate([item, type(item)(**unlabelled_goal)])
 
 
 def test_batch_order_is_a_function_of_step() -> None:

@@ -53,5 +53,6 @@ class WorldModelView:
             raise ValueError(f"feature part {name!r}: choose deter or stoch")
         return parts[name]
 
-    def reward(self, features: Tensor) -> Tensor:
-        return self.model.reward(features)
+    def reward(self, features: Tensor, goal: Tensor | None = None) -> Tensor:
+        """features (..., F), goal features (F,) -> rewards (...)."""
+        return self.model.reward(features, goal)

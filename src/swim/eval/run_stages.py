@@ -101,7 +101,7 @@ def _collect(ctx: RunContext, task: str, actions: str, affordance: Path, folder:
 def label(ctx: RunContext, root: Path) -> Done:
     """Reward labels of the episodes in ``root``: one stage per episode folder, so that a later round reuses them."""
     c = ctx.config
-    key = {"root": ctx.rel(root), "features": c.features, "input": c.feature_input_size}
+    key = {"root": ctx.rel(root), "features": c.features, "input": c.feature_input_size, "goals": True}
     return ctx.stage(names.labels(root.relative_to(ctx.cache.root)), key, partial(_label, ctx, root))
 
 

@@ -1,8 +1,9 @@
 """The goal objective CEM maximises: a small function of the world model's API (paper, "Task Deployment").
 
-Per imagined step t, r_t = cos(f_W(I_g), f_t) + w * head(f_t), where f_t is the world model's predicted
-feature, f_W(I_g) its feature of the goal image, and head the reward head. The head regresses the goal
-*distance* in a pretrained feature space (R3M in the paper), so by default it enters as ``- w * head``
+Per imagined step t, r_t = cos(f_W(I_g), f_t) + w * head(f_t, f_W(I_g)), where f_t is the world model's
+predicted feature, f_W(I_g) its feature of the goal image, and head the reward head (goal-conditioned by
+default, so that tasks sharing a scene can be told apart; the paper's head sees f_t alone). The head regresses
+the goal *distance* in a pretrained feature space (R3M in the paper), so by default it enters as ``- w * head``
 (``reward_head_is_distance``); ``w = 0`` is the paper's ablation with world-model features only.
 
 Over the horizon the rewards are summed (``aggregate="sum"``, the default): the plan is executed
@@ -37,7 +38,8 @@ class WorldModelAPI(Protocol):
 
     Images are channels-first, as :class:`swim.worldmodel.WorldModel` takes them; the planner's own
     inputs (camera frames, goal images) are channels-last (H, W, 3) and converted here.
-    * ``reward(features (..., F)) -> (...)``: the reward head.
+    * ``reward(features (..., F), goal (F,)) -> (...)``: the reward head, given the goal features (a head
+      without goal conditioning ignores them).
     """
 
     def observe(self, images: Tensor, actions: Tensor) -> Any: ...
@@ -46,7 +48,7 @@ class WorldModelAPI(Protocol):
 
     def features(self, images: Tensor) -> Tensor: ...
 
-    def reward(self, features: Tensor) -> Tensor: ...
+    def reward(self, features: Tensor, goal: Tensor) -> Tensor: ...
 
 
 def cosine_similarity(goal: Tensor, features: Tensor) -> Tensor:
@@ -133,7 +135,7 @@ class GoalObjective:
         r = cosine_similarity(self.goal[self.part].to(features.device), features[..., self.part])
         if self.weight != 0.0:
             with autocast(self.precision, features.device):
-                head = self.model.reward(features)
+                head = self.model.reward(features, self.goal.to(features.device))
             head = head.float()
             if head.shape == r.shape + (1,):
                 head = head[..., 0]

@@ -37,6 +37,9 @@ class WorldModelConfig(Config):
     gru_norm: bool = True  # LayerNorm inside the fused GRU (DreamerV2)
     reward_hidden: int = 400
     reward_layers: int = 2
+    # the reward head sees the goal's stochastic feature beside f_t: tasks that share a scene (the play kitchen's
+    # three) label the same frames with different goal distances, which a head of f_t alone can only average
+    reward_goal: bool = True
     # Affine normalisation of the 9 action entries before they enter the RSSM, (a - offset) / scale:
     # depth (m) is centred near a table distance, Cartesian deltas are scaled by their collection std.
     action_offset: tuple[float, ...] = (0.0, 0.0, 0.0, 0.5, 0.5, 0.8, 0.0, 0.0, 0.0)
@@ -63,6 +66,16 @@ class WorldModelConfig(Config):
         self.check(len(self.action_scale) == 9 and all(s > 0 for s in self.action_scale), "action_scale",
                    "give 9 positive values, one per action entry")
         self.check(0 <= self.action_fourier <= 12, "action_fourier", "must lie in 0..12 (frequencies per pixel axis)")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "WorldModelConfig":
+        """As :meth:`Config.from_dict`; a config saved before ``reward_goal`` existed had a head of f_t alone."""
+        return super().from_dict({"reward_goal": False, **data})
+
+    @property
+    def reward_input_size(self) -> int:
+        """Width of the reward head's input: f_t, and the goal's stochastic part when ``reward_goal``."""
+        return self.feature_size + (self.stoch_size if self.reward_goal else 0)
 
     @property
     def stoch_size(self) -> int:

@@ -3,7 +3,7 @@
 * :class:`ClipSequences`: affordance clips -> (I0, a^g, I_t1[, a^pg, I_t2]) with m = 0; depth and
   rotation of each action are sampled at load time, as the paper does.
 * :class:`EpisodeSequences`: robot episodes -> windows of ``seq_len`` frames with their actions, and an
-  optional per-frame reward (``reward_fn``) for the reward head.
+  optional per-frame reward and the goal image it measures (``reward_fn``) for the reward head.
 
 A source keeps only file paths: one sequence is read from disk when asked for, so memory does not
 grow with the number of clips or episodes. Randomness (window offsets, sampled depth/rotation) comes
@@ -27,13 +27,15 @@ from swim.data.npz import DataFormatError
 
 @dataclass
 class SequenceItem:
-    """One sequence: frames (T, S, S, 3) uint8, actions (T-1, 9) float32, optional reward/reward_mask (T,)."""
+    """One sequence: frames (T, S, S, 3) uint8, actions (T-1, 9) float32, optional reward/reward_mask (T,)
+    and the goal image (S, S, 3) uint8 the reward measures progress to."""
 
     frames: np.ndarray
     actions: np.ndarray
     reward: np.ndarray | None = None
     reward_mask: np.ndarray | None = None
     source: str = ""
+    goal: np.ndarray | None = None
 
 
 class SequenceSource(Protocol):
@@ -92,14 +94,15 @@ class ClipSequences:
         return SequenceItem(resize_frames(clip.frames, self.image_size), acts, source=str(self.data.paths[index]))
 
 
-RewardFn = Callable[[int, Episode], "tuple[np.ndarray, np.ndarray] | None"]
+RewardFn = Callable[[int, Episode], "tuple[np.ndarray, np.ndarray, np.ndarray | None] | None"]
 
 
 class EpisodeSequences:
     """Robot episodes as windows of at most ``seq_len`` frames (a random window of longer episodes).
 
-    ``reward_fn(index, episode)`` may return (reward (T+1,), mask (T+1,) bool) per frame, e.g. the
-    negative goal distance of each frame; None trains no reward there."""
+    ``reward_fn(index, episode)`` may return (reward (T+1,), mask (T+1,) bool, goal (H, W, 3) uint8 or None):
+    a label per frame, e.g. the goal distance of each frame, and the goal image it was measured to (what a
+    goal-conditioned reward head sees beside the features); None trains no reward there."""
 
     def __init__(self, roots: Sequence[str], image_size: int, seq_len: int, reward_fn: RewardFn | None = None) -> None:
         self.data = EpisodeDataset(*roots).require_nonempty()
@@ -119,23 +122,30 @@ class EpisodeSequences:
         frames = ep.rgb.shape[0]
         start = int(rng.integers(0, frames - self.max_frames + 1)) if frames > self.max_frames else 0
         stop = min(frames, start + self.max_frames)
-        reward = rmask = None
+        reward = rmask = goal = None
         if self.reward_fn is not None:
             out = self.reward_fn(index, ep)
             if out is not None:
-                r, m = (np.asarray(x) for x in out)
+                r, m, g = np.asarray(out[0]), np.asarray(out[1]), out[2]
                 if r.shape != (frames,) or m.shape != (frames,):
                     raise DataFormatError(
                         f"{self.data.paths[index]}: reward_fn gave shapes {r.shape}, {m.shape}; expected ({frames},) each"
                     )
                 reward, rmask = r[start:stop].astype(np.float32), m[start:stop].astype(bool)
+                if g is not None:
+                    g = np.asarray(g)
+                    if g.dtype != np.uint8 or g.ndim != 3 or g.shape[-1] != 3:
+                        raise DataFormatError(f"{self.data.paths[index]}: reward_fn gave a goal image of shape {g.shape} "
+                                              f"dtype {g.dtype}; expected (H, W, 3) uint8")
+                    goal = resize_frames(g[None], self.image_size)[0]
         return SequenceItem(resize_frames(ep.rgb[start:stop], self.image_size), ep.actions[start:stop - 1].astype(np.float32),
-                            reward, rmask, source=str(self.data.paths[index]))
+                            reward, rmask, source=str(self.data.paths[index]), goal=goal)
 
 
 def collate(items: Sequence[SequenceItem]) -> dict[str, torch.Tensor]:
     """Pad sequences to the longest: images (B, T, 3, S, S) uint8, actions (B, T-1, 9), mask (B, T),
-    and reward / reward_mask (B, T) when any item has a reward."""
+    reward / reward_mask (B, T) when any item has a reward, and goal (B, 3, S, S) uint8 when any has a goal
+    (every item with a reward must then have one)."""
     if not items:
         raise DataFormatError("collate: no sequences")
     T = max(it.frames.shape[0] for it in items)
@@ -159,6 +169,16 @@ def collate(items: Sequence[SequenceItem]) -> dict[str, torch.Tensor]:
     }
     if any(it.reward is not None for it in items):
         batch["reward"], batch["reward_mask"] = torch.from_numpy(reward), torch.from_numpy(rmask)
+    if any(it.goal is not None for it in items):
+        lacking = [it.source for it in items if it.reward is not None and it.goal is None]
+        if lacking:
+            raise DataFormatError(f"{lacking[0]}: reward labels without a goal image beside sequences that have one; "
+                                  "label every episode with its goal (recompute the reward labels)")
+        goals = np.zeros((B, S, S, 3), np.uint8)
+        for b, it in enumerate(items):
+            if it.goal is not None:
+                goals[b] = it.goal
+        batch["goal"] = torch.from_numpy(goals).permute(0, 3, 1, 2).contiguous()
     return batch
 
 

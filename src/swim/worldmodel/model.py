@@ -54,7 +54,7 @@ class WorldModel(nn.Module):
             self.decoder = NVAEDecoder(cfg)
         self.rssm = RSSM(cfg, self.encoder.out_size, cfg.action_features)
         layers: list[nn.Module] = []
-        width = cfg.feature_size
+        width = cfg.reward_input_size
         for _ in range(cfg.reward_layers):
             layers += [nn.Linear(width, cfg.reward_hidden), nn.ELU()]
             width = cfg.reward_hidden
@@ -176,12 +176,27 @@ class WorldModel(nn.Module):
         x = images[:, None]
         return self.observe(x, torch.zeros(x.shape[0], 0, A.DIM), precision=precision).feature[:, 0]
 
-    def reward(self, features: Tensor) -> Tensor:
-        """Reward head: features (..., F) -> rewards (...)."""
+    def reward(self, features: Tensor, goal: Tensor | None = None) -> Tensor:
+        """Reward head: features (..., F) and, for a goal-conditioned head (``cfg.reward_goal``), the goal's
+        features (F,) or (..., F) as :meth:`features` gives them -> rewards (...)."""
         if features.shape[-1] != self.cfg.feature_size:
             raise WorldModelInputError(f"features: last dim {features.shape[-1]}, expected {self.cfg.feature_size}")
         with torch.inference_mode():
-            return self._compiled.get("reward", self.reward_head)(features.to(self.device, torch.float32)).squeeze(-1)
+            x = self._reward_input(features.to(self.device, torch.float32), goal)
+            return self._compiled.get("reward", self.reward_head)(x).squeeze(-1)
+
+    def _reward_input(self, features: Tensor, goal: Tensor | None) -> Tensor:
+        """The head's input (..., cfg.reward_input_size): features (..., F), with the stochastic part of the
+        goal's features (F,) or (..., F) appended when the head is goal-conditioned."""
+        if not self.cfg.reward_goal:
+            return features
+        if goal is None:
+            raise WorldModelInputError("goal: this W's reward head is goal-conditioned (reward_goal = true); pass the "
+                                       "goal image's features (WorldModel.features) with the features")
+        if goal.shape[-1] != self.cfg.feature_size:
+            raise WorldModelInputError(f"goal: last dim {goal.shape[-1]}, expected {self.cfg.feature_size}")
+        stoch = goal[..., self.cfg.deter:].to(features.device, features.dtype)
+        return torch.cat([features, stoch.expand(*features.shape[:-1], stoch.shape[-1])], -1)
 
     def decode(self, features: Tensor) -> Tensor:
         """Mean images of features (..., F) -> (..., 3, H, W) float in 0..1."""
@@ -275,7 +290,8 @@ class WorldModel(nn.Module):
         feat = post.feature
         with autocast(train.precision, self.device):
             recon = self.decoder(feat[mask])
-        reward_pred = self.reward_head(feat).squeeze(-1)
+        goal = self._goal_features(batch, train)
+        reward_pred = self.reward_head(self._reward_input(feat, goal)).squeeze(-1)
         image = L.image_nll(recon, x[mask])
         image_per = torch.zeros(mask.shape, dtype=image.dtype, device=image.device).index_put((mask,), image)
         kl = self.rssm.kl(post.stats.float(), prior.stats.float(), train.kl_balance)
@@ -300,15 +316,33 @@ class WorldModel(nn.Module):
         total = (train.image_scale * terms["image"] + train.kl_scale * terms["kl"]
                  + train.reward_scale * terms["reward"])
         if train.open_loop_scale > 0:
-            open_terms = self._open_loop_terms(post, a, mask, batch, train)
+            open_terms = self._open_loop_terms(post, a, mask, batch, train, goal)
             terms.update(open_terms)
             total = total + train.open_loop_scale * sum(open_terms.values())
         metrics.update({f"loss/{k}": v.detach() for k, v in terms.items()})
         metrics["loss/total"] = total.detach()
         return total, metrics
 
+    def _goal_features(self, batch: dict[str, Tensor], train: TrainConfig) -> Tensor | None:
+        """The goal features (B, 1, F) of a goal-conditioned head, in the graph (as :meth:`features` computes
+        them): from ``batch["goal"]`` (B, 3, H, W), or zeros where the batch has no reward to train."""
+        if not self.cfg.reward_goal:
+            return None
+        B = batch["images"].shape[0]
+        if "reward" not in batch:
+            return torch.zeros(B, 1, self.cfg.feature_size, device=self.device)
+        if "goal" not in batch:
+            raise WorldModelInputError("batch: rewards without goal images, but this W's reward head is goal-conditioned "
+                                       "(reward_goal = true); give each sequence its goal image (reward labels with goals)")
+        g = self.preprocess(batch["goal"], "goal")[:, None]
+        ones = torch.ones(B, 1, dtype=torch.bool, device=self.device)
+        with autocast(train.precision, self.device):
+            embed = self.embed(g, ones).float()
+        post, _ = self.filter(embed, self.normalise_actions(torch.zeros(B, 0, A.DIM, device=self.device)))
+        return post.feature
+
     def _open_loop_terms(self, post: RSSMState, actions: Tensor, mask: Tensor, batch: dict[str, Tensor],
-                         train: TrainConfig) -> dict[str, Tensor]:
+                         train: TrainConfig, goal: Tensor | None) -> dict[str, Tensor]:
         """``open_kl``: KL(posterior_t || prior_t) for t >= 1 with the prior rolled open-loop (means) from the
         first frame's posterior, the posterior held fixed; ``open_reward``: the reward head on those imagined
         features against the labels (what the planner scores)."""
@@ -329,7 +363,8 @@ class WorldModel(nn.Module):
         terms = {"open_kl": L.masked_mean(L.free_kl(kl, train.free_nats), later)}
         if "reward" in batch:
             rmask = later & batch["reward_mask"][:, 1:].to(self.device, torch.bool)
-            rew = L.reward_nll(self.reward_head(feats).squeeze(-1), batch["reward"][:, 1:].to(self.device))
+            rew = L.reward_nll(self.reward_head(self._reward_input(feats, goal)).squeeze(-1),
+                               batch["reward"][:, 1:].to(self.device))
             terms["open_reward"] = train.reward_scale * L.masked_mean(rew, rmask)
         else:
             terms["open_reward"] = feats.sum() * 0.0
