@@ -48,7 +48,6 @@ from swim.nn.memory import retain_freed_memory
 from swim.nn.precision import choice
 from swim.worldmodel.config import WorldModelConfig
 from swim.worldmodel.model import WorldModel
-from swim.worldmodel.rssm import RSSMState
 
 ENV = "DREAMER_TORCH"
 PEER_FILES = ("models.py", "networks.py", "tools.py", "configs.yaml")

@@ -88,7 +88,6 @@ def main() -> None:
                 }
             )
             if not args.json:
-                r = rows[-1]
                 print(
                     f"{task:<11} {size:>3}px  14-step random {r_total:.3f} s wall, {r_cpu:.3f} s CPU (render {r_render:.3f} wall)   "
                     f"oracle {o_steps:>2} steps {o_total:.3f} s wall, {o_cpu:.3f} s CPU (render {o_render:.3f})",

@@ -46,7 +46,8 @@ def test_presets():
 
 
 def test_collection_and_deployment_worlds_are_disjoint():
-    from swim.eval.run_config import collection_seed, trial_seed
+    from swim.agents.deploy import trial_seed
+    from swim.eval.run_config import collection_seed
 
     for seed in (0, 1, 7):
         cfg = RunConfig.preset("quick").with_overrides({"seed": str(seed), "continual_rounds": "2"})

@@ -20,7 +20,7 @@ from swim.data.npz import DataFormatError
 from swim.training.metrics import read_metrics
 from swim.worldmodel.config import WorldModelJobConfig
 from swim.worldmodel.model import WorldModel
-from swim.worldmodel.data import ClipSequences, EpisodeSequences, batch_positions, collate, sample_rng
+from swim.worldmodel.data import ClipSequences, EpisodeSequences, batch_positions, collate
 from swim.synthetic.squares import write_clips, write_episodes
 from swim.worldmodel.trainer import TrainingError, load_model, train
 

@@ -26,6 +26,13 @@ from swim.stats import success_summary
 DEPLOY_SEED = 100_000
 
 
+def trial_seed(seed: int, round_: int = 0, trials: int = 0) -> int:
+    """World seed of trial 0 of continual round ``round_`` (0: the first evaluation) in a run of ``seed`` with
+    ``trials`` trials a round: each round evaluates in fresh worlds, never in those whose trials joined R_D in an
+    earlier round (``swim run`` and ``swim deploy --seed`` share it)."""
+    return DEPLOY_SEED + 1000 * seed + round_ * trials
+
+
 class AgentPolicy:
     """An agent as a :class:`swim.sim.rollout.Policy`: plans once from the first observation towards the goal."""
 

@@ -30,11 +30,24 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import torch
+from scipy.stats import spearmanr
 
+from swim.affordance import load
+from swim.agents.deploy import task_episodes, trial_seed
 from swim.agents.kinds import KINDS
+from swim.agents.swim_agent import SwimAgent
+from swim.agents.view import WorldModelView
 from swim.config import Config
 from swim.errors import UserError
 from swim.eval import stage_names as names
+from swim.eval.run_config import RunConfig, robots_of
+from swim.features import make_backend
+from swim.planning import GoalObjective
+from swim.sim.env import SwimEnv
+from swim.sim.executor import Executor
+from swim.sim.tasks.base import get_task
+from swim.sim.world import World
+from swim.worldmodel.trainer import load_model
 
 #: proposal sources: R_D's GMM, GMM samples re-anchored on G's grasps, G's own proposals
 SOURCES = ("gmm", "anchored", "affordance")
@@ -74,10 +87,6 @@ class Replayer:
     """Executes action sequences in fresh copies of one task's worlds (no rendering)."""
 
     def __init__(self, task: str, image_size: int) -> None:
-        from swim.sim.executor import Executor
-        from swim.sim.tasks.base import get_task
-        from swim.sim.world import World
-
         self.task = get_task(task)
         self.world = World(self.task, image_size)
         self.executor = Executor(self.world)
@@ -107,8 +116,6 @@ def auc(scores: np.ndarray, success: np.ndarray) -> float | None:
 
 def spearman(x: np.ndarray, y: np.ndarray) -> float | None:
     """Spearman rank correlation (average ranks for ties); None when either side is constant."""
-    from scipy.stats import spearmanr
-
     if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
         return None
     return float(spearmanr(x, y).statistic)
@@ -128,8 +135,6 @@ def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: in
                  backend: Any = None) -> dict[str, Any]:
     """The funnel of one deployment world ``seed``; ``agents``: variant name -> SWIM agent (first = default);
     ``backend``: the reward labels' feature space (:mod:`swim.features`), for the ``real`` AUCs."""
-    from swim.planning import GoalObjective
-
     obs, _ = env.reset(seed=seed)
     goal = env.goal_image()
     spec = env.robot_spec
@@ -215,13 +220,6 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
                 log: Callable[[str], None] = print, base: Mapping[str, str] | None = None) -> dict[str, Any]:
     """The funnel of ``task`` for the finished ``swim run`` folder ``run`` (one seed's folder); ``base``:
     overrides of the run's agent config under every variant (e.g. another proposal mix to measure)."""
-    from swim.affordance import load
-    from swim.agents.deploy import task_episodes
-    from swim.agents.view import WorldModelView
-    from swim.agents.swim_agent import SwimAgent
-    from swim.eval.run_config import RunConfig, robots_of, trial_seed
-    from swim.sim.env import SwimEnv
-    from swim.worldmodel.trainer import load_model
 
     run = Path(run)
     if not (run / "config.json").is_file():
@@ -242,8 +240,6 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     for name, over in variants.items():
         agent_cfg = cfg.agent.with_overrides(dict(base or {})).with_overrides(dict(over))
         agents[name] = SwimAgent(view, episodes, agent_cfg, affordance=g, name=f"swim-{name}")
-    from swim.features import make_backend
-
     backend = make_backend(cfg.features, cfg.r3m_weights or None, input_size=cfg.feature_input_size)
     replay = Replayer(task, cfg.image_size)
     env = SwimEnv(task, image_size=cfg.image_size, detector=any(a.needs_detector for a in agents.values()))

@@ -1,5 +1,6 @@
 """What one ``swim run`` is: its config (:class:`RunConfig`, composed of the parts' configs, with presets) and the
-worlds it collects and evaluates in (:func:`collection_seed`, :func:`trial_seed`), its tasks grouped by robot."""
+worlds it collects in (:func:`collection_seed`; it evaluates in :func:`swim.agents.deploy.trial_seed`'s), its tasks
+grouped by robot."""
 
 from __future__ import annotations
 
@@ -7,7 +8,6 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping
 
 from swim.affordance.config import AffordanceConfig
-from swim.agents.deploy import DEPLOY_SEED
 from swim.agents.kinds import AGENTS
 from swim.agents.swim_agent import AgentConfig
 from swim.config import Config
@@ -108,14 +108,8 @@ class RunConfig(Config):
 
 
 #: collection worlds of task k (in ``task_names()`` order) start at ``k * COLLECTION_STRIDE + seed``, so the tasks
-#: that share a scene (the play kitchen's three) collect in different worlds; all stay below DEPLOY_SEED
+#: that share a scene (the play kitchen's three) collect in different worlds; all stay below swim.agents.deploy.DEPLOY_SEED
 COLLECTION_STRIDE = 1000
-
-
-def trial_seed(seed: int, round_: int, trials: int) -> int:
-    """World seed of trial 0 of continual round ``round_`` (0: the first evaluation) in a run of ``seed``: each
-    round evaluates in fresh worlds, never in those whose trials joined R_D in an earlier round."""
-    return DEPLOY_SEED + 1000 * seed + round_ * trials
 
 
 def collection_seed(task: str, seed: int) -> int:

@@ -20,7 +20,8 @@ from swim.agents.rewards import compute_labels, load_labels, reward_fn
 from swim.agents.sources import CropSource
 from swim.data.episodes import EpisodeDataset, EpisodeWriter
 from swim.eval import stage_names as names
-from swim.eval.run_config import collection_seed, trial_seed
+from swim.agents.deploy import trial_seed
+from swim.eval.run_config import collection_seed
 from swim.eval.run_state import Done, RunContext
 from swim.eval.stages import StageError
 from swim.extraction.pipeline import run_extraction

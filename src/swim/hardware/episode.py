@@ -11,7 +11,6 @@ simulated ones.
 
 from __future__ import annotations
 
-from typing import Any
 
 import numpy as np
 

@@ -43,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _deploy(args: argparse.Namespace) -> int:
-    from swim.agents.deploy import DEPLOY_SEED, build_agent, run_trials, task_episodes
+    from swim.agents.deploy import build_agent, run_trials, task_episodes, trial_seed
     from swim.agents.kinds import KINDS
     from swim.agents.swim_agent import AgentConfig
     from swim.cli.robot import ask_success, dry_run, robot_from_args
@@ -79,7 +79,7 @@ def _deploy(args: argparse.Namespace) -> int:
     agent = build_agent(args.agent, episodes, config, world_model=args.world_model, affordance=g, features=features)
     robot = robot_from_args(args, args.task, detector=getattr(agent, "needs_detector", False),
                             judge=None if args.robot == "sim" else ask_success)
-    seed = DEPLOY_SEED + 1000 * args.seed
+    seed = trial_seed(args.seed)
     if goal is not None and args.robot != "sim" and goal.shape[:2] != (robot.image_size, robot.image_size):
         from swim.hardware.camera import fit_image
 
