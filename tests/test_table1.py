@@ -58,15 +58,22 @@ def test_table_writer_handles_missing_agents_and_zero_successes(tmp_path):
     assert "0.40 (0.23-0.59)" in lines["SWIM"] and lines["SWIM"].endswith("**0.40** |")
     assert lines["BC-Pix"].count("0.00 (0.00-0.13)") == 6 and "**0.00**" in lines["BC-Pix"]
     assert "incomplete" in lines["MBRL-Pix-single"]  # one task measured: no mean
-    assert lines["SWIM-single"].endswith("| - | - |") and "MBRL-single (not implemented)" in lines
+    assert lines["SWIM-single"].endswith("| - | - |") and lines["MBRL-single"].endswith("| - | - |")
     assert "0.79" in md  # the paper's SWIM mean beside the measured
     verdicts = {f["claim"]: f["verdict"] for f in table1.findings(results)}
     assert verdicts[table1.FINDINGS[3][0]] == "not run"  # no BC-Affordance
     results["baselines"]["bc_affordance"] = {t: entry(4) for t in table1.TASKS}  # 0.16 against SWIM's 0.40
     verdicts = {f["claim"]: f["verdict"] for f in table1.findings(results)}
-    assert verdicts[table1.FINDINGS[4][0]] == "reproduced" and verdicts[table1.FINDINGS[3][0]] == "reproduced"
+    assert verdicts[table1.FINDINGS[5][0]] == "reproduced" and verdicts[table1.FINDINGS[3][0]] == "reproduced"
     results["baselines"]["bc_affordance"] = {t: entry(8) for t in table1.TASKS}  # 0.32: not 2x below SWIM
-    assert {f["claim"]: f["verdict"] for f in table1.findings(results)}[table1.FINDINGS[4][0]] == "not reproduced"
+    assert {f["claim"]: f["verdict"] for f in table1.findings(results)}[table1.FINDINGS[5][0]] == "not reproduced"
+    # the Cartesian finding needs 5x: 0.40 against 0.12 is apart but only 3.3x, against 0.04 it is 10x
+    results["baselines"]["mbrl_affordance_single"] = {t: entry(40, 100) for t in table1.TASKS}
+    for k, verdict in ((12, "not reproduced"), (4, "reproduced")):
+        results["baselines"]["mbrl_single"] = {t: entry(k, 100) for t in table1.TASKS}
+        assert {f["claim"]: f["verdict"] for f in table1.findings(results)}[table1.FINDINGS[4][0]] == verdict
+    for name in ("mbrl_affordance_single", "mbrl_single"):
+        del results["baselines"][name]
     del results["baselines"]["bc_affordance"]
     page = table1.html_table(results)
     assert "BC-Pix" in page and "SWIM-single" not in page
@@ -121,11 +128,38 @@ def test_pix_collection_draws_pixels_in_the_crop_not_from_g(table1_run):
     assert not np.allclose(g_eps[0].actions[:3], pix_eps[0].actions[:3])
 
 
+def test_cartesian_collection_grasps_at_the_crop_centre_then_moves_only_cartesian(table1_run):
+    """MBRL-single's episodes: one grasp at the centre of the detector's box (the paper's start near the detected
+    object), every later action Cartesian; planning proposes the same shape."""
+    from swim.agents.sources import CartesianSource
+    from swim.data.episodes import EpisodeDataset
+    from swim.sim.env import SwimEnv
+
+    g_eps, eps = (list(EpisodeDataset(table1_run / "stages" / f"collect-{p}cabinet")) for p in ("", "cartesian-"))
+    assert [e.policy for e in eps] == ["cartesian"] * len(eps) and [e.seed for e in eps] == [e.seed for e in g_eps]
+    for e in eps:
+        assert e.actions[0, 0] == A.MODE_AFFORDANCE and np.all(e.actions[1:, 0] == A.MODE_CARTESIAN)
+        assert 9 <= len(e.actions) <= 14  # as long as G's episodes: 3-4 + 6-10 actions
+    env = SwimEnv("cabinet", detector=True)
+    try:
+        obs, _ = env.reset(seed=3)
+        box = task_region(obs, None, RegionConfig())
+        seqs = affordance_proposals(CartesianSource(), obs, env.robot_spec, 50, 10, seed=3, box=box).numpy()
+    finally:
+        env.close()
+    assert seqs.shape == (50, 10, 9) and np.all(seqs[:, 0, 0] == A.MODE_AFFORDANCE) and np.all(seqs[:, 1:, 0] == A.MODE_CARTESIAN)
+    pixel = 1 / obs["rgb"].shape[0]
+    centre = np.array([(box[0] + box[2]) / 2, (box[1] + box[3]) / 2])
+    assert np.abs(seqs[:, 0, 3:5] - centre).max() <= pixel  # the box's centre, as the sampler snaps the box
+    assert seqs[:, 1:, 6:9].std() > 0.02  # the deltas vary on every axis
+
+
 def test_table1_report(table1_run):
     report = table1_run / "report"
     md = (report / "table1.md").read_text()
     res = json.loads((report / "results.json").read_text())
-    assert set(res["baselines"]) == set(AGENTS) - {"swim"} and set(res["collection_pix"]) == {"cabinet", "knife", "drawer"}
+    assert set(res["baselines"]) == set(AGENTS) - {"swim"}
+    assert set(res["collection_pix"]) == set(res["collection_cartesian"]) == {"cabinet", "knife", "drawer"}
     for kind in KINDS.values():
         assert kind.paper in md
     assert (report / "joint_vs_single.png").is_file() and 'id="table1"' in (report / "index.html").read_text()

@@ -214,6 +214,15 @@ def pixel_actions(pixels_c: np.ndarray, box: Box, depth: np.ndarray, spec: Robot
     return actions.validate(out, spec, name="affordance proposal")
 
 
+def grasp_at_centre(rgb: np.ndarray, depth: np.ndarray, spec: RobotActionSpec, n: int, rng: np.random.Generator, *,
+                    config: SampleConfig = SampleConfig(), box: Box | None = None) -> np.ndarray:
+    """N grasps (n, 1, 9) at the centre of the crop ``box`` (the image's without one), depth and rotation as
+    :func:`pixel_actions` makes them: the paper's MBRL bootstrap, the robot started at the detected object's centre."""
+    _check_proposal_inputs(rgb, depth, n)
+    _, box = _snap(rgb, box)
+    return pixel_actions(np.full((n, 1, 2), 0.5), box, depth, spec, rng, config)
+
+
 def propose_in_crop(rgb: np.ndarray, depth: np.ndarray, spec: RobotActionSpec, n: int, rng: np.random.Generator, *,
                     config: SampleConfig = SampleConfig(), box: Box | None = None) -> np.ndarray:
     """N proposals (n, 1 + config.waypoints, 9) like :func:`propose`'s, without G: the grasp and every post-grasp

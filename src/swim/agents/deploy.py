@@ -147,11 +147,11 @@ def task_episodes(roots: list[str], task: str) -> list[Episode]:
 def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model: str | None = None,
                 affordance: Any = None, features: Any = None) -> Any:
     """An agent of :data:`swim.agents.kinds.KINDS` over the episodes R_D: a planner through W (a W directory;
-    ``affordance`` G as (model, config), None for GMM proposals only; ``pix`` agents draw uniform crop pixels with
-    G's sample settings instead) or filtered BC (``features``: a :mod:`swim.features` backend)."""
+    ``affordance`` G as (model, config), None for GMM proposals only; ``pix`` and ``cartesian`` agents draw from
+    their own source with G's sample settings instead) or filtered BC (``features``: a :mod:`swim.features` backend)."""
     from swim.affordance.config import SampleConfig
     from swim.agents.kinds import AGENTS, KINDS
-    from swim.agents.sources import CropSource
+    from swim.agents.sources import CartesianSource, CropSource, source_for
     from swim.agents.swim_agent import BCAffordanceAgent, DeployError, SwimAgent
 
     if kind not in KINDS:
@@ -163,8 +163,8 @@ def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model:
         return BCAffordanceAgent(features, episodes, config, name=kind)
     if world_model is None:
         raise DeployError(f"agent {kind} needs --world-model DIR (a fine-tuned W: `swim worldmodel finetune`)")
-    if spec.actions == "pix" and not isinstance(affordance, CropSource):
-        affordance = CropSource(affordance[1].sample if affordance is not None else SampleConfig())
+    if spec.actions != "affordance" and not isinstance(affordance, (CropSource, CartesianSource)):
+        affordance = source_for(spec.actions, None, affordance[1].sample if affordance is not None else SampleConfig())
     from swim.agents.view import WorldModelView
     from swim.worldmodel.trainer import load_model
 

@@ -18,7 +18,7 @@ import numpy as np
 from swim import actions as A
 from swim.affordance.config import SampleConfig
 from swim.agents.region import RegionConfig, task_region
-from swim.agents.sources import CropSource, Source, propose_from
+from swim.agents.sources import CartesianSource, CropSource, Source, propose_from
 from swim.errors import UserError
 from swim.nn.precision import canonical
 from swim.sim.rollout import N_AFFORDANCE, N_CARTESIAN, register_policy
@@ -38,7 +38,7 @@ class AffordancePolicy:
             if not path.exists():
                 raise UserError(f"--affordance {path}: no such directory; train G first with `swim affordance train --out DIR`")
             self.source: Source = load(path)
-        else:  # an already loaded (model, config) pair, or a CropSource (CropPolicy)
+        else:  # an already loaded (model, config) pair, a CropSource (CropPolicy) or a CartesianSource
             self.source = affordance
         self.delta_std = float(delta_std)
         self.precision = canonical(precision, "AffordancePolicy precision")
@@ -73,8 +73,20 @@ class CropPolicy(AffordancePolicy):
         super().__init__(CropSource(sample or SampleConfig()), delta_std, region=region)
 
 
+class CartesianPolicy(AffordancePolicy):
+    """The same episodes' length with a grasp at the crop's centre and Cartesian deltas only after it (collection
+    of the paper's MBRL, :class:`~swim.agents.sources.CartesianSource`)."""
+
+    name = "cartesian"
+
+    def __init__(self, sample: SampleConfig | None = None, delta_std: float = A.DELTA_STD,
+                 region: RegionConfig | str | None = None) -> None:
+        super().__init__(CartesianSource(sample or SampleConfig(), delta_std), delta_std, region=region)
+
+
 register_policy("affordance", AffordancePolicy)
 register_policy("pix", CropPolicy)
+register_policy("cartesian", CartesianPolicy)
 
 
 def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, seed: int = 0, image_size: int = 64) -> dict:

@@ -38,8 +38,8 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
         "baselines": {k: v for k, v in results.items() if k != "swim"},
         "continual": [_round_summary(r.index, r.trials["swim"]) for r in state.rounds],
         "collection": {t: done.summary for t, done in state.collections["affordance"].items()},
-        **({"collection_pix": {t: done.summary for t, done in state.collections["pix"].items()}}
-           if "pix" in state.collections else {}),
+        **{f"collection_{space}": {t: done.summary for t, done in per_task.items()}
+           for space, per_task in state.collections.items() if space != "affordance"},
         "settings": {**ctx.spec.to_dict(), "versions": package_versions()},
         "precision": _precisions(ctx, state),
         "stand_ins": {"region": c.agent.region.describe()},

@@ -13,19 +13,19 @@ from typing import Any
 import numpy as np
 
 from swim.affordance.train import train as train_g
-from swim.agents.deploy import build_agent, run_trials
+from swim.agents.deploy import build_agent, run_trials, trial_seed
 from swim.agents.kinds import AgentKind
-from swim.agents.policy import AffordancePolicy, CropPolicy, collect_episodes
+from swim.agents.policy import collect_episodes
 from swim.agents.rewards import compute_labels, load_labels, reward_fn
-from swim.agents.sources import CropSource
+from swim.agents.sources import source_for
 from swim.data.episodes import EpisodeDataset, EpisodeWriter
 from swim.eval import stage_names as names
-from swim.agents.deploy import trial_seed
 from swim.eval.run_config import collection_seed
 from swim.eval.run_state import Done, RunContext
 from swim.eval.stages import StageError
 from swim.extraction.pipeline import run_extraction
 from swim.humanvideo.generate import generate
+from swim.sim.rollout import make_policy
 from swim.worldmodel.data import ClipSequences, EpisodeSequences
 from swim.worldmodel.trainer import train as train_w
 
@@ -76,24 +76,24 @@ def _pretrain(ctx: RunContext, clips: Path, folder: Path) -> dict[str, Any]:
 
 def collect(ctx: RunContext, affordance: Path, actions: str = "affordance") -> dict[str, Done]:
     """Each task's reward-free episodes with G's proposals (``actions`` "affordance"; G in ``affordance``) or, for the
-    ``pix`` agents, with pixels uniform in the crop, in the same worlds: one stage per task."""
+    ``pix`` agents, with pixels uniform in the crop (``cartesian``: Cartesian deltas after a grasp at its centre), in
+    the same worlds: one stage per task."""
     c = ctx.config
     out = {}
     for task in c.tasks:
         key = {"episodes": c.episodes_per_task, "image_size": c.image_size, "seed0": collection_seed(task, c.seed),
                "region": c.agent.region}
-        if actions == "pix":
-            key.update(policy="pix", sample=c.affordance.sample)
+        if actions != "affordance":
+            key.update(policy=actions, sample=c.affordance.sample)
         out[task] = ctx.stage(names.collection(task, actions), key, partial(_collect, ctx, task, actions, affordance))
     return out
 
 
 def _collect(ctx: RunContext, task: str, actions: str, affordance: Path, folder: Path) -> dict[str, Any]:
     c = ctx.config
-    if actions == "pix":
-        policy = CropPolicy(c.affordance.sample, region=c.agent.region)
-    else:
-        policy = AffordancePolicy(ctx.affordance(affordance), region=c.agent.region)
+    # the collection policies are registered by their action space's name (swim.agents.policy)
+    source = {"affordance": ctx.affordance(affordance)} if actions == "affordance" else {"sample": c.affordance.sample}
+    policy = make_policy(actions, region=c.agent.region, **source)
     s = collect_episodes(task, policy, c.episodes_per_task, folder, seed=collection_seed(task, c.seed), image_size=c.image_size)
     return {k: v for k, v in s.items() if k != "new"}  # "new" counts one invocation's episodes: a resumed
     # stage would report fewer, and results.json would differ from an uninterrupted run's
@@ -146,7 +146,7 @@ def _deploy(ctx: RunContext, kind: AgentKind, task: str, seed0: int, model: Path
     c = ctx.config
     episodes = list(EpisodeDataset(*rd))
     shutil.rmtree(folder / "episodes", ignore_errors=True)  # trials of an interrupted attempt are redone
-    source = CropSource(c.affordance.sample) if kind.actions == "pix" else ctx.affordance(affordance)
+    source = source_for(kind.actions, ctx.affordance(affordance) if kind.actions == "affordance" else None, c.affordance.sample)
     agent = build_agent(kind.name, episodes, c.agent, world_model=None if model is None else str(model), affordance=source,
                         features=None if kind.uses_world_model else ctx.backend())
     if kind.uses_world_model:

@@ -30,7 +30,7 @@ class Round:
     SWIM's W on R_D grown by the earlier rounds' SWIM trials and deploys SWIM again."""
 
     index: int
-    rd: dict[str, dict[str, list[Path]]]  # R_D per action space ("affordance", "pix") and task: episode folders
+    rd: dict[str, dict[str, list[Path]]]  # R_D per action space ("affordance", "pix", "cartesian") and task: episode folders
     models: dict[str, dict[str, Path]] = field(default_factory=dict)  # W per agent and robot (joint) or task (single)
     trials: dict[str, dict[str, Done]] = field(default_factory=dict)  # the deploy stage per agent and task
 

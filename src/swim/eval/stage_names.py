@@ -20,7 +20,8 @@ def _round(round_: int) -> str:
 
 
 def collection(task: str, actions: str) -> str:
-    """The reward-free episodes of ``task`` in an action space: ``collect-cabinet`` (G), ``collect-pix-cabinet``."""
+    """The reward-free episodes of ``task`` in an action space: ``collect-cabinet`` (G), ``collect-pix-cabinet``,
+    ``collect-cartesian-cabinet``."""
     return f"collect-{task}" if actions == "affordance" else f"collect-{actions}-{task}"
 
 
@@ -31,9 +32,10 @@ def labels(root: Path) -> str:
 
 
 def model(kind: AgentKind, key: str, round_: int = 0) -> str:
-    """The W of an agent: ``finetune-`` (pre-trained) or ``mbrl-`` (from scratch), ``pix-`` for the crop's action
-    space, then the robot (joint) or the task (single): finetune-franka, mbrl-pix-can, round1-finetune-franka."""
-    return _round(round_) + ("finetune" if kind.pretrained else "mbrl") + ("-pix" if kind.actions == "pix" else "") + f"-{key}"
+    """The W of an agent: ``finetune-`` (pre-trained) or ``mbrl-`` (from scratch), ``pix-`` / ``cartesian-`` for those
+    action spaces, then the robot (joint) or the task (single): finetune-franka, mbrl-pix-can, round1-finetune-franka."""
+    space = "" if kind.actions == "affordance" else f"-{kind.actions}"
+    return _round(round_) + ("finetune" if kind.pretrained else "mbrl") + space + f"-{key}"
 
 
 def deploy(agent: str, task: str, round_: int = 0) -> str:

@@ -2,7 +2,7 @@
 
 Works on one run's ``results.json`` and on the pooled report of ``swim run --seeds`` (then each cell also has
 the spread of the seeds' rates). Agents that did not run are listed as such, so a partial run still gives the
-whole table's shape; the paper's MBRL-single (Cartesian actions only) is not implemented in swim yet.
+whole table's shape.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ PAPER: dict[str, tuple[float, ...]] = {
     "SWIM": (0.84, 0.76, 0.72, 0.92, 0.84, 0.68),
     "SWIM-single": (0.88, 0.80, 0.60, 0.96, 0.68, 0.56),
 }
-#: the paper's row names -> swim's agent names (None: not implemented)
-ROWS: dict[str, str | None] = {k.paper: k.name for k in KINDS.values()} | {"MBRL-single": None}
+#: the paper's row names -> swim's agent names
+ROWS: dict[str, str] = {k.paper: k.name for k in KINDS.values()}
 
 
 def agents_of(results: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
@@ -46,12 +46,12 @@ def _cell(entry: Mapping[str, Any] | None) -> str:
 
 
 def rows(results: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """One dict per row of the paper's table: ``paper`` name, ``agent`` (or None), per-task ``entries`` (None where
-    not measured), the measured ``mean`` (None unless every task ran) and the paper's figures."""
+    """One dict per row of the paper's table: ``paper`` name, ``agent``, per-task ``entries`` (None where not
+    measured), the measured ``mean`` (None unless every task ran) and the paper's figures."""
     agents = agents_of(results)
     out = []
     for paper, agent in ROWS.items():
-        per_task = agents.get(agent) if agent else None
+        per_task = agents.get(agent)
         entries = [per_task.get(t) if per_task else None for t in TASKS]
         measured = [e["success_rate"] for e in entries if e is not None]
         out.append({"paper": paper, "agent": agent, "entries": entries,
@@ -66,10 +66,9 @@ def markdown(results: Mapping[str, Any], title: str = "Table 1") -> str:
     measured, paper = head, head
     table = rows(results)
     for r in table:
-        name = r["paper"] + ("" if r["agent"] else " (not implemented)")
         ran = any(e is not None for e in r["entries"])
         mean = f"**{r['mean']:.2f}**" if r["mean"] is not None else ("-" if not ran else "incomplete")
-        measured += f"| {name} | " + " | ".join(_cell(e) for e in r["entries"]) + f" | {mean} |\n"
+        measured += f"| {r['paper']} | " + " | ".join(_cell(e) for e in r["entries"]) + f" | {mean} |\n"
         paper += f"| {r['paper']} | " + " | ".join(f"{v:.2f}" for v in r["paper_rates"]) + f" | {r['paper_mean']:.2f} |\n"
     trials = next((e["trials"] for r in table for e in r["entries"] if e is not None), None)
     seeds = (results.get("seeds") or {}).get("runs")
@@ -81,14 +80,17 @@ def markdown(results: Mapping[str, Any], title: str = "Table 1") -> str:
               "apart = reproduced or reversed):\n\n" + findings_markdown(results))
 
 
-#: the paper's findings drawn from Table 1: (what it claims, the better agents, the worse agents)
+#: the paper's findings drawn from Table 1: (what it claims, the better agent, the worse agent, the ratio of their
+#: means the claim names: 1 = only the order)
 FINDINGS = (
-    ("a joint world model beats single-task ones", ("swim",), ("swim_single",)),
+    ("a joint world model beats single-task ones", "swim", "swim_single", 1.0),
     ("human-video pre-training makes the joint model work (without it, joint is worse than single)",
-     ("mbrl_affordance_single",), ("mbrl_affordance",)),
-    ("the affordance action space beats pixels in the crop, with a world model", ("mbrl_affordance_single",), ("mbrl_pix_single",)),
-    ("the affordance action space beats pixels in the crop, in filtered BC", ("bc_affordance",), ("bc_pix",)),
-    ("a world model beats filtered BC by more than 2x", ("swim",), ("bc_affordance",)),
+     "mbrl_affordance_single", "mbrl_affordance", 1.0),
+    ("the affordance action space beats pixels in the crop, with a world model", "mbrl_affordance_single", "mbrl_pix_single", 1.0),
+    ("the affordance action space beats pixels in the crop, in filtered BC", "bc_affordance", "bc_pix", 1.0),
+    ("the affordance action space beats Cartesian actions by more than 5x, with a world model",
+     "mbrl_affordance_single", "mbrl_single", 5.0),
+    ("a world model beats filtered BC by more than 2x", "swim", "bc_affordance", 2.0),
 )
 
 
@@ -101,20 +103,21 @@ def pooled(per_task: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 def findings(results: Mapping[str, Any]) -> list[dict[str, Any]]:
     """Each of :data:`FINDINGS` judged on the measured agents: ``reproduced`` (the paper's order, 95% intervals of the
     pooled means apart), ``reversed`` (the other order, apart), ``not reproduced`` (intervals overlap), or ``not run``.
-    The 2x finding also needs the ratio of the means above 2. The continual one: the last round's mean above 0.9."""
+    A finding that names a ratio (2x, 5x) also needs the ratio of the means above it. The continual one: the last
+    round's mean above 0.9."""
     agents = agents_of(results)
     tasks = set(results.get("tasks") or {})
     out = []
-    for claim, better, worse in FINDINGS:
-        if not all(a in agents and set(agents[a]) == tasks for a in better + worse):
+    for claim, better, worse, ratio in FINDINGS:
+        if not all(a in agents and set(agents[a]) == tasks for a in (better, worse)):
             out.append({"claim": claim, "verdict": "not run"})
             continue
-        b, w = pooled(agents[better[0]]), pooled(agents[worse[0]])
+        b, w = pooled(agents[better]), pooled(agents[worse])
         apart = b["ci95"][0] > w["ci95"][1] or w["ci95"][0] > b["ci95"][1]
         verdict = "not reproduced" if not apart else "reproduced" if b["rate"] > w["rate"] else "reversed"
-        if "2x" in claim and verdict == "reproduced" and b["rate"] < 2 * w["rate"]:
+        if verdict == "reproduced" and b["rate"] < ratio * w["rate"]:
             verdict = "not reproduced"
-        out.append({"claim": claim, "verdict": verdict, "better": {better[0]: b}, "worse": {worse[0]: w}})
+        out.append({"claim": claim, "verdict": verdict, "better": {better: b}, "worse": {worse: w}})
     rounds = results.get("continual") or []
     claim = "continual improvement reaches over 0.9"
     if len(rounds) > 1:

@@ -20,11 +20,12 @@ from swim.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    import swim.agents.policy  # noqa: F401  (registers `--policy affordance` (G) and `--policy pix` (uniform in the crop))
+    import swim.agents.policy  # noqa: F401  (registers `--policy affordance` (G), `pix` (uniform in the crop), `cartesian`)
 
     p = sub.add_parser("collect", help="record episodes of a policy in a simulated task or on a robot (--robot)")
     p.add_argument("--task", required=True, help="task name (see `swim tasks`); on a real robot, the episodes' task label")
-    p.add_argument("--policy", required=True, help="random, oracle, affordance (G), pix (pixels uniform in the task's crop), or any policy registered in swim.sim.rollout.POLICIES")
+    p.add_argument("--policy", required=True, help="random, oracle, affordance (G), pix (pixels uniform in the task's crop), cartesian (a grasp at the crop's "
+                   "centre, then Cartesian deltas only), or any policy registered in swim.sim.rollout.POLICIES")
     p.add_argument(
         "--policy-arg",
         action="append",
