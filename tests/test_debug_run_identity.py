@@ -4,8 +4,9 @@ weights and the same robot episodes as the code the golden file was made with.
 Golden: ``tests/data/debug_run.json`` holds the run's results.json without its run-dependent fields (:func:`stable`)
 and the sha256 of every trained checkpoint (``model.safetensors``) and every executed episode (``episode_*.npz``,
 ``first_plan.npz``) under ``OUT/stages``. It was made from main's code (commit 1b25d39), again where imagine
-came to run the training-time prior step (the scores in ``first_plan.npz`` moved in the last float bits), and again
-where W's reward head came to see the goal's features (``WorldModelConfig.reward_goal``: new weights and plans), with
+came to run the training-time prior step (the scores in ``first_plan.npz`` moved in the last float bits), again
+where W's reward head came to see the goal's features (``WorldModelConfig.reward_goal``: new weights and plans), and
+again where debug's planner came to filter grasp rotations (``planning.rotation_floor``: new plans), with
 
     PYTHONPATH=src python tests/test_debug_run_identity.py
 

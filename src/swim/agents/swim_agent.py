@@ -32,6 +32,7 @@ from swim.config import Config
 from swim.data.episodes import Episode
 from swim.errors import SwimError
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, initial_proposals, plan
+from swim.planning.grasps import RotationPrior
 from swim.planning.objective import feature_part
 from swim.planning.proposals import TrajectoryGMM, View, complete_with_cartesian, fit_length, rank_trajectories
 
@@ -101,7 +102,9 @@ class SwimAgent:
 
     def __init__(self, view: Any, episodes: Sequence[Episode], config: AgentConfig, affordance: Source | None = None,
                  name: str = "swim") -> None:
+        episodes = list(episodes)
         frames, self.actions, self.views = episode_arrays(episodes)
+        self.outcomes = [list(e.step_outcomes) for e in episodes]  # the gripper's grasp outcomes (RotationPrior)
         self.view, self.config, self.affordance, self.name = view, config, affordance, name
         start = time.perf_counter()
         with torch.inference_mode():
@@ -129,6 +132,9 @@ class SwimAgent:
         part = feature_part(self.view, cfg.goal_feature) or slice(None)  # R_D is ranked in the objective's goal space
         props, _ = initial_proposals(goal_features[part], [f[:, part] for f in self.frame_features], self.actions, g_seqs, cfg,
                                      ActionBounds.for_robot(spec), length, seed, views=self.views, view=view, anchors=anchors)
+        if cfg.rotation_floor > 0:
+            prior = RotationPrior.from_episodes(self.actions, self.outcomes, spec)
+            props = prior.apply(props, cfg.rotation_floor, np.random.default_rng([seed, 17]))
         return props, cfg.gmm_proposals
 
     def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,

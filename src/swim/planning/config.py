@@ -34,6 +34,9 @@ class PlanningConfig(Config):
     refit: Literal["joint", "per_source"] = "joint"
     #: probability that a refitted sample's rotation entry is redrawn uniformly instead of inherited
     rotation_explore: float = 0.0
+    #: proposals whose grasp rotation held something in R_D under this fraction as often as the best rotation's
+    #: get one of the others (:mod:`swim.planning.grasps`: the gripper's outcomes, no reward); 0 = off
+    rotation_floor: float = 0.0
     #: how many trajectories of R_D (ranked by goal distance) the GMM is fitted to
     top_trajectories: int = 10
     gmm_components: int = 2
@@ -68,11 +71,13 @@ class PlanningConfig(Config):
 
     PRESETS = {
         "debug": {"gmm_proposals": 28, "affordance_proposals": 12, "iterations": 2, "top_trajectories": 4, "precision": "float32",
-                  "compile": False},
+                  "compile": False, "rotation_floor": 0.5},
         # one CEM iteration and half the GMM's grasps on G's points: with quick- and medium-sized W's, refitting to W's
-        # elites exploits its errors (plan successes over 60 trials: 3 iterations 17, 1 iteration 22, + anchoring 25; docs/run.md)
+        # elites exploits its errors (plan successes over 60 trials: 3 iterations 17, 1 iteration 22, + anchoring 25; docs/run.md).
+        # Grasp rotations that R_D's gripper rarely held with are swapped (W does not learn that they fail: medium
+        # SWIM-single, three seeds, knife 0.40 -> 0.56; docs/run.md)
         "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 1, "anchor_fraction": 0.5,
-                  "top_trajectories": 6, "compile": False},
+                  "top_trajectories": 6, "compile": False, "rotation_floor": 0.5},
         "paper": {},
     }
     ALIASES = {"precision": PRECISION_ALIASES}
@@ -89,6 +94,7 @@ class PlanningConfig(Config):
         self.check(self.refit in ("joint", "per_source"), "refit", "choose joint or per_source")
         self.check(self.goal_feature in ("full", "stoch"), "goal_feature", "choose full or stoch")
         self.check(0.0 <= self.rotation_explore <= 1.0, "rotation_explore", "must lie in [0, 1]")
+        self.check(0.0 <= self.rotation_floor <= 1.0, "rotation_floor", "must lie in [0, 1] (0 = off)")
         self.check(self.top_trajectories >= 1, "top_trajectories", "must be >= 1")
         self.check(self.gmm_frame in ("base", "pixel"), "gmm_frame", "choose base or pixel")
         self.check(0.0 <= self.anchor_fraction <= 1.0, "anchor_fraction", "must lie in [0, 1]")
