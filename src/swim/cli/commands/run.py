@@ -15,7 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "e.g. --seeds 0,1,2 (instead of --set seed=S)")
     p.add_argument("--table1", action="store_true",
                    help="run every agent of the paper's Table 1 (SWIM and -single, MBRL-Affordance single and joint, "
-                        "MBRL-Pix-single, BC-Affordance, BC-Pix); the table goes to OUT/report/table1.md")
+                        "MBRL-single, MBRL-Pix-single, BC-Affordance, BC-Pix); the table goes to OUT/report/table1.md")
     from swim.eval.run_config import RunConfig
 
     add_config_args(p, default_preset="quick", presets=RunConfig.preset_names())
