@@ -6,7 +6,8 @@ and the sha256 of every trained checkpoint (``model.safetensors``) and every exe
 ``first_plan.npz``) under ``OUT/stages``. It was made from main's code (commit 1b25d39), again where imagine
 came to run the training-time prior step (the scores in ``first_plan.npz`` moved in the last float bits), again
 where W's reward head came to see the goal's features (``WorldModelConfig.reward_goal``: new weights and plans), and
-again where debug's planner came to filter grasp rotations (``planning.rotation_floor``: new plans), with
+again where debug's planner came to filter grasp rotations (``planning.rotation_floor``: new plans) and where the
+filter's rates came to leave the agent's own trials out (the continual round's plans), with
 
     PYTHONPATH=src python tests/test_debug_run_identity.py
 

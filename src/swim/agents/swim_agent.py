@@ -25,6 +25,7 @@ import torch
 from torch import Tensor
 
 from swim import actions as A
+from swim.agents.kinds import KINDS
 from swim.agents.region import RegionConfig, task_region
 from swim.agents.sources import Source, propose_from
 from swim.camera import Extrinsics, Intrinsics, deproject
@@ -104,7 +105,11 @@ class SwimAgent:
                  name: str = "swim") -> None:
         episodes = list(episodes)
         frames, self.actions, self.views = episode_arrays(episodes)
-        self.outcomes = [list(e.step_outcomes) for e in episodes]  # the gripper's grasp outcomes (RotationPrior)
+        # the rotation filter's held rates come from exploration, not from agents' own trials (continual rounds add
+        # them to R_D): those tried only the rotations the filter let through, where W expected success, so their
+        # attempts are no estimate of how often a rotation holds
+        explore = [e for e in episodes if e.policy not in KINDS] or episodes
+        self.grasps = ([np.asarray(e.actions, np.float32) for e in explore], [list(e.step_outcomes) for e in explore])
         self.view, self.config, self.affordance, self.name = view, config, affordance, name
         start = time.perf_counter()
         with torch.inference_mode():
@@ -133,7 +138,7 @@ class SwimAgent:
         props, _ = initial_proposals(goal_features[part], [f[:, part] for f in self.frame_features], self.actions, g_seqs, cfg,
                                      ActionBounds.for_robot(spec), length, seed, views=self.views, view=view, anchors=anchors)
         if cfg.rotation_floor > 0:
-            prior = RotationPrior.from_episodes(self.actions, self.outcomes, spec)
+            prior = RotationPrior.from_episodes(*self.grasps, spec)
             props = prior.apply(props, cfg.rotation_floor, np.random.default_rng([seed, 17]))
         return props, cfg.gmm_proposals
 
