@@ -27,19 +27,25 @@ def _in_box(acts, box, pixel):
     return mode0.any() and np.all((u >= lo[0]) & (u <= hi[0]) & (v >= lo[1]) & (v <= hi[1]))
 
 
-def test_pix_proposals_lie_in_the_crop_and_cover_it():
+def _cabinet_proposals(source, n):
+    """``n`` proposals of length 10 from ``source`` on cabinet world 3, in the detector's box: (seqs, box, obs, spec)."""
     from swim.sim.env import SwimEnv
 
     env = SwimEnv("cabinet", detector=True)
     try:
         obs, _ = env.reset(seed=3)
         box = task_region(obs, None, RegionConfig())
-        seqs = affordance_proposals(CropSource(), obs, env.robot_spec, 400, 10, seed=3, box=box).numpy()
+        seqs = affordance_proposals(source, obs, env.robot_spec, n, 10, seed=3, box=box).numpy()
     finally:
         env.close()
+    return seqs, box, obs, env.robot_spec
+
+
+def test_pix_proposals_lie_in_the_crop_and_cover_it():
+    seqs, box, obs, spec = _cabinet_proposals(CropSource(), 400)
     assert seqs.shape == (400, 10, 9)
     assert _in_box(seqs, box, 1 / obs["rgb"].shape[0])
-    A.validate(seqs.reshape(-1, 9), env.robot_spec)
+    A.validate(seqs.reshape(-1, 9), spec)
     # uniform in the crop, not clustered: the grasps spread over most of the box in both directions
     grasp = seqs[:, 0, 3:5]
     assert np.ptp(grasp[:, 0]) > 0.8 * (box[2] - box[0]) and np.ptp(grasp[:, 1]) > 0.8 * (box[3] - box[1])
@@ -133,20 +139,13 @@ def test_cartesian_collection_grasps_at_the_crop_centre_then_moves_only_cartesia
     object), every later action Cartesian; planning proposes the same shape."""
     from swim.agents.sources import CartesianSource
     from swim.data.episodes import EpisodeDataset
-    from swim.sim.env import SwimEnv
 
     g_eps, eps = (list(EpisodeDataset(table1_run / "stages" / f"collect-{p}cabinet")) for p in ("", "cartesian-"))
     assert [e.policy for e in eps] == ["cartesian"] * len(eps) and [e.seed for e in eps] == [e.seed for e in g_eps]
     for e in eps:
         assert e.actions[0, 0] == A.MODE_AFFORDANCE and np.all(e.actions[1:, 0] == A.MODE_CARTESIAN)
         assert 9 <= len(e.actions) <= 14  # as long as G's episodes: 3-4 + 6-10 actions
-    env = SwimEnv("cabinet", detector=True)
-    try:
-        obs, _ = env.reset(seed=3)
-        box = task_region(obs, None, RegionConfig())
-        seqs = affordance_proposals(CartesianSource(), obs, env.robot_spec, 50, 10, seed=3, box=box).numpy()
-    finally:
-        env.close()
+    seqs, box, obs, _ = _cabinet_proposals(CartesianSource(), 50)
     assert seqs.shape == (50, 10, 9) and np.all(seqs[:, 0, 0] == A.MODE_AFFORDANCE) and np.all(seqs[:, 1:, 0] == A.MODE_CARTESIAN)
     pixel = 1 / obs["rgb"].shape[0]
     centre = np.array([(box[0] + box[2]) / 2, (box[1] + box[3]) / 2])
