@@ -110,6 +110,7 @@ class SwimAgent:
         # attempts are no estimate of how often a rotation holds
         explore = [e for e in episodes if e.policy not in KINDS] or episodes
         self.grasps = ([np.asarray(e.actions, np.float32) for e in explore], [list(e.step_outcomes) for e in explore])
+        self._rotation_priors: dict[str, RotationPrior] = {}  # per robot, measured once
         self.view, self.config, self.affordance, self.name = view, config, affordance, name
         start = time.perf_counter()
         with torch.inference_mode():
@@ -138,8 +139,9 @@ class SwimAgent:
         props, _ = initial_proposals(goal_features[part], [f[:, part] for f in self.frame_features], self.actions, g_seqs, cfg,
                                      ActionBounds.for_robot(spec), length, seed, views=self.views, view=view, anchors=anchors)
         if cfg.rotation_floor > 0:
-            prior = RotationPrior.from_episodes(*self.grasps, spec)
-            props = prior.apply(props, cfg.rotation_floor, np.random.default_rng([seed, 17]))
+            if spec.name not in self._rotation_priors:
+                self._rotation_priors[spec.name] = RotationPrior.from_episodes(*self.grasps, spec)
+            props = self._rotation_priors[spec.name].apply(props, cfg.rotation_floor, np.random.default_rng([seed, 17]))
         return props, cfg.gmm_proposals
 
     def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,

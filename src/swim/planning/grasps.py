@@ -79,12 +79,13 @@ class RotationPrior:
         weights = np.array([self.rates[r] for r in keep])
         out = seqs.clone()
         mode0 = out[..., A.MODE_COLUMN] == A.MODE_AFFORDANCE  # (P, L)
-        first = mode0.float().argmax(dim=1)
-        for p in range(out.shape[0]):
-            if not bool(mode0[p].any()):
-                continue
-            if rotation_key(out[p, first[p], A.ROTATION].numpy()) in keep:
-                continue
-            r = keep[int(rng.choice(len(keep), p=weights / weights.sum()))]
-            out[p, mode0[p], A.ROTATION] = torch.tensor([_VALUES[r[0]], _VALUES[r[1]]], dtype=out.dtype)
+        first = out[torch.arange(out.shape[0]), mode0.float().argmax(dim=1), A.ROTATION].double().numpy()  # (P, 2)
+        index = np.abs(first[:, :, None] - _VALUES).argmin(-1)  # (P, 2): rotation_key of each first grasp
+        allowed = np.zeros((len(_VALUES), len(_VALUES)), bool)
+        allowed[tuple(np.array(keep).T)] = True
+        swap = np.flatnonzero(mode0.any(dim=1).numpy() & ~allowed[index[:, 0], index[:, 1]])
+        new = np.array(keep)[rng.choice(len(keep), size=len(swap), p=weights / weights.sum())]  # (S, 2) indices
+        rotations = torch.from_numpy(_VALUES[new]).to(out.dtype)  # (S, 2)
+        for p, rot in zip(swap.tolist(), rotations):
+            out[p, mode0[p], A.ROTATION] = rot
         return out
