@@ -61,9 +61,9 @@ def main() -> None:
     rows = []
     for n in sizes:
         run = work / f"G-{n}"
-        trained = train(subset(source, n, work / f"clips-{n}"), run, config, log=lambda s: None)
+        trained = train(config, subset(source, n, work / f"clips-{n}"), run, log=lambda s: None)
         model, cfg = load(run)
-        result = {"train_clips": n, "steps": args.steps, "train_precision": trained["precision"]["resolved"],
+        result = {"train_clips": n, "steps": args.steps, "train_precision": trained.precision["resolved"],
                   **evaluate(model, test, cfg)}
         print(json.dumps(result), flush=True)
         rows.append(result)

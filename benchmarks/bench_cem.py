@@ -56,7 +56,7 @@ def bench(size: str, length: int, repeats: int, threads: int) -> dict:
         with torch.inference_mode():
             state = view.observe(obs, torch.zeros(1, 0, A.DIM))
             goal = view.features(goal_img)[0]
-        objective = GoalObjective(view, state, goal, precision=precision)
+        objective = GoalObjective(view, state, goal)
         c = cfg.with_overrides({"precision": precision, "threads": str(threads)})
         t0 = time.perf_counter()
         plan(objective, props, bounds, c)  # warm-up; compiles the rollout step for this population (or loads it)

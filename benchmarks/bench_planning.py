@@ -28,7 +28,7 @@ import torch
 from torch import Tensor, nn
 
 from swim import actions as A
-from swim.nn.precision import choice
+from swim.nn.precision import autocast, choice
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, plan
 
 DETER, STOCH, HIDDEN, REWARD_HIDDEN = 600, 50, 600, 400
@@ -112,6 +112,22 @@ def proposals(n: int, length: int, seed: int) -> Tensor:
     return torch.from_numpy(np.stack(out))
 
 
+class InPrecision:
+    """``model``'s rollouts and reward head under ``precision``'s autocast: what :class:`swim.agents.view.WorldModelView`
+    does for a W, for any model with the two verbs (the stand-in, a factory's)."""
+
+    def __init__(self, model, precision: str) -> None:
+        self.model, self.precision = model, precision
+
+    def imagine(self, state, action_seqs: Tensor) -> Tensor:
+        with autocast(self.precision):
+            return self.model.imagine(state, action_seqs)
+
+    def reward(self, features: Tensor, goal: Tensor) -> Tensor:
+        with autocast(self.precision):
+            return self.model.reward(features, goal)
+
+
 def build(args: argparse.Namespace):
     """(model, start state, goal features, FLOPs per imagined step) of the model to time."""
     if args.factory:
@@ -122,9 +138,9 @@ def build(args: argparse.Namespace):
     if args.world_model == "standin":
         model, flops, size = StandInRSSM().eval(), step_flops(), 64
     else:  # the real world model (swim.worldmodel, merged from its branch): random weights or a trained one
-        from swim.worldmodel import WorldModel, WorldModelConfig, load_model
+        from swim.worldmodel import WorldModel, WorldModelConfig, load
 
-        model = WorldModel(WorldModelConfig()).eval() if args.world_model == "random" else load_model(args.world_model)
+        model = WorldModel(WorldModelConfig()).eval() if args.world_model == "random" else load(args.world_model)[0]
         c = model.cfg
         flops, size = step_flops(c.deter, c.stoch, c.hidden, c.reward_hidden), c.image_size
     img = torch.zeros(1, 1, 3, size, size, dtype=torch.uint8)  # channels-first, as the world model takes them
@@ -146,7 +162,7 @@ def run(args: argparse.Namespace, threads: int) -> dict:
     flops = cfg.iterations * cfg.population * args.length * per_step
 
     def objective(precision: str) -> GoalObjective:
-        return GoalObjective(model, state, goal, precision=precision, aggregate=cfg.aggregate,
+        return GoalObjective(InPrecision(model, precision), state, goal, aggregate=cfg.aggregate,
                              reward_head_weight=cfg.reward_head_weight)
 
     # the planner's own cost: CEM with an objective that costs nothing (wall and CPU seconds)
@@ -216,7 +232,7 @@ def main() -> None:
     parser.add_argument("--threads", default=str(torch.get_num_threads()), help="comma-separated intra-op thread counts, e.g. 1,2")
     parser.add_argument("--world-model", default="standin",
                         help="standin (default), random (swim.worldmodel.WorldModel, default config, random weights) "
-                             "or a trained model directory (swim.worldmodel.load_model)")
+                             "or a trained model directory (swim.worldmodel.load)")
     parser.add_argument("--factory", help="module:function returning (model, state, goal_features)")
     parser.add_argument("--json", help="also write the figures here")
     args = parser.parse_args()

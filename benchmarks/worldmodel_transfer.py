@@ -22,7 +22,7 @@ from swim.training.metrics import read_metrics
 from swim.worldmodel.config import WorldModelJobConfig
 from swim.worldmodel.data import ClipSequences, EpisodeSequences
 from swim.synthetic.squares import write_clips, write_episodes
-from swim.worldmodel.trainer import train
+from swim.worldmodel.train import train
 
 
 def steps_to_reach(curve: list[tuple[int, float]], level: float) -> int | None:

@@ -15,6 +15,7 @@ from swim.affordance.losses import chamfer, heatmap_kl, losses
 from swim.affordance.model import spatial_softmax
 from swim.synthetic.handles import toy_clip, write_toy_clips
 from swim.affordance.train import train
+from swim.training.contract import TrainingError
 from swim.data.npz import DataFormatError, write_record
 from swim.training import checkpoint
 
@@ -131,12 +132,12 @@ def _weights(path) -> dict[str, torch.Tensor]:
 
 def test_train_resume_is_bitwise_and_load_roundtrips(clips, tmp_path) -> None:
     cfg = DEBUG.with_overrides({"train.steps": "8", "train.checkpoint_every": "4", "train.log_every": "2", "train.batch_size": "4"})
-    summary = train(clips, tmp_path / "a", cfg, log=lambda s: None)
-    assert summary["precision"]["requested"] == "float32" and summary["precision"]["resolved"] == "float32"
-    assert "train/loss/total" in summary
-    train(clips, tmp_path / "b", cfg, stop_after=6, log=lambda s: None)  # killed after step 6, between checkpoints
+    result = train(cfg, clips, tmp_path / "a", log=lambda s: None)
+    assert result.precision["requested"] == "float32" and result.precision["resolved"] == "float32"
+    assert "train/loss/total" in result.metrics and result.step == 8
+    train(cfg, clips, tmp_path / "b", stop_after=6, log=lambda s: None)  # killed after step 6, between checkpoints
     assert checkpoint.load(tmp_path / "b" / "checkpoint", _model()).step == 4
-    train(clips, tmp_path / "b", cfg, log=lambda s: None)
+    train(cfg, clips, tmp_path / "b", log=lambda s: None)
     wa, wb = _weights(tmp_path / "a"), _weights(tmp_path / "b")
     assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
     la = (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()
@@ -151,8 +152,8 @@ def test_train_resume_is_bitwise_and_load_roundtrips(clips, tmp_path) -> None:
     x = torch.rand(2, 3, 32, 32)
     with torch.no_grad():
         assert torch.equal(model(x)[1], again(x)[1])
-    with pytest.raises(ValueError, match="another config"):
-        train(clips, tmp_path / "a", cfg.with_overrides({"train.lr": "0.5"}), log=lambda s: None)
+    with pytest.raises(TrainingError, match=r"other settings \(differs in train\.lr\)"):
+        train(cfg.with_overrides({"train.lr": "0.5"}), clips, tmp_path / "a", log=lambda s: None)
 
 
 def _scene(size: int = 32):

@@ -29,7 +29,7 @@ def setup(tmp_path_factory):
     from swim.sim.rollout import make_policy
     from swim.worldmodel.config import WorldModelJobConfig
     from swim.worldmodel.data import EpisodeSequences
-    from swim.worldmodel.trainer import train
+    from swim.worldmodel.train import train
 
     root = tmp_path_factory.mktemp("deploy")
     collect_episodes("cabinet", make_policy("random"), 3, root / "rd", seed=0)

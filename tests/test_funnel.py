@@ -44,7 +44,7 @@ def run(tmp_path_factory):
     from swim.sim.rollout import make_policy
     from swim.training import checkpoint
     from swim.worldmodel.data import EpisodeSequences
-    from swim.worldmodel.trainer import train
+    from swim.worldmodel.train import train
 
     root = tmp_path_factory.mktemp("funnel")
     cfg = RunConfig.preset("debug").with_overrides({"tasks": "cabinet", "episodes_per_task": "3"})

@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from swim import actions as A
-from swim.planning import ActionBounds, GoalObjective, PlanningConfig, PlanningError, WorldModelAPI, cem, gmm_proposals
+from swim.planning import (ActionBounds, GoalObjective, PlanningConfig, PlanningError, WorldModelAPI, cem, gmm_proposals,
+                           initial_proposals, plan)
 from swim.planning.proposals import complete_with_cartesian, fit_length, rank_trajectories
 
 BOUNDS = ActionBounds.for_robot(A.FRANKA)
@@ -22,7 +23,7 @@ class PointWorld:
         self.head_goal = head_goal
 
     def observe(self, images: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return images[:, -1, :3, 0, 0].float() / 255.0  # (1, 3): the start point is painted in the image (B, T, 3, H, W)
+        return images[:, -1, 0, 0, :3].float() / 255.0  # (1, 3): the start point is painted in the image (B, T, H, W, 3)
 
     def imagine(self, state: torch.Tensor, seqs: torch.Tensor) -> torch.Tensor:
         p = state.expand(seqs.shape[0], 3)
@@ -35,7 +36,7 @@ class PointWorld:
         return torch.stack(out, dim=1)
 
     def features(self, images: torch.Tensor) -> torch.Tensor:
-        p = images[:, :3, 0, 0].float() / 255.0  # (N, 3, H, W)
+        p = images[:, 0, 0, :3].float() / 255.0  # (N, H, W, 3)
         return torch.cat([p, torch.ones_like(p[:, :1])], dim=-1)
 
     def reward(self, features: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
@@ -49,11 +50,6 @@ def image_of(p) -> torch.Tensor:
     img = torch.zeros(8, 8, 3, dtype=torch.uint8)
     img[0, 0] = torch.tensor([round(x * 255) for x in p], dtype=torch.uint8)
     return img
-
-
-def chw(img: torch.Tensor) -> torch.Tensor:
-    """Channels-first, as the world model takes images."""
-    return img.permute(2, 0, 1)
 
 
 def proposals(n: int, seed: int, length: int = 4) -> torch.Tensor:
@@ -82,8 +78,8 @@ def test_reward_head_distance_enters_with_a_minus_sign_and_can_dominate():
     """With the cosine term's goal at A and the head's distance measured to B, a heavy head weight moves the plan to B."""
     goal_a, goal_b = (0.2, 0.2, 0.5), torch.tensor([0.8, 0.7, 0.9])
     model = PointWorld(head_goal=goal_b)
-    state = model.observe(chw(image_of((0.5, 0.5, 0.5)))[None, None], torch.zeros(1, 0, 9))
-    goal_feats = model.features(chw(image_of(goal_a))[None])[0]
+    state = model.observe(image_of((0.5, 0.5, 0.5))[None, None], torch.zeros(1, 0, 9))
+    goal_feats = model.features(image_of(goal_a)[None])[0]
     props = proposals(300, 1)
     finals = {}
     for w in (0.0, 20.0):
@@ -97,7 +93,7 @@ def test_reward_head_distance_enters_with_a_minus_sign_and_can_dominate():
 def test_sum_and_last_aggregates():
     model = PointWorld()
     state = torch.tensor([[0.5, 0.5, 0.5]])
-    goal = model.features(chw(image_of((0.5, 0.5, 0.5)))[None])[0]
+    goal = model.features(image_of((0.5, 0.5, 0.5))[None])[0]
     seq = A.cartesian(np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]]))[None]  # at the goal, then away
     seq = torch.from_numpy(seq)
     s_sum = GoalObjective(model, state, goal, reward_head_weight=0, aggregate="sum")(seq)
@@ -107,17 +103,6 @@ def test_sum_and_last_aggregates():
     torch.testing.assert_close(s_sum[0], cos.sum())
     torch.testing.assert_close(s_last[0], cos[-1])
     assert cos[0] == pytest.approx(1.0, abs=1e-4) and cos[1] < cos[0] - 1e-3
-
-
-def test_bf16_objective_agrees_with_float32():
-    model = PointWorld()
-    state = torch.tensor([[0.1, 0.2, 0.3]])
-    goal = model.features(chw(image_of((0.4, 0.6, 0.7)))[None])[0]
-    seqs = proposals(200, 2)
-    f32 = GoalObjective(model, state, goal, precision="float32")(seqs)
-    bf16 = GoalObjective(model, state, goal, precision="bf16")(seqs)
-    assert bf16.dtype == torch.float32
-    torch.testing.assert_close(bf16, f32, atol=0.05, rtol=0.02)
 
 
 def test_wrong_goal_image_size_is_a_clear_error():
@@ -246,23 +231,23 @@ def point_episodes(model: PointWorld, n: int = 8, seed: int = 0) -> list[FakeEpi
     return eps
 
 
-def test_plan_to_goal_combines_gmm_and_affordance_proposals():
-    from swim.planning.goal import plan_to_goal
-
+def test_initial_proposals_and_cem_reach_the_goal_an_episode_reached():
     model = PointWorld()
     eps = point_episodes(model)
     goal_point = eps[3].rgb[-1, 0, 0] / 255.0  # where episode 3 ended
     cfg = PlanningConfig.preset("debug").with_overrides({"reward_head_weight": "0", "iterations": "4", "gmm_frame": "pixel"})
-    g_props = proposals(cfg.affordance_proposals, 3, length=2)
-    out = plan_to_goal(model, image_of((0.5, 0.5, 0.5)), image_of(goal_point.tolist()), eps, g_props, cfg,
-                       BOUNDS, length=6)
-    assert out.proposals.shape == (cfg.population, 6, 9) and out.num_gmm == cfg.gmm_proposals
-    assert out.gmm is not None and out.gmm.ranked[0].item() == 3
-    assert out.source in ("gmm", "affordance")
-    final = model.imagine(torch.tensor([[0.5, 0.5, 0.5]]), out.actions[None])[0, -1, :3]
+    objective = GoalObjective.from_images(model, image_of((0.5, 0.5, 0.5)), image_of(goal_point.tolist()), cfg)
+    frames = [model.features(torch.from_numpy(e.rgb)) for e in eps]
+    g_props = complete_with_cartesian(proposals(cfg.affordance_proposals, 3, length=2), 6, torch.Generator().manual_seed(0),
+                                      bounds=BOUNDS)
+    props, gmm = initial_proposals(objective.goal, frames, [e.actions for e in eps], g_props, cfg, BOUNDS, 6, seed=0)
+    assert props.shape == (cfg.population, 6, 9) and gmm is not None and gmm.ranked[0].item() == 3
+    torch.testing.assert_close(props[cfg.gmm_proposals:], g_props.float())  # G's follow the GMM's M, unchanged
+    out = plan(objective, props, BOUNDS, cfg)
+    final = model.imagine(torch.tensor([[0.5, 0.5, 0.5]]), out.plan[None])[0, -1, :3]
     torch.testing.assert_close(final, torch.from_numpy(goal_point).float(), atol=0.05, rtol=0)
     with pytest.raises(PlanningError, match="affordance-model proposals"):
-        plan_to_goal(model, image_of((0.5, 0.5, 0.5)), image_of((0.2, 0.2, 0.2)), eps, g_props[:3], cfg, BOUNDS, 6)
+        initial_proposals(objective.goal, frames, [e.actions for e in eps], g_props[:3], cfg, BOUNDS, 6, seed=0)
 
 
 def test_replanning_starts_from_the_last_observed_frame():

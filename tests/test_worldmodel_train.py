@@ -22,7 +22,7 @@ from swim.worldmodel.config import WorldModelJobConfig
 from swim.worldmodel.model import WorldModel
 from swim.worldmodel.data import ClipSequences, EpisodeSequences, batch_positions, collate
 from swim.synthetic.squares import write_clips, write_episodes
-from swim.worldmodel.trainer import TrainingError, load_model, train
+from swim.worldmodel.train import TrainingError, load, train
 
 os.environ["SWIM_PROGRESS"] = "0"
 JOB = WorldModelJobConfig.preset("debug")
@@ -111,7 +111,7 @@ def test_empty_data_sets_give_clear_errors(tmp_path: Path) -> None:
 def test_checkpoint_round_trip_is_bitwise(data: dict[str, Path], tmp_path: Path) -> None:
     result = train(JOB, ClipSequences(str(data["clips"]), 16), tmp_path / "run")
     assert result.precision["requested"] == "float32" and result.precision["resolved"] == "float32"  # debug pins float32
-    loaded = load_model(tmp_path / "run")
+    loaded, _ = load(tmp_path / "run")
     for k, v in weights(result.model).items():
         assert torch.equal(v, loaded.state_dict()[k]), k
     imgs = torch.randint(0, 256, (2, 3, 16, 16), dtype=torch.uint8)

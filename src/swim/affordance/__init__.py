@@ -6,7 +6,8 @@
 """
 
 from swim.affordance.config import AffordanceConfig, AffordanceModelConfig, AffordanceTrainConfig, SampleConfig
-from swim.affordance.model import AffordanceModel, Encoded, load
+from swim.affordance.model import AffordanceModel, Encoded
+from swim.affordance.train import load
 from swim.affordance.sample import Prediction, predict, propose
 
 __all__ = [

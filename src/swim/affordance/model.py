@@ -13,14 +13,13 @@ Images enter as float (B, 3, H, W) in 0..1 at ``config.image_size`` (ImageNet no
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from swim.affordance.config import AffordanceConfig, AffordanceModelConfig
+from swim.affordance.config import AffordanceModelConfig
 from swim.nn.resnet import ResNet, load_torchvision_weights
 
 _MEAN = (0.485, 0.456, 0.406)
@@ -154,23 +153,6 @@ class AffordanceModel(nn.Module):
         if grasp is None:
             grasp = self.best_keypoint(enc).detach()
         return enc, self.trajectory(enc.memory, grasp)
-
-
-def load(directory: str | Path, device: str | torch.device = "cpu") -> tuple[AffordanceModel, AffordanceConfig]:
-    """A trained G from a checkpoint directory (``config.json`` + ``model.safetensors``), or a training
-    output directory holding ``checkpoint/``; in eval mode."""
-    from swim.training import checkpoint
-
-    directory = Path(directory)
-    if (directory / "checkpoint").is_dir() and not checkpoint.exists(directory):
-        directory = directory / "checkpoint"
-    config = checkpoint.read_config(directory, AffordanceConfig)
-    assert isinstance(config, AffordanceConfig)
-    # the encoder's pretrained file was copied into the checkpoint's weights; do not require it again
-    model_cfg = AffordanceModelConfig.from_dict({**config.model.to_dict(), "pretrained": ""})
-    model = AffordanceModel(model_cfg)
-    checkpoint.load_weights(directory, model)
-    return model.to(device).eval(), config
 
 
 def parameter_count(model: nn.Module) -> int:

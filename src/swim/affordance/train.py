@@ -16,20 +16,17 @@ from typing import Any, Callable
 
 import torch
 
-from swim.affordance.config import AffordanceConfig
+from swim.affordance.config import AffordanceConfig, AffordanceModelConfig
 from swim.affordance.data import ClipSamples, StepBatches
 from swim.affordance.losses import losses
 from swim.affordance.model import AffordanceModel
 from swim.nn import precision as P
-from swim.config import ConfigError
 from swim.data.lock import claim
 from swim.progress import progress_bar
 from swim.training import checkpoint, distributed
+from swim.training.contract import CHECKPOINT, TrainResult, check_resumable, checkpoint_dir
 from swim.training.metrics import MetricsWriter
 from swim.training.rng import seed_everything
-
-CHECKPOINT = "checkpoint"
-
 
 def learning_rate(step: int, config: AffordanceConfig) -> float:
     """Linear warm-up over 5% of the steps, then cosine decay to 10% of ``train.lr``."""
@@ -41,35 +38,21 @@ def learning_rate(step: int, config: AffordanceConfig) -> float:
     return t.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, frac))))
 
 
-def _check_resumable(saved: AffordanceConfig, config: AffordanceConfig, path: Path) -> None:
-    # a resumed run may train longer (steps), nothing else may change under it
-    a = {**saved.to_dict(), "train": {**saved.train.to_dict(), "steps": 0}}
-    b = {**config.to_dict(), "train": {**config.train.to_dict(), "steps": 0}}
-    if a != b:
-        diff = sorted(
-            f"{part}.{k}" for part in a for k in a[part] if a[part][k] != b[part].get(k)
-        )
-        raise ConfigError(f"{path}: holds a run with another config (differs in {diff}); use a new --out or the same settings")
-
-
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
     return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
 
 
 def train(
+    config: AffordanceConfig,
     clips: str | Path,
     out: str | Path,
-    config: AffordanceConfig,
     *,
     stop_after: int | None = None,
     log: Callable[[str], None] = print,
-) -> dict[str, Any]:
-    """Train G on the clips in ``clips`` into ``out`` (resuming if ``out/checkpoint`` exists).
-
-    ``stop_after``: quit after this many steps in total without saving, as a killed job would (for tests).
-    Returns the last logged metrics and ``precision``, the record of the precision used
-    (:func:`swim.nn.precision.choice`). The clips are checked before ``out`` is created or touched.
-    """
+) -> TrainResult:
+    """Train G on the clips in ``clips`` into ``out`` (resuming if ``out/checkpoint`` exists; a resumed run may
+    train longer, nothing else may change under it). ``stop_after``: quit after this many steps in total without
+    saving, as a killed job would (for tests). The clips are checked before ``out`` is created or touched."""
     out = Path(out)
     t = config.train
     info = distributed.init(t.device)
@@ -83,7 +66,7 @@ def train(
 
 
 def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: int | None, log: Callable[[str], None],
-           info: distributed.DistInfo, precision: dict[str, Any]) -> dict[str, Any]:
+           info: distributed.DistInfo, precision: dict[str, Any]) -> TrainResult:
     """The body of :func:`train`, inputs checked and ``out`` held."""
     t = config.train
     seed_everything(t.seed)
@@ -96,7 +79,7 @@ def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: i
     ckpt = out / CHECKPOINT
     start = 0
     if checkpoint.exists(ckpt):
-        _check_resumable(checkpoint.read_config(ckpt, AffordanceConfig), config, ckpt)
+        check_resumable(checkpoint.read_config(ckpt, AffordanceConfig), config, ckpt, ["train.steps"])
         start = checkpoint.load(ckpt, model, optimizer).step
         if info.is_main:
             log(f"resuming {ckpt} at step {start}")
@@ -149,4 +132,16 @@ def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: i
                 distributed.barrier(info)
     finally:
         metrics.close()
-    return {**last, "precision": precision}
+    return TrainResult(step=step, metrics=last, out=out, model=model, precision=precision)
+
+
+def load(directory: str | Path, device: str | torch.device = "cpu") -> tuple[AffordanceModel, AffordanceConfig]:
+    """A trained G and its config from a training output folder or its ``checkpoint/``; in eval mode."""
+    directory = checkpoint_dir(directory)
+    config = checkpoint.read_config(directory, AffordanceConfig)
+    assert isinstance(config, AffordanceConfig)
+    # the encoder's pretrained file was copied into the checkpoint's weights; do not require it again
+    model_cfg = AffordanceModelConfig.from_dict({**config.model.to_dict(), "pretrained": ""})
+    model = AffordanceModel(model_cfg)
+    checkpoint.load_weights(directory, model)
+    return model.to(device).eval(), config

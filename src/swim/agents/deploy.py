@@ -166,7 +166,7 @@ def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model:
     if spec.actions != "affordance" and not isinstance(affordance, (CropSource, CartesianSource)):
         affordance = source_for(spec.actions, None, affordance[1].sample if affordance is not None else SampleConfig())
     from swim.agents.view import WorldModelView
-    from swim.worldmodel.trainer import load_model
+    from swim.worldmodel.train import load
 
-    view = WorldModelView(load_model(world_model), config.planning.precision, compile=config.planning.compile)
+    view = WorldModelView(load(world_model)[0], config.planning.precision, compile=config.planning.compile)
     return SwimAgent(view, episodes, config, affordance=affordance, name=kind)

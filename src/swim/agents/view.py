@@ -1,9 +1,9 @@
 """The world model W behind the planner's verbs (:class:`swim.planning.WorldModelAPI`).
 
 The planner speaks camera images, uint8 (..., H, W, 3) at the camera's size; W wants channels-first
-images at its own ``image_size``. This view converts (area resize), runs the rollouts in the planner's
-precision (``auto`` resolved for the model's device, :mod:`swim.nn.precision`), and returns the state after
-the last observed frame.
+images at its own ``image_size``. This view converts (area resize), runs the rollouts and the reward head in
+the planner's precision (``planning.precision``; ``auto`` resolved for the model's device once, here:
+:mod:`swim.nn.precision`), and returns the state after the last observed frame.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from swim.nn.precision import choice
+from swim.nn.precision import autocast, choice
 from swim.worldmodel.data import to_model_images
 from swim.worldmodel.model import WorldModel
 from swim.worldmodel.rssm import RSSMState
@@ -55,4 +55,5 @@ class WorldModelView:
 
     def reward(self, features: Tensor, goal: Tensor | None = None) -> Tensor:
         """features (..., F), goal features (F,) -> rewards (...)."""
-        return self.model.reward(features, goal)
+        with autocast(self.precision, self.model.device):
+            return self.model.reward(features, goal)

@@ -47,7 +47,7 @@ from swim.sim.env import SwimEnv
 from swim.sim.executor import Executor
 from swim.sim.tasks.base import get_task
 from swim.sim.world import World
-from swim.worldmodel.trainer import load_model
+from swim.worldmodel.train import load as load_w
 
 #: proposal sources: R_D's GMM, GMM samples re-anchored on G's grasps, G's own proposals
 SOURCES = ("gmm", "anchored", "affordance")
@@ -235,7 +235,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
             raise FileNotFoundError(f"{stages / need}: stage not finished; run `swim run` on {run} to the end first")
     episodes = task_episodes([str(stages / collection)], task)
     g = load(stages / names.AFFORDANCE)
-    view = WorldModelView(load_model(stages / model), cfg.agent.planning.precision, compile=cfg.agent.planning.compile)
+    view = WorldModelView(load_w(stages / model)[0], cfg.agent.planning.precision, compile=cfg.agent.planning.compile)
     agents = {}  # the agent `swim run` deploys, once per scoring variant, all over one view of W
     for name, over in variants.items():
         agent_cfg = cfg.agent.with_overrides(dict(base or {})).with_overrides(dict(over))

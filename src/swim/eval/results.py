@@ -17,7 +17,7 @@ from swim.eval.run_config import RunConfig, collection_seed, robots_of
 from swim.eval.run_state import Done, RunContext, RunState
 from swim.eval.stages import StageError
 from swim.machine import package_versions
-from swim.worldmodel.trainer import load_model
+from swim.worldmodel.train import load
 
 
 def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, Any]:
@@ -61,7 +61,7 @@ def run_pictures(ctx: RunContext, state: RunState) -> dict[str, tuple[Path, str]
         trials = first.trials["swim"][t].path
         eps = list(EpisodeDataset(trials / "episodes"))[:3]
         goals = [ctx.goals()(t, e.seed, c.image_size) for e in eps]
-        path = imagined_vs_real(load_model(first.models["swim"][robot]), eps, goals, pics_dir / f"rollouts_{robot}.png")
+        path = imagined_vs_real(load(first.models["swim"][robot])[0], eps, goals, pics_dir / f"rollouts_{robot}.png")
         pictures[path.name] = (path, f"{robot} / {t}: real frames of 3 trials with the goal image last (odd rows) and W's "
                                      "open-loop imagination of the executed plan from the first frame, then W's "
                                      "reconstruction of the goal (even rows).")

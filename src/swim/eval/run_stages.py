@@ -27,7 +27,7 @@ from swim.extraction.pipeline import run_extraction
 from swim.humanvideo.generate import generate
 from swim.sim.rollout import make_policy
 from swim.worldmodel.data import ClipSequences, EpisodeSequences
-from swim.worldmodel.trainer import train as train_w
+from swim.worldmodel.train import train as train_w
 
 
 def human_video(ctx: RunContext) -> Done:
@@ -60,7 +60,8 @@ def train_affordance(ctx: RunContext, clips: Path) -> Done:
 
 
 def _train_affordance(ctx: RunContext, clips: Path, folder: Path) -> dict[str, Any]:
-    return train_g(clips, folder, ctx.config.affordance, log=ctx.log)
+    r = train_g(ctx.config.affordance, clips, folder, log=ctx.log)
+    return {**r.metrics, "precision": r.precision}
 
 
 def pretrain(ctx: RunContext, clips: Path) -> Done:

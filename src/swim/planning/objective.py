@@ -24,20 +24,17 @@ from torch import Tensor
 from swim import actions as A
 from swim.planning.cem import PlanningError
 from swim.planning.config import PlanningConfig
-from swim.nn.precision import autocast, canonical
 
 
 @runtime_checkable
 class WorldModelAPI(Protocol):
-    """The verbs of the world model the planner uses (shapes as the world model documents them).
+    """The verbs of the world model the planner uses; its images are camera frames, uint8 channels-last, and it
+    runs its rollouts in its own precision (:class:`swim.agents.view.WorldModelView` puts a W behind them).
 
-    * ``observe(images (B, T, 3, H, W) uint8, actions (B, T - 1, 9)) -> state``: posterior after the frames;
+    * ``observe(images (B, T, H, W, 3) uint8, actions (B, T - 1, 9)) -> state``: posterior after the frames;
     * ``imagine(state, action_seqs (N, L, 9)) -> features (N, L, F)``: open-loop prior rollout from ``state``
       (a state of batch 1 is broadcast to the N sequences);
-    * ``features(images (N, 3, H, W) uint8) -> (N, F)``: features of single frames (goal features);
-
-    Images are channels-first, as :class:`swim.worldmodel.WorldModel` takes them; the planner's own
-    inputs (camera frames, goal images) are channels-last (H, W, 3) and converted here.
+    * ``features(images (N, H, W, 3) uint8) -> (N, F)``: features of single frames (goal features);
     * ``reward(features (..., F), goal (F,)) -> (...)``: the reward head, given the goal features (a head
       without goal conditioning ignores them).
     """
@@ -83,7 +80,6 @@ class GoalObjective:
         aggregate: str = "sum",
         reward_head_weight: float = 1.0,
         reward_head_is_distance: bool = True,
-        precision: str = "auto",
         goal_part: slice | None = None,
     ) -> None:
         if aggregate not in ("sum", "last"):
@@ -95,7 +91,6 @@ class GoalObjective:
         self.aggregate = aggregate
         self.weight = float(reward_head_weight)
         self.sign = -1.0 if reward_head_is_distance else 1.0
-        self.precision = canonical(precision, "GoalObjective precision")
         self.part = goal_part if goal_part is not None else slice(None)  # the feature entries the cosine compares
 
     @classmethod
@@ -119,24 +114,22 @@ class GoalObjective:
                 f"for {frames.shape[0]} frames"
             )
         with torch.inference_mode():
-            state = model.observe(frames.permute(0, 3, 1, 2)[None], executed[None])
-            goal = model.features(goal_image.permute(2, 0, 1)[None])[0]
+            state = model.observe(frames[None], executed[None])
+            goal = model.features(goal_image[None])[0]
         return cls.from_config(model, state, goal, config)
 
     @classmethod
     def from_config(cls, model: WorldModelAPI, state: Any, goal_features: Tensor, config: PlanningConfig) -> "GoalObjective":
         """Objective from a start ``state`` and goal features (F,), with the objective settings of ``config``."""
         return cls(model, state, goal_features, aggregate=config.aggregate, reward_head_weight=config.reward_head_weight,
-                   reward_head_is_distance=config.reward_head_is_distance, precision=config.precision,
+                   reward_head_is_distance=config.reward_head_is_distance,
                    goal_part=feature_part(model, config.goal_feature))
 
     def step_rewards(self, features: Tensor) -> Tensor:
         """r_t (N, L) float32 from predicted features (N, L, F)."""
         r = cosine_similarity(self.goal[self.part].to(features.device), features[..., self.part])
         if self.weight != 0.0:
-            with autocast(self.precision, features.device):
-                head = self.model.reward(features, self.goal.to(features.device))
-            head = head.float()
+            head = self.model.reward(features, self.goal.to(features.device)).float()
             if head.shape == r.shape + (1,):
                 head = head[..., 0]
             if head.shape != r.shape:
@@ -145,8 +138,7 @@ class GoalObjective:
         return r
 
     def __call__(self, action_seqs: Tensor) -> Tensor:
-        with autocast(self.precision, action_seqs.device):
-            feats = self.model.imagine(self.state, action_seqs)
+        feats = self.model.imagine(self.state, action_seqs)
         if feats.ndim != 3 or feats.shape[:2] != action_seqs.shape[:2]:
             raise PlanningError(f"imagine returned {tuple(feats.shape)} for actions {tuple(action_seqs.shape)}; expected (N, L, F)")
         r = self.step_rewards(feats)

@@ -25,7 +25,7 @@ put), so a padded plan does what the recorded one did.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -36,6 +36,7 @@ from swim import actions as A
 from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.features.base import cosine_distance
 from swim.planning.cem import ActionBounds, PlanningError, project
+from swim.planning.config import PlanningConfig
 
 
 def trajectory_goal_distances(goal: Tensor, frame_features: Sequence[Tensor], rank_by: str = "best",
@@ -225,23 +226,6 @@ def gmm_proposals(
     return GMMProposals(seqs=out, ranked=ranked, distances=dist, top=chosen)
 
 
-def episode_frame_features(
-    episodes: Iterable, encode: Callable[[np.ndarray], Tensor]
-) -> tuple[list[Tensor], list[np.ndarray]]:
-    """Frame features and actions of every episode (objects with ``rgb`` (T+1, H, W, 3) and ``actions``).
-
-    ``encode`` maps uint8 images (N, H, W, 3) to features (N, F) (a :mod:`swim.features` backend's
-    ``encode``, or the world model's ``features``). Episodes are read one at a time.
-    """
-    feats, acts = [], []
-    for ep in episodes:
-        feats.append(encode(ep.rgb).float())
-        acts.append(np.asarray(ep.actions, dtype=np.float32))
-    if not feats:
-        raise PlanningError("no episodes in R_D: collect some first with `swim collect` (or import with `swim data import-lerobot`)")
-    return feats, acts
-
-
 def complete_with_cartesian(seqs: Tensor, length: int, generator: torch.Generator, std: float = A.DELTA_STD,
                             bounds: ActionBounds | None = None) -> Tensor:
     """Extend (N, k, 9) sequences (e.g. G's grasp + post-grasp actions) to (N, length, 9) with random
@@ -255,3 +239,35 @@ def complete_with_cartesian(seqs: Tensor, length: int, generator: torch.Generato
         tail[..., A.DELTA] = std * torch.randn(n, length - k, 3, generator=generator, dtype=seqs.dtype, device=seqs.device)
         out = torch.cat([seqs, tail], dim=1)
     return project(out, bounds or ActionBounds())
+
+
+def initial_proposals(goal: Tensor | None, frame_features: Sequence[Tensor], actions: Sequence[np.ndarray],
+                      affordance_seqs: Tensor | None, config: PlanningConfig, bounds: ActionBounds, length: int,
+                      seed: int, *, views: Sequence[View] | None = None, view: View | None = None,
+                      anchors: np.ndarray | None = None) -> tuple[Tensor, GMMProposals | None]:
+    """CEM's first population (M + N, length, 9): ``config.gmm_proposals`` sequences from the GMM fitted to the
+    R_D trajectories nearest ``goal`` (F,) (frame features (T_i + 1, F), actions (T_i, 9) and, in the base frame,
+    ``views`` per episode; ``view`` the current camera), the first ``config.num_anchored`` of them re-anchored
+    on the base-frame grasp points ``anchors`` (A, 3); then the first ``config.affordance_proposals`` of G's
+    ``affordance_seqs`` (n, length, 9)."""
+    parts, gmm = [], None
+    if config.gmm_proposals > 0:
+        if config.gmm_frame == "base" and (views is None or view is None):
+            raise PlanningError("planning.gmm_frame = base needs the camera of every R_D episode and the current one; "
+                                "pass views and view, or set planning.gmm_frame=pixel")
+        k = config.num_anchored
+        if k and (anchors is None or len(anchors) < k):
+            raise PlanningError(f"planning.anchor_fraction asks for {k} GMM proposals anchored on G's grasps but "
+                                f"{0 if anchors is None else len(anchors)} grasp points were given")
+        gmm = gmm_proposals(goal, frame_features, actions, config.gmm_proposals, length, bounds, top=config.top_trajectories,
+                            components=config.gmm_components, rank_by=config.rank_by, seed=seed,
+                            views=views if config.gmm_frame == "base" else None, view=view,
+                            anchors=None if not k else np.asarray(anchors)[:k])
+        parts.append(gmm.seqs)
+    n = config.affordance_proposals
+    if n > 0:
+        got = 0 if affordance_seqs is None else affordance_seqs.shape[0]
+        if got < n:
+            raise PlanningError(f"config asks for {n} affordance-model proposals but {got} were given")
+        parts.append(affordance_seqs[:n])
+    return torch.cat(parts).float(), gmm

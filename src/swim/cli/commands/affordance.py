@@ -65,18 +65,17 @@ def _train(args: argparse.Namespace) -> int:
 
     config = config_from_args(AffordanceConfig, args)
     try:
-        last = train(args.clips, args.out, config)
+        result = train(config, args.clips, args.out)
     finally:
         distributed.shutdown()
-    metrics = {k: v for k, v in last.items() if k != "precision"}  # the precision was logged as training began
-    if metrics:
-        print(" ".join(f"{k}={v:.4g}" for k, v in sorted(metrics.items())))
+    if result.metrics:  # the precision was logged as training began
+        print(" ".join(f"{k}={v:.4g}" for k, v in sorted(result.metrics.items())))
     return 0
 
 
 def _evaluate(args: argparse.Namespace) -> int:
     from swim.affordance.evaluate import evaluate
-    from swim.affordance.model import load
+    from swim.affordance.train import load
 
     model, config = load(args.model)
     result = evaluate(model, args.clips, config, batch_size=args.batch_size, precision=args.precision)
@@ -115,7 +114,7 @@ def _read_depth(path: str, shape: tuple[int, int]) -> np.ndarray:
 
 def _overlay(args: argparse.Namespace) -> int:
     from swim.actions import spec_for
-    from swim.affordance.model import load
+    from swim.affordance.train import load
     from swim.affordance.overlay import draw_proposals
     from swim.affordance.sample import predict, propose
     from swim.atomic import write_with
@@ -149,7 +148,7 @@ def _overlay(args: argparse.Namespace) -> int:
 
 
 def _probe(args: argparse.Namespace) -> int:
-    from swim.affordance.model import load
+    from swim.affordance.train import load
     from swim.affordance.probe import probe
     from swim.sim.tasks.base import task_names
 

@@ -52,7 +52,7 @@ def _report(result) -> int:  # type: ignore[no-untyped-def]
 
 def _pretrain(args: argparse.Namespace) -> int:
     from swim.worldmodel.data import ClipSequences
-    from swim.worldmodel.trainer import train
+    from swim.worldmodel.train import train
 
     job = _job(args)
     source = ClipSequences(args.clips, job.model.image_size, job.train.clip_depth_range)
@@ -62,7 +62,7 @@ def _pretrain(args: argparse.Namespace) -> int:
 def _finetune(args: argparse.Namespace) -> int:
     from swim.data.lock import claim
     from swim.worldmodel.data import EpisodeSequences
-    from swim.worldmodel.trainer import init_checkpoint, train
+    from swim.worldmodel.train import init_checkpoint, train
 
     job = _job(args)
     source = EpisodeSequences(args.episodes, job.model.image_size, job.train.seq_len)
@@ -98,9 +98,9 @@ def _reward_labels(args: argparse.Namespace, backend):  # type: ignore[no-untype
 def _rollout(args: argparse.Namespace) -> int:
     from swim.worldmodel.data import EpisodeSequences, collate, sample_rng
     from swim.worldmodel.pictures import reconstructions_and_rollouts, save_png
-    from swim.worldmodel.trainer import load_model
+    from swim.worldmodel.train import load
 
-    model = load_model(args.model)
+    model, _ = load(args.model)
     # whole episodes (up to 64 frames) from their start, so the rollout is the real open-loop future
     source = EpisodeSequences(args.episodes, model.cfg.image_size, seq_len=64)
     items = [source.load(i, sample_rng(0, 0, i)) for i in range(min(args.count, len(source)))]

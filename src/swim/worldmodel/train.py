@@ -9,7 +9,6 @@ same update as one process on the whole batch.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -17,11 +16,11 @@ import torch
 import torch.distributed as dist
 
 from swim.data.lock import claim
-from swim.errors import SwimError
 from swim.nn.precision import choice
 from swim.progress import progress_bar
 from swim.training import checkpoint as ckpt
 from swim.training import distributed as D
+from swim.training.contract import CHECKPOINT, TrainingError, TrainResult, check_resumable, checkpoint_dir
 from swim.training.metrics import MetricsWriter
 from swim.training.rng import seed_everything
 from swim.worldmodel.config import WorldModelJobConfig
@@ -29,46 +28,24 @@ from swim.worldmodel.data import SequenceSource, batch_positions, collate, sampl
 from swim.worldmodel.model import WorldModel
 from swim.worldmodel.pictures import reconstructions_and_rollouts, save_png
 
-CHECKPOINT = "checkpoint"
+#: what a resumed run may change: how long to train, how often to log and save, where
+RESUMABLE = ("train.iterations", "train.checkpoint_every", "train.log_every", "train.pictures", "train.device")
 
 
-class TrainingError(SwimError, ValueError):
-    """A run that cannot start or resume as asked; the message says why and what to do."""
-
-
-@dataclass
-class TrainResult:
-    step: int
-    metrics: dict[str, float]  # the last logged window's means, ``train/...`` keys
-    out: Path
-    model: WorldModel
-    precision: dict[str, Any]  # the precision used (swim.nn.precision.choice: requested, resolved, why)
-
-
-def _schedule_free(job: WorldModelJobConfig) -> dict:
-    """The config without the fields a resumed run may change (how long to train, how often to log)."""
-    d = job.to_dict()
-    for key in ("iterations", "checkpoint_every", "log_every", "pictures", "device"):
-        d["train"].pop(key)
-    return d
-
-
-def load_model(directory: str | Path, device: str | torch.device = "cpu") -> WorldModel:
-    """A trained W from ``DIR`` (a training output folder or its ``checkpoint/``), in eval mode."""
-    path = Path(directory)
-    if not ckpt.exists(path) and ckpt.exists(path / CHECKPOINT):
-        path = path / CHECKPOINT
+def load(directory: str | Path, device: str | torch.device = "cpu") -> tuple[WorldModel, WorldModelJobConfig]:
+    """A trained W and its job config from a training output folder or its ``checkpoint/``; in eval mode."""
+    path = checkpoint_dir(directory)
     job = ckpt.read_config(path, WorldModelJobConfig)
-    model = WorldModel(job.model)  # type: ignore[attr-defined]
+    assert isinstance(job, WorldModelJobConfig)
+    model = WorldModel(job.model)
     ckpt.load_weights(path, model)
-    return model.to(device).eval()
+    return model.to(device).eval(), job
 
 
 def init_checkpoint(job: WorldModelJobConfig, init: str | Path) -> Path:
     """The checkpoint folder of ``--init`` (a training output or its ``checkpoint/``), checked to fit ``job``'s
     model and to hold whole weights; raises TrainingError or CheckpointError before anything is written."""
-    init_path = Path(init)
-    init_path = init_path / CHECKPOINT if ckpt.exists(init_path / CHECKPOINT) else init_path
+    init_path = checkpoint_dir(init)
     init_job = ckpt.read_config(init_path, WorldModelJobConfig)
     if init_job.model != job.model:  # type: ignore[attr-defined]
         raise TrainingError(
@@ -115,12 +92,7 @@ def _train(job: WorldModelJobConfig, source: SequenceSource, out: Path, init_pat
     step = 0
     resume = ckpt.exists(out / CHECKPOINT)
     if resume:
-        saved = ckpt.read_config(out / CHECKPOINT, WorldModelJobConfig)
-        if _schedule_free(saved) != _schedule_free(job):  # type: ignore[arg-type]
-            raise TrainingError(
-                f"{out}: holds a run with other settings ({out / CHECKPOINT / ckpt.CONFIG}); rerun with the same "
-                "preset/--set (only train.iterations, checkpoint_every, log_every, pictures may change) or pick a new --out"
-            )
+        check_resumable(ckpt.read_config(out / CHECKPOINT, WorldModelJobConfig), job, out / CHECKPOINT, RESUMABLE)
         step = ckpt.load(out / CHECKPOINT, model, opt).step
     elif init_path is not None:
         ckpt.load_weights(init_path, model)
@@ -161,9 +133,7 @@ def _train(job: WorldModelJobConfig, source: SequenceSource, out: Path, init_pat
                     window.clear()
                 bar.update(task, advance=1, status=f"loss {values['loss/total']:.1f}")
                 iteration_done = step % cfg.batches_per_iteration == 0
-                if iteration_done and ((step // cfg.batches_per_iteration) % cfg.checkpoint_every == 0 or step == total):
-                    _save(out, job, model, opt, step, info, picture_batch)
-                elif step == total:
+                if step == total or (iteration_done and (step // cfg.batches_per_iteration) % cfg.checkpoint_every == 0):
                     _save(out, job, model, opt, step, info, picture_batch)
                 if on_step is not None:
                     on_step(step)
