@@ -63,6 +63,31 @@ def test_fmt_formats_numbers_and_sequences() -> None:
     assert np.allclose(q, [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)])
 
 
+def test_rounded_and_full_precision_keep_a_scenes_number_text() -> None:
+    """``rounded`` writes what fixed-point formatting writes; ``full_precision`` keeps every digit."""
+    values = np.random.default_rng(0).uniform(-20, 20, 200)
+    assert mjcf.fmt(mjcf.rounded(values, 4)).split() == [f"{v:.4f}".rstrip("0").rstrip(".") for v in values]
+    assert mjcf.rounded(0.123456, 3) == 0.123
+    assert [float(t) for t in mjcf.full_precision(values).split()] == values.tolist()
+
+
+def test_mjcf_textures_meshes_and_ball_joints_compile() -> None:
+    sc = mjcf.MJCFScene("t")
+    mjcf.texture(sc.asset, "tex", "checker", (1, 1, 1), (0, 0, 0), mark="edge", markrgb=(0.5, 0.5, 0.5))
+    mjcf.material(sc.asset, "checked", texture="tex", texrepeat=mjcf.full_precision((2.5, 2.5)), texuniform=True,
+                  shininess=None)
+    mjcf.mesh(sc.asset, "quad", (0, 0, 0, 1, 0, 0, 1, 0, 1, 0, 0, 1), (0, 1, 2, 0, 2, 3),
+              texcoord=(0, 0, 1, 0, 1, 1, 0, 1), inertia="shell")
+    b = mjcf.body(sc.worldbody, "b", pos=(0, 0, 1))
+    mjcf.ball(b, "wrist")
+    mjcf.ellipsoid(b, "egg", (0.03, 0.02, 0.04), material="checked")
+    mjcf.geom(b, "face", "mesh", mesh="quad", material="checked", contype=0, conaffinity=0)  # a flat mesh has no hull
+    m = mujoco.MjModel.from_xml_string(sc.to_xml())
+    assert m.ntex == 1 and m.nmesh == 1 and m.jnt_type[0] == mujoco.mjtJoint.mjJNT_BALL
+    assert tuple(m.mat_texrepeat[0]) == (2.5, 2.5) and m.mat_shininess[0] == 0.5  # MuJoCo's default kept
+    assert np.allclose(m.geom_size[m.geom("egg").id], (0.03, 0.02, 0.04))
+
+
 def test_rendered_depth_deprojects_onto_the_true_surfaces() -> None:
     """MuJoCo camera -> swim.camera: every pixel of the counter and of the back wall deprojects onto
     that box's surface, and a known point (the door's front centre) projects onto the door's pixels."""

@@ -1,10 +1,12 @@
 """Small helpers that build MJCF (MuJoCo XML) from primitives with :mod:`xml.etree.ElementTree`.
 
-Nothing here reads or downloads asset files: scenes are boxes, capsules, cylinders, spheres and
-planes with rgba materials. Numbers and tuples become space-separated attribute strings; ``None``
-attributes are left out. A scene is assembled in an :class:`MJCFScene` whose sections
-(``worldbody``, ``asset``, ``actuator``, ``equality``, ``contact``, ``default``) robots and tasks add
-to; :meth:`MJCFScene.to_xml` returns the string for ``mujoco.MjModel.from_xml_string``.
+Nothing here reads or downloads asset files: scenes are boxes, capsules, cylinders, spheres, ellipsoids,
+planes and inline meshes with rgba or procedural-texture materials. Numbers and tuples become
+space-separated attribute strings (:func:`fmt`; :func:`rounded` and :func:`full_precision` where a scene
+must keep its numbers' exact text); ``None`` attributes are left out. A scene is assembled in an
+:class:`MJCFScene` whose sections (``worldbody``, ``asset``, ``actuator``, ``equality``, ``contact``,
+``default``) robots and tasks add to; :meth:`MJCFScene.to_xml` returns the string for
+``mujoco.MjModel.from_xml_string``.
 
 Example::
 
@@ -19,7 +21,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from typing import Any, Sequence
+from typing import Any, Sequence, overload
 
 import numpy as np
 
@@ -37,6 +39,26 @@ def fmt(value: Any) -> str:
     if isinstance(value, (float, np.floating)):
         return f"{float(value):.6g}"
     return " ".join(fmt(v) for v in np.asarray(value).reshape(-1).tolist())
+
+
+@overload
+def rounded(value: float, decimals: int) -> float: ...
+@overload
+def rounded(value: Vec, decimals: int) -> list[float]: ...
+def rounded(value: float | Vec, decimals: int) -> float | list[float]:
+    """``value`` (a number, or a flat list of a sequence's numbers) rounded to ``decimals`` places.
+
+    :func:`fmt` then writes it on that fixed grid (the text ``f"{v:.4f}"`` gives, for |v| < 100 at 4 places)
+    instead of at 6 significant digits.
+    """
+    if np.ndim(value) == 0:
+        return round(float(value), decimals)
+    return [round(v, decimals) for v in np.asarray(value, dtype=np.float64).reshape(-1).tolist()]
+
+
+def full_precision(value: float | Vec) -> str:
+    """``value`` as MJCF text with every digit kept (shortest round trip), where :func:`fmt` would round."""
+    return " ".join(repr(float(v)) for v in np.asarray(value, dtype=np.float64).reshape(-1).tolist())
 
 
 def element(parent: ET.Element | None, tag: str, **attrs: Any) -> ET.Element:
@@ -75,8 +97,11 @@ def body(parent: ET.Element, name: str, pos: Vec = (0, 0, 0), quat: Vec | None =
     return element(parent, "body", name=name, pos=pos, quat=quat, **attrs)
 
 
-def geom(parent: ET.Element, name: str | None, type_: str, size: Vec, **attrs: Any) -> ET.Element:
-    """A ``<geom>`` of any type; ``rgba``, ``material``, ``pos``, ``quat``, ``fromto``, ``mass``... pass through."""
+def geom(parent: ET.Element, name: str | None, type_: str, size: Vec | None = None, **attrs: Any) -> ET.Element:
+    """A ``<geom>`` of any type; ``rgba``, ``material``, ``pos``, ``quat``, ``fromto``, ``mass``... pass through.
+
+    ``size`` may be left out where the geom takes it from elsewhere (a ``mesh`` geom from its mesh).
+    """
     return element(parent, "geom", name=name, type=type_, size=size, **attrs)
 
 
@@ -101,6 +126,11 @@ def sphere(parent: ET.Element, name: str | None, radius: float, **attrs: Any) ->
     return geom(parent, name, "sphere", (radius,), **attrs)
 
 
+def ellipsoid(parent: ET.Element, name: str | None, radii: Vec, **attrs: Any) -> ET.Element:
+    """An ellipsoid of semi-axes ``radii`` (3,) along the local x, y, z."""
+    return geom(parent, name, "ellipsoid", radii, **attrs)
+
+
 def hinge(parent: ET.Element, name: str, axis: Vec = (0, 0, 1), range_: Vec | None = None, **attrs: Any) -> ET.Element:
     """A hinge joint (rad) about ``axis`` through the body origin (or ``pos``)."""
     limited = None if range_ is None else True
@@ -111,6 +141,11 @@ def slide(parent: ET.Element, name: str, axis: Vec = (1, 0, 0), range_: Vec | No
     """A prismatic joint (m) along ``axis``."""
     limited = None if range_ is None else True
     return element(parent, "joint", name=name, type="slide", axis=axis, range=range_, limited=limited, **attrs)
+
+
+def ball(parent: ET.Element, name: str, **attrs: Any) -> ET.Element:
+    """A 3-DoF ball joint (any rotation about the body origin, or ``pos``)."""
+    return element(parent, "joint", name=name, type="ball", **attrs)
 
 
 def freejoint(parent: ET.Element, name: str) -> ET.Element:
@@ -141,12 +176,38 @@ def look_at_xyaxes(eye: Vec, target: Vec, up: Vec = (0, 0, 1)) -> np.ndarray:
     return np.concatenate([right, cam_up])
 
 
-def material(asset: ET.Element, name: str, rgba: Vec, specular: float = 0.2, shininess: float = 0.2) -> ET.Element:
-    return element(asset, "material", name=name, rgba=rgba, specular=specular, shininess=shininess)
+def material(asset: ET.Element, name: str, rgba: Vec | None = None, specular: float = 0.2, shininess: float | None = 0.2,
+             **attrs: Any) -> ET.Element:
+    """A ``<material>`` of colour ``rgba`` or of a ``texture`` (``texrepeat``, ``texuniform``... pass through).
+
+    ``rgba`` or ``shininess`` None keeps MuJoCo's default (white, 0.5).
+    """
+    return element(asset, "material", name=name, rgba=rgba, specular=specular, shininess=shininess, **attrs)
 
 
-def light(parent: ET.Element, name: str, pos: Vec, dir_: Vec = (0, 0, -1), diffuse: Vec = (0.7, 0.7, 0.7), directional: bool = False) -> ET.Element:
-    return element(parent, "light", name=name, pos=pos, dir=dir_, diffuse=diffuse, directional=directional, castshadow=False)
+def texture(asset: ET.Element, name: str, builtin: str, rgb1: Vec, rgb2: Vec | None = None, width: int = 64, height: int = 64,
+            type_: str = "2d", **attrs: Any) -> ET.Element:
+    """A procedural ``<texture>`` (``builtin``: checker, gradient or flat) of ``width`` x ``height`` texels.
+
+    Marks pass through: ``mark`` (edge, cross, random), ``markrgb``, ``random`` (the fraction of marked texels).
+    """
+    return element(asset, "texture", name=name, type=type_, builtin=builtin, width=width, height=height, rgb1=rgb1, rgb2=rgb2,
+                   **attrs)
+
+
+def mesh(asset: ET.Element, name: str, vertex: Vec, face: Sequence[int], **attrs: Any) -> ET.Element:
+    """An inline ``<mesh>`` of ``vertex`` (3 numbers a vertex) and ``face`` (3 vertex indices a triangle).
+
+    ``texcoord`` (2 numbers a vertex), ``inertia``... pass through.
+    """
+    return element(asset, "mesh", name=name, vertex=vertex, face=face, **attrs)
+
+
+def light(parent: ET.Element, name: str, pos: Vec, dir_: Vec = (0, 0, -1), diffuse: Vec = (0.7, 0.7, 0.7), directional: bool = False,
+          **attrs: Any) -> ET.Element:
+    """A light without shadows; ``specular``, ``ambient``... pass through."""
+    return element(parent, "light", name=name, pos=pos, dir=dir_, diffuse=diffuse, directional=directional, castshadow=False,
+                   **attrs)
 
 
 def position_actuator(actuator: ET.Element, name: str, joint: str, kp: float, ctrlrange: Vec, forcerange: Vec | None = None, kv: float | None = None) -> ET.Element:
