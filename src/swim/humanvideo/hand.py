@@ -8,9 +8,13 @@ from a ball joint at the wrist so that it can point back to the body whatever th
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
+
+from swim.sim import mjcf
+from swim.sim.mjcf import rounded
 
 # (name, base x, base y for a right hand, phalanx lengths, radius)
 _FINGERS = (
@@ -23,6 +27,8 @@ PALM_HALF = (0.047, 0.040, 0.0135)  # half sizes of the palm box (m)
 # curl per joint as a fraction of the finger's closing scalar c in [0, 1]
 _CURL = (1.45, 1.7, 1.2)
 _THUMB_CURL = (0.9, 1.0, 0.9)
+# hand geoms collide with the scene only (contype 1 / conaffinity 2; scene geoms are 2 / 1)
+_COLLIDES = {"contype": 1, "conaffinity": 2, "condim": 1, "material": "skin"}
 
 SKIN_TONES = (
     (0.96, 0.80, 0.69),
@@ -67,48 +73,47 @@ def curl_angles(finger: str, c: float) -> np.ndarray:
     return np.asarray(_THUMB_CURL if finger == "thumb" else _CURL) * float(c)
 
 
-def hand_mjcf(style: HandStyle) -> tuple[str, str]:
-    """(asset xml, body xml) of the hand; geoms are named ``hand_*`` (palm and fingers) and ``arm_*``."""
+def add_hand(asset: ET.Element, worldbody: ET.Element, style: HandStyle) -> None:
+    """The hand's materials into ``asset`` and the hand with its forearm into ``worldbody``; geoms are named
+    ``hand_*`` (palm and fingers) and ``arm_*``.
+
+    Numbers are rounded as the hand has always been written (0.1 mm, the fingers 0.01 mm), so that its models
+    stay bit-identical.
+    """
     s = style.scale
     mirror = -1.0 if style.side == "left" else 1.0
-    skin = " ".join(f"{c:.4f}" for c in style.skin)
-    sleeve = " ".join(f"{c:.4f}" for c in style.sleeve) if style.sleeve else None
-    asset = (
-        f'<material name="skin" rgba="{skin} 1" specular="0.15" shininess="0.25"/>'
-        + (f'<material name="sleeve" rgba="{sleeve} 1" specular="0.05"/>' if sleeve else "")
-    )
-    # hand geoms collide with the scene only (contype 1 / conaffinity 2; scene geoms are 2 / 1)
-    col = 'contype="1" conaffinity="2" condim="1" material="skin"'
+    mjcf.material(asset, "skin", rgba=rounded((*style.skin, 1), 4), specular=0.15, shininess=0.25)
+    if style.sleeve:
+        mjcf.material(asset, "sleeve", rgba=rounded((*style.sleeve, 1), 4), specular=0.05, shininess=None)
     px, py, pz = (v * s for v in PALM_HALF)
-    parts = [
-        '<body name="hand" pos="0 0 -3">',
-        '<freejoint name="hand_root"/>',
-        f'<geom name="hand_palm" type="ellipsoid" size="{px * 1.08:.4f} {py * 1.1:.4f} {pz * 1.25:.4f}" {col} mass="0.3"/>',
-        # knuckle ridge and heel round the box off so that it reads as a palm
-        f'<geom name="hand_knuckles" type="capsule" fromto="{px*0.95:.4f} {-py*0.95:.4f} 0 {px*0.95:.4f} {py*0.95:.4f} 0" size="{pz*1.05:.4f}" {col}/>',
-        f'<geom name="hand_heel" type="capsule" fromto="{-px*0.9:.4f} {-py*0.8:.4f} 0 {-px*0.9:.4f} {py*0.8:.4f} 0" size="{pz*1.1:.4f}" {col}/>',
-    ]
+    hand = mjcf.body(worldbody, "hand", pos=(0, 0, -3))
+    mjcf.freejoint(hand, "hand_root")
+    mjcf.ellipsoid(hand, "hand_palm", rounded((px * 1.08, py * 1.1, pz * 1.25), 4), mass=0.3, **_COLLIDES)
+    # knuckle ridge and heel round the box off so that it reads as a palm: capsules across it at x, from -y to y
+    for part, x, y, radius in (("knuckles", px * 0.95, py * 0.95, pz * 1.05), ("heel", -px * 0.9, py * 0.8, pz * 1.1)):
+        mjcf.capsule(hand, f"hand_{part}", rounded(radius, 4), fromto=rounded((x, -y, 0, x, y, 0), 4), **_COLLIDES)
     for name, bx, by, lengths, radius in _FINGERS:
-        parts.append(_finger(name, (bx * s, mirror * by * s, 0.0), (1.0, 0.0, 0.0), [l * s for l in lengths], radius * s, col, mirror))
+        _finger(hand, name, (bx * s, mirror * by * s, 0.0), (1.0, 0.0, 0.0), [l * s for l in lengths], radius * s, mirror)
     # thumb: from the side of the palm near the wrist, pointing forward, sideways and towards the palm side
     tdir = np.array([0.70, -0.62 * mirror, 0.25])
-    parts.append(_finger("thumb", (-0.012 * s, -mirror * 0.038 * s, 0.004 * s), tuple(tdir / np.linalg.norm(tdir)),
-                         [0.036 * s, 0.030 * s, 0.024 * s], 0.0105 * s, col, mirror))
-    arm_mat = 'material="sleeve"' if sleeve else 'material="skin"'
-    parts += [
-        f'<body name="arm" pos="{-px:.4f} 0 0">',
-        '<joint name="hand_wrist" type="ball"/>',
-        f'<geom name="arm_wrist" type="capsule" fromto="0 0 0 {-0.12*s:.4f} 0 0" size="{0.025*s:.4f}" contype="0" conaffinity="0" material="skin"/>',
-        f'<geom name="arm_fore" type="capsule" fromto="{-0.10*s:.4f} 0 0 {-0.30*s:.4f} 0 0" size="{0.032*s:.4f}" contype="0" conaffinity="0" {arm_mat}/>',
-        f'<geom name="arm_upper" type="capsule" fromto="{-0.30*s:.4f} 0 0 {-0.80*s:.4f} 0 0" size="{0.036*s:.4f}" contype="0" conaffinity="0" {arm_mat}/>',
-        "</body>",
-        "</body>",
-    ]
-    return asset, "".join(parts)
+    _finger(hand, "thumb", (-0.012 * s, -mirror * 0.038 * s, 0.004 * s), tuple(tdir / np.linalg.norm(tdir)),
+            [0.036 * s, 0.030 * s, 0.024 * s], 0.0105 * s, mirror)
+    arm = mjcf.body(hand, "arm", pos=rounded((-px, 0, 0), 4))
+    mjcf.ball(arm, "hand_wrist")
+    sleeve = "sleeve" if style.sleeve else "skin"
+    arm_parts = (  # name, from and to along -x, radius, material
+        ("wrist", 0.0, 0.12, 0.025, "skin"),
+        ("fore", 0.10, 0.30, 0.032, sleeve),
+        ("upper", 0.30, 0.80, 0.036, sleeve),
+    )
+    for part, start, stop, radius, mat in arm_parts:
+        mjcf.capsule(arm, f"arm_{part}", rounded(radius * s, 4), fromto=rounded((-start * s, 0, 0, -stop * s, 0, 0), 4),
+                     contype=0, conaffinity=0, material=mat)
 
 
-def _finger(name: str, base: tuple[float, float, float], direction: tuple[float, float, float], lengths: list[float],
-            radius: float, col: str, mirror: float) -> str:
+def _finger(parent: ET.Element, name: str, base: tuple[float, float, float], direction: tuple[float, float, float],
+            lengths: list[float], radius: float, mirror: float) -> None:
+    """A chain of three phalanx bodies under ``parent``, each a capsule on a hinge that curls it towards the palm."""
     d = np.asarray(direction, dtype=float)
     # local frame of the finger: x along the finger, curl axis chosen so that positive angles bend towards +z (palm side)
     z = np.array([0.0, 0.0, 1.0])
@@ -118,16 +123,11 @@ def _finger(name: str, base: tuple[float, float, float], direction: tuple[float,
         # the thumb curls across the palm, about an axis between the palm normal and the finger direction
         axis = np.cross(d, np.array([0.0, mirror * 1.0, 0.0]))
         axis = axis / np.linalg.norm(axis)
-    out = []
     pos = np.asarray(base, dtype=float)
     for i, length in enumerate(lengths):
         r = radius * (1.0 - 0.08 * i)
         tip = d * length
         rel = pos if i == 0 else d * lengths[i - 1]
-        out.append(
-            f'<body name="hand_{name}_{i}" pos="{rel[0]:.5f} {rel[1]:.5f} {rel[2]:.5f}">'
-            f'<joint name="hand_{name}_j{i}" type="hinge" axis="{axis[0]:.5f} {axis[1]:.5f} {axis[2]:.5f}" range="-0.1 2.0"/>'
-            f'<geom name="hand_{name}_g{i}" type="capsule" fromto="0 0 0 {tip[0]:.5f} {tip[1]:.5f} {tip[2]:.5f}" size="{r:.5f}" {col}/>'
-        )
-    out.append("</body>" * len(lengths))
-    return "".join(out)
+        parent = mjcf.body(parent, f"hand_{name}_{i}", pos=rounded(rel, 5))
+        mjcf.hinge(parent, f"hand_{name}_j{i}", axis=rounded(axis, 5), range_=(-0.1, 2.0))
+        mjcf.capsule(parent, f"hand_{name}_g{i}", rounded(r, 5), fromto=rounded((0, 0, 0, *tip), 5), **_COLLIDES)

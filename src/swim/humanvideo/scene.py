@@ -6,6 +6,8 @@ and the contacts (MuJoCo's collision detector), which are the ground truth of wh
 
 from __future__ import annotations
 
+import copy
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import swim.sim.rendering  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
@@ -13,7 +15,7 @@ import mujoco
 import numpy as np
 
 from swim.humanvideo import geometry as geo
-from swim.humanvideo.hand import HandStyle, curl_angles, finger_joints, finger_names, hand_mjcf
+from swim.humanvideo.hand import HandStyle, add_hand, curl_angles, finger_joints, finger_names
 from swim.humanvideo.kitchen import Manipulable, Kitchen
 
 CAMERA = "head"
@@ -41,13 +43,18 @@ class Pose:
         return Pose(-self.rot.T @ self.pos, self.rot.T)
 
 
+def scene_mjcf(kitchen: Kitchen, style: HandStyle) -> str:
+    """The MJCF of ``kitchen`` with a hand of ``style`` (added to a copy: a kitchen can take more than one hand)."""
+    document = copy.deepcopy(kitchen.document)
+    add_hand(document.find("asset"), document.find("worldbody"), style)
+    return ET.tostring(document, encoding="unicode")
+
+
 class Scene:
     """A compiled kitchen with one hand; geoms grouped into hand, arm and per-object sets."""
 
     def __init__(self, kitchen: Kitchen, style: HandStyle) -> None:
-        asset, body = hand_mjcf(style)
-        xml = kitchen.xml.replace("{HAND_ASSET}", asset).replace("{HAND_BODY}", body)
-        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.model = mujoco.MjModel.from_xml_string(scene_mjcf(kitchen, style))
         self.data = mujoco.MjData(self.model)
         self.kitchen = kitchen
         self.style = style
