@@ -27,7 +27,8 @@ def test_presets():
     paper = RunConfig.preset("paper")
     assert paper.agent.planning.gmm_proposals == 1400 and paper.agent.planning.affordance_proposals == 600
     assert paper.agent.planning.iterations == 3 and paper.trials == 25 and paper.continual_iterations == 50
-    assert paper.finetune.iterations == 300 and paper.finetune.batch_size == 24 and paper.pretrain.train.iterations == 6000
+    assert paper.finetune.iterations == 200 and paper.finetune.batch_size == 24 and paper.pretrain.train.iterations == 6000
+    assert paper.joint_iterations() == 300  # the paper's joint W: 300 against a single-task W's 200
     assert paper.pretrain.model.deter == 600 and paper.pretrain.model.stoch == 50
     assert set(paper.agents) == {"swim", "mbrl_affordance", "bc_affordance"} and len(paper.tasks) == 6
     quick = RunConfig.preset("quick")
@@ -38,6 +39,11 @@ def test_presets():
     assert medium.affordance == quick.affordance and medium.episodes_per_task > quick.episodes_per_task
     assert medium.pretrain.train.iterations > quick.pretrain.train.iterations and medium.finetune.iterations > quick.finetune.iterations
     assert "medium" in RunConfig.preset_names()
+    assert medium.joint_iterations() == 3 * medium.finetune.iterations and quick.joint_iterations() == quick.finetune.iterations
+    saved = medium.to_dict()
+    assert RunConfig.from_dict(saved).joint_iterations() == 3 * medium.finetune.iterations
+    del saved["joint_finetune_scale"]  # a config saved before the field existed trained a joint W as long as a single one
+    assert RunConfig.from_dict(saved).joint_iterations() == medium.finetune.iterations
     assert robots_of(paper.tasks) == {"franka": ["cabinet", "veggies", "knife"], "stretch": ["drawer", "dishwasher", "can"]}
     with pytest.raises(ValueError, match="tasks"):
         RunConfig.preset("debug").with_overrides({"tasks": "cabinet,nope"})

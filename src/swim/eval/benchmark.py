@@ -73,7 +73,8 @@ def run_stages(ctx: RunContext) -> RunState:
 
 def run_round(ctx: RunContext, state: RunState, k: int) -> Round:
     """Round ``k`` on R_D of :func:`round_data`: the W of each agent of :func:`round_agents` (round 0: from the
-    pre-trained W or from scratch, the fine-tuning schedule; round k: from round k-1's W, ``continual_iterations``),
+    pre-trained W or from scratch, the fine-tuning schedule, a joint W's scaled by ``joint_finetune_scale``; round k:
+    from round k-1's W, ``continual_iterations``),
     then every such agent's trials in every task."""
     c = ctx.config
     agents = round_agents(c, k)
@@ -83,7 +84,8 @@ def run_round(ctx: RunContext, state: RunState, k: int) -> Round:
             roots = [r for t in tasks for r in rnd.rd[kind.actions][t]]
             labels = [label(ctx, root).path for root in roots]
             if k == 0:
-                init, iterations = (state.pretrain if kind.pretrained else None), None
+                init = state.pretrain if kind.pretrained else None
+                iterations = c.joint_iterations() if kind.world_model == "joint" else None
             else:
                 init, iterations = state.rounds[k - 1].models[kind.name][key], c.continual_iterations
             rnd.models.setdefault(kind.name, {})[key] = finetune(ctx, kind, key, k, roots, labels, init, iterations).path

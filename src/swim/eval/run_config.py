@@ -28,7 +28,10 @@ class RunConfig(Config):
     extraction: ExtractionConfig = ExtractionConfig()
     affordance: AffordanceConfig = AffordanceConfig()
     pretrain: WorldModelJobConfig = WorldModelJobConfig()
-    finetune: TrainConfig = TrainConfig(batch_size=24, iterations=300)  # joint model: 300 iterations, batch 24
+    finetune: TrainConfig = TrainConfig(batch_size=24, iterations=200)  # a single-task W: 200 iterations, batch 24
+    #: a joint W (one per robot, trained on all its tasks' episodes) trains ``finetune.iterations`` x this: the paper's
+    #: 300 against 200; 3.0 gives each task's episodes as many passes as a single W gives its own (three tasks a robot)
+    joint_finetune_scale: float = 1.5
     episodes_per_task: int = 50
     image_size: int = 64  # camera size of the simulated robots
     features: str = "efficientnet_lite0"  # goal-distance space of the reward labels (and BC): or "r3m"
@@ -42,9 +45,10 @@ class RunConfig(Config):
 
     PRESETS: ClassVar = {
         "debug": {"tasks": ("cabinet", "drawer"), "human_clips": 10, "episodes_per_task": 4, "trials": 2,
-                  "feature_input_size": 64, "agents": ("swim", "bc_affordance"), "continual_iterations": 1},
+                  "feature_input_size": 64, "agents": ("swim", "bc_affordance"), "continual_iterations": 1,
+                  "joint_finetune_scale": 1.0},
         "quick": {"human_clips": 60, "episodes_per_task": 25, "feature_input_size": 128, "agents": ("swim", "bc_affordance"),
-                  "continual_iterations": 2},
+                  "continual_iterations": 2, "joint_finetune_scale": 1.0},
         "paper": {},
     }
     #: preset values of nested fields (Config.PRESETS holds only this class's own fields)
@@ -59,14 +63,15 @@ class RunConfig(Config):
                   "pretrain.train.iterations": "4", "pretrain.train.batches_per_iteration": "25",
                   "finetune.iterations": "6", "finetune.batches_per_iteration": "25", "finetune.batch_size": "12",
                   "finetune.seq_len": "10", "finetune.pictures": "false", "pretrain.train.pictures": "false"},
-        "paper": {"finetune.seq_len": "10", "finetune.iterations": "300", "finetune.batch_size": "24"},
+        "paper": {"finetune.seq_len": "10", "finetune.iterations": "200", "finetune.batch_size": "24"},
     }
 
-    #: ``medium``: quick's W trained longer on more data, for success in about 15 minutes on 2 cores (docs/run.md). G keeps
-    #: quick's 60 steps: a 600-step G made success worse (seed 0: 0.44 against 0.49; knife 0.16 against 0.32)
+    #: ``medium``: quick's W trained longer on more data, the joint W as many passes over each task's episodes as a single
+    #: W (3 x 20 iterations: SWIM 0.52 -> 0.56 over three seeds), for success in under 30 minutes a seed on 2 cores
+    #: (docs/run.md). G keeps quick's 60 steps: a 600-step G made success worse (seed 0: 0.44 against 0.49)
     DERIVED_PRESETS: ClassVar = {
-        "medium": ("quick", {"human_clips": "200", "episodes_per_task": "40",
-                             "pretrain.train.iterations": "24", "finetune.iterations": "20", "continual_iterations": "4"}),
+        "medium": ("quick", {"human_clips": "200", "episodes_per_task": "40", "pretrain.train.iterations": "24",
+                             "finetune.iterations": "20", "joint_finetune_scale": "3", "continual_iterations": "4"}),
     }
 
     @classmethod
@@ -85,6 +90,7 @@ class RunConfig(Config):
                    "(continual_rounds + 1) x trials must be <= 1000 (each round's trials in fresh worlds 100000 + 1000 s + ...)")
         self.check(self.continual_rounds >= 0, "continual_rounds", "must be >= 0")
         self.check(self.continual_iterations >= 1, "continual_iterations", "must be >= 1")
+        self.check(self.joint_finetune_scale > 0, "joint_finetune_scale", "must be > 0 (1.0: a joint W trains as long as a single one)")
         self.check(all(a in AGENTS for a in self.agents) and "swim" in self.agents, "agents",
                    f"choose among {', '.join(AGENTS)}, swim included")
         self.check(self.features in ("efficientnet_lite0", "r3m"), "features", "efficientnet_lite0 or r3m")
@@ -100,6 +106,16 @@ class RunConfig(Config):
         return self.with_overrides({"affordance.train.seed": str(self.affordance.train.seed + self.seed),
                                     "pretrain.train.seed": str(self.pretrain.train.seed + self.seed),
                                     "finetune.seed": str(self.finetune.seed + self.seed)})
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "RunConfig":
+        """As :meth:`Config.from_dict`; a config saved before ``joint_finetune_scale`` existed trained a joint W as
+        long as a single one."""
+        return super().from_dict({"joint_finetune_scale": 1.0, **data})
+
+    def joint_iterations(self) -> int:
+        """Round 0's fine-tuning iterations of a joint W: ``finetune.iterations`` x ``joint_finetune_scale``, at least 1."""
+        return max(1, round(self.finetune.iterations * self.joint_finetune_scale))
 
     def finetune_job(self, iterations: int | None = None) -> WorldModelJobConfig:
         """The fine-tuning job: the pre-trained model's architecture with the fine-tuning schedule."""
