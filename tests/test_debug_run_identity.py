@@ -8,7 +8,8 @@ came to run the training-time prior step (the scores in ``first_plan.npz`` moved
 where W's reward head came to see the goal's features (``WorldModelConfig.reward_goal``: new weights and plans), and
 again where debug's planner came to filter grasp rotations (``planning.rotation_floor``: new plans) and where the
 filter's rates came to leave the agent's own trials out (the continual round's plans), and where the run's settings
-gained ``joint_finetune_scale`` (1.0 in debug: the same weights, episodes and results but that setting), with
+gained ``joint_finetune_scale`` (1.0 in debug: the same weights, episodes and results but that setting) and where the
+continual round's GMM came to fit the collection's episodes only (``agent.gmm_data``: the round-1 plans), with
 
     PYTHONPATH=src python tests/test_debug_run_identity.py
 

@@ -86,12 +86,13 @@ def test_trials_open_and_closed_loop(setup):
     assert s["trials"] == 2 and s["seeds"] == [11, 12] and 0 <= s["success_rate"] <= 1 and len(res.plan_seconds) == 2
     assert s["precision"]["requested"] == "float32" and s["precision"]["resolved"] == "float32"  # debug pins float32
     assert all(e.actions.shape == (agent.config.plan_length, A.DIM) and e.policy == "swim" for e in res.episodes)
-    # trials that join R_D (a continual round) are planned with, but the rotation filter's rates stay the
-    # collection's: the trials tried only the rotations the filter let through
-    with_trials = build_agent("swim", task_episodes([str(setup / "rd")], "cabinet") + res.episodes, agent.config,
-                              world_model=str(setup / "W"))
-    assert len(with_trials.actions) == len(agent.actions) + 2 and len(with_trials.grasps[0]) == len(agent.actions)
-    assert all(np.array_equal(a, b) for a, b in zip(with_trials.grasps[0], agent.grasps[0]))
+    # trials that join R_D (a continual round): the GMM fits them only with gmm_data=all; the rotation filter's rates
+    # stay the collection's either way (the trials tried only the rotations the filter let through)
+    rd = task_episodes([str(setup / "rd")], "cabinet") + res.episodes
+    for data, extra in (("exploration", 0), ("all", 2)):
+        with_trials = build_agent("swim", rd, agent.config.with_overrides({"gmm_data": data}), world_model=str(setup / "W"))
+        assert len(with_trials.actions) == len(agent.actions) + extra and len(with_trials.grasps[0]) == len(agent.actions)
+        assert all(np.array_equal(a, b) for a, b in zip(with_trials.grasps[0], agent.grasps[0]))
     closed = run_trials(_agent(setup, closed_loop="true"), "cabinet", 1, seed=11, closed_loop=True)
     assert len(closed.plan_seconds) == agent.config.plan_length  # one plan per executed step
     assert closed.episodes[0].actions.shape == (agent.config.plan_length, A.DIM)

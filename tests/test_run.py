@@ -44,6 +44,9 @@ def test_presets():
     assert RunConfig.from_dict(saved).joint_iterations() == 3 * medium.finetune.iterations
     del saved["joint_finetune_scale"]  # a config saved before the field existed trained a joint W as long as a single one
     assert RunConfig.from_dict(saved).joint_iterations() == medium.finetune.iterations
+    assert medium.agent.gmm_data == "exploration"
+    del saved["agent"]["gmm_data"]  # ... and fitted the GMM to all of R_D, trials included
+    assert RunConfig.from_dict(saved).agent.gmm_data == "all"
     assert robots_of(paper.tasks) == {"franka": ["cabinet", "veggies", "knife"], "stretch": ["drawer", "dishwasher", "can"]}
     with pytest.raises(ValueError, match="tasks"):
         RunConfig.preset("debug").with_overrides({"tasks": "cabinet,nope"})

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Sequence
+from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -50,11 +50,20 @@ class AgentConfig(Config):
     region: RegionConfig = RegionConfig()  # where G looks (collection and deployment)
     plan_length: int = 10  # actions per plan (the oracles use 9-10; collection 9-14)
     closed_loop: bool = False  # replan after every executed step (the paper plans once)
+    #: which of R_D's episodes the GMM is fitted to: ``exploration`` (what the collection policy did) or ``all``,
+    #: with the agents' own trials that a continual round adds (W trains on all of them either way)
+    gmm_data: Literal["exploration", "all"] = "exploration"
 
     PRESETS = {"debug": {"plan_length": 8}, "quick": {}, "paper": {}}
 
     def validate(self) -> None:
         self.check(self.plan_length >= 2, "plan_length", "must be >= 2 (a grasp and a move)")
+        self.check(self.gmm_data in ("exploration", "all"), "gmm_data", "choose exploration or all")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "AgentConfig":
+        """As :meth:`Config.from_dict`; a config saved before ``gmm_data`` existed fitted the GMM to all of R_D."""
+        return super().from_dict({"gmm_data": "all", **data})
 
 
 @dataclass
@@ -104,11 +113,12 @@ class SwimAgent:
     def __init__(self, view: Any, episodes: Sequence[Episode], config: AgentConfig, affordance: Source | None = None,
                  name: str = "swim") -> None:
         episodes = list(episodes)
-        frames, self.actions, self.views = episode_arrays(episodes)
-        # the rotation filter's held rates come from exploration, not from agents' own trials (continual rounds add
-        # them to R_D): those tried only the rotations the filter let through, where W expected success, so their
-        # attempts are no estimate of how often a rotation holds
+        # agents' own trials (continual rounds add them to R_D) went where W expected success: as GMM data they bring
+        # back W's mistakes (its failed plans rank near the goal in its own features; medium's continual round 0.52
+        # against 0.54 without them), and their grasps tried only the rotations the filter let through, so they are
+        # no estimate of how often a rotation holds. The filter's rates always, the GMM by default, use exploration only
         explore = [e for e in episodes if e.policy not in KINDS] or episodes
+        frames, self.actions, self.views = episode_arrays(explore if config.gmm_data == "exploration" else episodes)
         self.grasps = ([np.asarray(e.actions, np.float32) for e in explore], [list(e.step_outcomes) for e in explore])
         self._rotation_priors: dict[str, RotationPrior] = {}  # per robot, measured once
         self.view, self.config, self.affordance, self.name = view, config, affordance, name
