@@ -12,15 +12,23 @@ evaluation's episodes can join R_D (continual improvement).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from swim.data.episodes import Episode
+from swim.affordance.config import SampleConfig
+from swim.agents.kinds import AGENTS, KINDS
+from swim.agents.sources import CartesianSource, CropSource, source_for
+from swim.agents.swim_agent import BCAffordanceAgent, DeployError, SwimAgent
+from swim.agents.view import WorldModelView
+from swim.data.episodes import Episode, EpisodeDataset, episode_paths
 from swim.errors import UserError
 from swim.hardware.episode import EpisodeRecorder, record_episode, task_label
 from swim.hardware.robot import Robot
+from swim.hardware.sim import SimRobot
 from swim.stats import success_summary
+from swim.worldmodel.train import load
 
 #: deployment worlds are seeded away from the collection seeds (0, 1, ...) so no trial replays a training world
 DEPLOY_SEED = 100_000
@@ -96,7 +104,6 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
     """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``) on ``robot`` (default: the
     simulated world of ``task``, :class:`swim.hardware.sim.SimRobot`); ``goal`` (H, W, 3) uint8 replaces each trial
     world's own goal image (a real robot needs one). The robot is connected for the trials and stopped on any error."""
-    from swim.hardware.sim import SimRobot
 
     if trials < 1:
         raise UserError(f"trials = {trials}: run at least one trial")
@@ -123,10 +130,6 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
 
 def task_episodes(roots: list[str], task: str) -> list[Episode]:
     """The episodes of ``task`` in the episode directories ``roots`` (R_D); a clear error when there are none."""
-    from pathlib import Path
-
-    from swim.agents.swim_agent import DeployError
-    from swim.data.episodes import EpisodeDataset, episode_paths
 
     for r in roots:
         if not Path(r).is_dir():
@@ -149,10 +152,6 @@ def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model:
     """An agent of :data:`swim.agents.kinds.KINDS` over the episodes R_D: a planner through W (a W directory;
     ``affordance`` G as (model, config), None for GMM proposals only; ``pix`` and ``cartesian`` agents draw from
     their own source with G's sample settings instead) or filtered BC (``features``: a :mod:`swim.features` backend)."""
-    from swim.affordance.config import SampleConfig
-    from swim.agents.kinds import AGENTS, KINDS
-    from swim.agents.sources import CartesianSource, CropSource, source_for
-    from swim.agents.swim_agent import BCAffordanceAgent, DeployError, SwimAgent
 
     if kind not in KINDS:
         raise DeployError(f"unknown agent {kind!r}; choose one of {', '.join(AGENTS)}")
@@ -165,8 +164,6 @@ def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model:
         raise DeployError(f"agent {kind} needs --world-model DIR (a fine-tuned W: `swim worldmodel finetune`)")
     if spec.actions != "affordance" and not isinstance(affordance, (CropSource, CartesianSource)):
         affordance = source_for(spec.actions, None, affordance[1].sample if affordance is not None else SampleConfig())
-    from swim.agents.view import WorldModelView
-    from swim.worldmodel.train import load
 
     view = WorldModelView(load(world_model)[0], config.planning.precision, compile=config.planning.compile)
     return SwimAgent(view, episodes, config, affordance=affordance, name=kind)

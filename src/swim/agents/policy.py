@@ -17,9 +17,13 @@ import numpy as np
 
 from swim import actions as A
 from swim.affordance.config import SampleConfig
+from swim.affordance.train import load
 from swim.agents.region import RegionConfig, task_region
 from swim.agents.sources import CartesianSource, CropSource, Source, propose_from
+from swim.data.episodes import EpisodeDataset, EpisodeWriter
 from swim.errors import UserError
+from swim.hardware.episode import record_episode
+from swim.hardware.sim import SimRobot
 from swim.nn.precision import canonical
 from swim.sim.rollout import N_AFFORDANCE, N_CARTESIAN, register_policy
 
@@ -31,7 +35,6 @@ class AffordancePolicy:
 
     def __init__(self, affordance: str | Path | Any, delta_std: float = A.DELTA_STD, precision: str = "auto",
                  region: RegionConfig | str | None = None) -> None:
-        from swim.affordance import load
 
         if isinstance(affordance, (str, Path)):
             path = Path(affordance)
@@ -95,10 +98,6 @@ def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, 
     Each episode is written atomically as it finishes; a rerun after a kill keeps them and continues at the
     next index, giving the episodes an uninterrupted run gives. Returns ``new`` (episodes recorded now) and
     the outcomes of all of them (:meth:`~swim.data.episodes.EpisodeDataset.outcomes`)."""
-    from swim.data.episodes import EpisodeDataset, EpisodeWriter
-    from swim.hardware.episode import record_episode
-    from swim.hardware.sim import SimRobot
-
     writer = EpisodeWriter(out)
     done = len(writer)
     if done:

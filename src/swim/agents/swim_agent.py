@@ -32,6 +32,7 @@ from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.config import Config
 from swim.data.episodes import Episode
 from swim.errors import SwimError
+from swim.nn.precision import choice
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, initial_proposals, plan
 from swim.planning.grasps import RotationPrior
 from swim.planning.objective import feature_part
@@ -236,8 +237,6 @@ class BCAffordanceAgent:
     @property
     def precision(self) -> dict[str, Any]:
         """The record of the feature backbone's precision (:func:`swim.nn.precision.choice`; it runs on the CPU)."""
-        from swim.nn.precision import choice
-
         return choice(self.backend.precision, "cpu")
 
     def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,
