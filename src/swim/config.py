@@ -40,6 +40,8 @@ class Config:
     ALIASES: ClassVar[Mapping[str, Mapping[str, str]]] = {}
     #: presets of this config alone, each a base preset plus overrides: name -> (base, {"key": "value"})
     DERIVED_PRESETS: ClassVar[Mapping[str, tuple[str, Mapping[str, str]]]] = {}
+    #: what a field added later meant before it existed: a saved config without it loads this value, not the default
+    LEGACY: ClassVar[Mapping[str, Any]] = {}
 
     def __post_init__(self) -> None:
         for name in self.ALIASES:
@@ -92,7 +94,9 @@ class Config:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Self:
-        """Inverse of :meth:`to_dict`; unknown keys are an error (a config from another version)."""
+        """Inverse of :meth:`to_dict`; unknown keys are an error (a config from another version), missing ones take
+        their :attr:`LEGACY` value where they have one, else the default."""
+        data = {**cls.LEGACY, **data}
         hints = typing.get_type_hints(cls)
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)

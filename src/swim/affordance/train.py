@@ -28,6 +28,7 @@ from swim.training.contract import CHECKPOINT, TrainResult, check_resumable, che
 from swim.training.metrics import MetricsWriter
 from swim.training.rng import seed_everything
 
+
 def learning_rate(step: int, config: AffordanceConfig) -> float:
     """Linear warm-up over 5% of the steps, then cosine decay to 10% of ``train.lr``."""
     t = config.train

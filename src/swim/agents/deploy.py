@@ -104,7 +104,6 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
     """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``) on ``robot`` (default: the
     simulated world of ``task``, :class:`swim.hardware.sim.SimRobot`); ``goal`` (H, W, 3) uint8 replaces each trial
     world's own goal image (a real robot needs one). The robot is connected for the trials and stopped on any error."""
-
     if trials < 1:
         raise UserError(f"trials = {trials}: run at least one trial")
     res = TrialResults(task=task, agent=agent.name, precision=getattr(agent, "precision", None))
@@ -130,7 +129,6 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
 
 def task_episodes(roots: list[str], task: str) -> list[Episode]:
     """The episodes of ``task`` in the episode directories ``roots`` (R_D); a clear error when there are none."""
-
     for r in roots:
         if not Path(r).is_dir():
             raise DeployError(f"--episodes {r}: no such directory; collect robot data with `swim collect --task {task} "
@@ -152,7 +150,6 @@ def build_agent(kind: str, episodes: list[Episode], config: Any, *, world_model:
     """An agent of :data:`swim.agents.kinds.KINDS` over the episodes R_D: a planner through W (a W directory;
     ``affordance`` G as (model, config), None for GMM proposals only; ``pix`` and ``cartesian`` agents draw from
     their own source with G's sample settings instead) or filtered BC (``features``: a :mod:`swim.features` backend)."""
-
     if kind not in KINDS:
         raise DeployError(f"unknown agent {kind!r}; choose one of {', '.join(AGENTS)}")
     spec = KINDS[kind]

@@ -35,7 +35,6 @@ class AffordancePolicy:
 
     def __init__(self, affordance: str | Path | Any, delta_std: float = A.DELTA_STD, precision: str = "auto",
                  region: RegionConfig | str | None = None) -> None:
-
         if isinstance(affordance, (str, Path)):
             path = Path(affordance)
             if not path.exists():

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal, Mapping, Sequence
+from typing import Any, Literal, Sequence
 
 import numpy as np
 import torch
@@ -56,15 +56,11 @@ class AgentConfig(Config):
     gmm_data: Literal["exploration", "all"] = "exploration"
 
     PRESETS = {"debug": {"plan_length": 8}, "quick": {}, "paper": {}}
+    LEGACY = {"gmm_data": "all"}  # saved before the field: the GMM fitted all of R_D
 
     def validate(self) -> None:
         self.check(self.plan_length >= 2, "plan_length", "must be >= 2 (a grasp and a move)")
         self.check(self.gmm_data in ("exploration", "all"), "gmm_data", "choose exploration or all")
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "AgentConfig":
-        """As :meth:`Config.from_dict`; a config saved before ``gmm_data`` existed fitted the GMM to all of R_D."""
-        return super().from_dict({"gmm_data": "all", **data})
 
 
 @dataclass

@@ -66,6 +66,9 @@ class RunConfig(Config):
         "paper": {"finetune.seq_len": "10", "finetune.iterations": "200", "finetune.batch_size": "24"},
     }
 
+    #: saved before the field: a joint W trained as long as a single one
+    LEGACY: ClassVar = {"joint_finetune_scale": 1.0}
+
     #: ``medium``: quick's W trained longer on more data, the joint W as many passes over each task's episodes as a single
     #: W (3 x 20 iterations: SWIM 0.52 -> 0.56 over three seeds), the continual round a fifth of that (12 iterations, as
     #: the paper's 50 after 300: 0.54 with 4), for success in about 20 minutes a seed on 2 cores (docs/run.md). G keeps
@@ -107,12 +110,6 @@ class RunConfig(Config):
         return self.with_overrides({"affordance.train.seed": str(self.affordance.train.seed + self.seed),
                                     "pretrain.train.seed": str(self.pretrain.train.seed + self.seed),
                                     "finetune.seed": str(self.finetune.seed + self.seed)})
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "RunConfig":
-        """As :meth:`Config.from_dict`; a config saved before ``joint_finetune_scale`` existed trained a joint W as
-        long as a single one."""
-        return super().from_dict({"joint_finetune_scale": 1.0, **data})
 
     def joint_iterations(self) -> int:
         """Round 0's fine-tuning iterations of a joint W: ``finetune.iterations`` x ``joint_finetune_scale``, at least 1."""

@@ -22,6 +22,7 @@ class WorldModelConfig(Config):
         "quick": dict(image_size=64, deter=200, stoch=30, hidden=200, reward_hidden=200, conv_depth=16),
         "paper": dict(encoder="nvae", image_size=128),
     }
+    LEGACY: ClassVar[Mapping[str, Any]] = {"reward_goal": False}  # saved before the field: a head of f_t alone
 
     image_size: int = 64
     encoder: Literal["conv", "nvae"] = "conv"
@@ -66,11 +67,6 @@ class WorldModelConfig(Config):
         self.check(len(self.action_scale) == 9 and all(s > 0 for s in self.action_scale), "action_scale",
                    "give 9 positive values, one per action entry")
         self.check(0 <= self.action_fourier <= 12, "action_fourier", "must lie in 0..12 (frequencies per pixel axis)")
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "WorldModelConfig":
-        """As :meth:`Config.from_dict`; a config saved before ``reward_goal`` existed had a head of f_t alone."""
-        return super().from_dict({"reward_goal": False, **data})
 
     @property
     def reward_input_size(self) -> int:
