@@ -142,13 +142,16 @@ def test_reward_labels_measure_progress(mixed_rd, backend, tmp_path):
 def test_bc_affordance_replays_the_best_trajectory(mixed_rd, backend):
     """Filtered BC with top-1: ranks the oracle episode first (its frames reach the goal) and replays it: success."""
     from swim.agents.deploy import run_trials, task_episodes
-    from swim.agents.swim_agent import AgentConfig, BCAffordanceAgent
+    from swim.agents.swim_agent import AgentConfig, BCAffordanceAgent, DeployError
 
     cfg = AgentConfig.preset("debug").with_overrides({"planning.top_trajectories": "1", "plan_length": "10"})
     agent = BCAffordanceAgent(backend, task_episodes([str(r) for r in mixed_rd], "cabinet"), cfg)
     res = run_trials(agent, "cabinet", 1, seed=3)
     assert res.episodes[0].success, res.summary()
     assert res.summary()["success_rate"] == 1.0 and res.summary()["trials"] == 1
+    # it executes one sample: asked to replan after every step, it says so instead of repeating its first action
+    with pytest.raises(DeployError, match="plans once"):
+        run_trials(agent, "cabinet", 1, seed=3, closed_loop=True)
 
 
 def test_cli_finetune_trains_the_reward_head_on_goal_distances(mixed_rd, tmp_path, capsys):

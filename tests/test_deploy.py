@@ -95,6 +95,9 @@ def test_trials_open_and_closed_loop(setup):
         assert all(np.array_equal(a, b) for a, b in zip(with_trials.grasps[0], agent.grasps[0]))
     closed = run_trials(_agent(setup, closed_loop="true"), "cabinet", 1, seed=11, closed_loop=True)
     assert len(closed.plan_seconds) == agent.config.plan_length  # one plan per executed step
+    assert closed.summary()["closed_loop"] and not s["closed_loop"]
+    # labelled as the agent's trial, as the open-loop ones: a continual round leaves it out of the GMM's data
+    assert closed.episodes[0].policy == "swim"
     assert closed.episodes[0].actions.shape == (agent.config.plan_length, A.DIM)
     # the closed-loop episode records what the open-loop one does (the task's outcome, the final privileged state)
     assert closed.episodes[0].info.keys() == res.episodes[0].info.keys() >= {"target_moved", "holding", "contact", "final",

@@ -69,7 +69,8 @@ def closed_loop_episode(robot: Robot, agent: Any, seed: int, goal: np.ndarray | 
         p = agent.plan(obs, goal, robot.robot_spec, seed=seed, history=(rec.rgb, rec.actions))
         plans.append(p)
         obs, _ = rec.step(p.actions[0])
-    return rec.finish(f"{agent.name}-closed-loop"), plans
+    # labelled with the agent's name as an open-loop trial is: a continual round tells trials from exploration by it
+    return rec.finish(agent.name), plans
 
 
 @dataclass
@@ -84,13 +85,14 @@ class TrialResults:
     sources: list[str] = field(default_factory=list)
     first_plan: Any = None  # the first trial's Plan (pictures)
     precision: dict[str, Any] | None = None
+    closed_loop: bool = False
 
     def summary(self) -> dict[str, Any]:
         s = success_summary([e.success for e in self.episodes])
         sec = np.asarray(self.plan_seconds) if self.plan_seconds else np.zeros(1)
         return {"task": self.task, "agent": self.agent, **s, "plan_seconds_median": float(np.median(sec)),
                 "plan_seconds_max": float(sec.max()), "seeds": [e.seed for e in self.episodes],
-                "plan_sources": {k: self.sources.count(k) for k in sorted(set(self.sources))},
+                "closed_loop": self.closed_loop, "plan_sources": {k: self.sources.count(k) for k in sorted(set(self.sources))},
                 # did plans from G's proposals succeed as often as those from R_D's GMM? (trial's first plan)
                 "success_by_source": {k: {"trials": self.sources.count(k),
                                           "successes": sum(e.success for e, src in zip(self.episodes, self.sources) if src == k)}
@@ -106,7 +108,10 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
     world's own goal image (a real robot needs one). The robot is connected for the trials and stopped on any error."""
     if trials < 1:
         raise UserError(f"trials = {trials}: run at least one trial")
-    res = TrialResults(task=task, agent=agent.name, precision=getattr(agent, "precision", None))
+    if closed_loop and not getattr(agent, "replans", False):
+        raise DeployError(f"agent {agent.name!r} plans once and cannot replan from the steps so far; run it open-loop "
+                          "(without --closed-loop / agent.closed_loop)")
+    res = TrialResults(task=task, agent=agent.name, precision=getattr(agent, "precision", None), closed_loop=closed_loop)
     if robot is None:
         robot = SimRobot(task, image_size=image_size, detector=getattr(agent, "needs_detector", False))
     with robot:

@@ -50,12 +50,14 @@ class AgentConfig(Config):
     planning: PlanningConfig = PlanningConfig()
     region: RegionConfig = RegionConfig()  # where G looks (collection and deployment)
     plan_length: int = 10  # actions per plan (the oracles use 9-10; collection 9-14)
-    closed_loop: bool = False  # replan after every executed step (the paper plans once)
+    #: replan after every executed step from the frames so far (W's state filtered through them): the paper plans
+    #: once; quick and medium replan (medium, three seeds: docs/run.md)
+    closed_loop: bool = False
     #: which of R_D's episodes the GMM is fitted to: ``exploration`` (what the collection policy did) or ``all``,
     #: with the agents' own trials that a continual round adds (W trains on all of them either way)
     gmm_data: Literal["exploration", "all"] = "exploration"
 
-    PRESETS = {"debug": {"plan_length": 8}, "quick": {}, "paper": {}}
+    PRESETS = {"debug": {"plan_length": 8}, "quick": {"closed_loop": True}, "paper": {}}
     LEGACY = {"gmm_data": "all"}  # saved before the field: the GMM fitted all of R_D
 
     def validate(self) -> None:
@@ -106,6 +108,7 @@ class SwimAgent:
     :class:`~swim.agents.sources.CropSource` (MBRL-Pix: uniform pixels in the crop instead of G) or None (GMM only)."""
 
     name = "swim"
+    replans = True  # plan() takes the history of a closed-loop trial
 
     def __init__(self, view: Any, episodes: Sequence[Episode], config: AgentConfig, affordance: Source | None = None,
                  name: str = "swim") -> None:
@@ -222,6 +225,7 @@ class BCAffordanceAgent:
     to the top trajectories' actions, execute one sample. ``backend``: a :mod:`swim.features` backend."""
 
     needs_detector = False
+    replans = False  # executes one GMM sample: the paper's filtered BC plans once
 
     def __init__(self, backend: Any, episodes: Sequence[Episode], config: AgentConfig, name: str = "bc_affordance") -> None:
         frames, self.actions, self.views = episode_arrays(episodes)
@@ -235,8 +239,7 @@ class BCAffordanceAgent:
         """The record of the feature backbone's precision (:func:`swim.nn.precision.choice`; it runs on the CPU)."""
         return choice(self.backend.precision, "cpu")
 
-    def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,
-             history: Any = None) -> Plan:
+    def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int) -> Plan:
         check_goal(goal, obs["rgb"])
         start = time.perf_counter()
         cfg = self.config.planning

@@ -28,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="swim (default); the baselines of the paper's Table 1 (swim.agents.kinds): mbrl_* = swim over a W "
                         "fine-tuned without --init (on one task's episodes for *_single), *_pix = grasp and post-grasp pixels "
                         "uniform in the task's crop instead of G, bc_* = filtered BC without a world model")
-    p.add_argument("--closed-loop", action="store_true", help="replan after every executed step (the paper plans once)")
+    p.add_argument("--closed-loop", action="store_true",
+                   help="replan after every executed step (the quick and medium presets' agents with a W do; the paper plans once)")
     p.add_argument("--goal", help="goal image (PNG/JPEG of the camera's size) for every trial instead of each world's own; "
                    "on a real robot a photo from its camera at any size (centre-cropped and resized as the frames are)")
     p.add_argument("--image-size", type=int, default=64, help="camera size of the simulated robot (default 64)")
@@ -101,8 +102,10 @@ def _deploy(args: argparse.Namespace) -> int:
         return 0
     with claim(args.out, "swim deploy") if args.out else contextlib.nullcontext():
         writer = EpisodeWriter(args.out) if args.out else None
+        # the preset's closed loop is the world-model agents' (as in `swim run`); --closed-loop asks it of any agent
+        closed_loop = args.closed_loop or (config.closed_loop and agent.replans)
         res = run_trials(agent, args.task, args.trials, seed=seed, image_size=args.image_size,
-                         closed_loop=config.closed_loop, goal=goal,
+                         closed_loop=closed_loop, goal=goal,
                          on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None, robot=robot)
     s = res.summary()
     s["rd_episodes"] = len(episodes)
