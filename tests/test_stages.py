@@ -48,3 +48,21 @@ def test_settings_added_later_match_at_their_default(tmp_path):
         cache.run("plan", {"cfg": PlanningConfig(anchor_fraction=0.5), "n": 1}, lambda f: None)
     with pytest.raises(StageError, match="other settings"):
         cache.run("plan", {"cfg": PlanningConfig(), "n": 2}, lambda f: None)
+
+
+def test_settings_added_later_match_what_they_meant_before(tmp_path):
+    """A field with a LEGACY value (what the code did before the field existed) matches only that value: a stage
+    whose GMM fitted all of R_D is not reused where it now fits the exploration episodes only."""
+    import json
+
+    from swim.agents.swim_agent import AgentConfig
+
+    cache = StageCache(tmp_path, log=lambda m: None)
+    cache.run("deploy", {"agent": AgentConfig(gmm_data="all")}, lambda f: {"ok": 1})
+    marker = tmp_path / "deploy" / "stage.json"
+    stored = json.loads(marker.read_text())
+    del stored["key"]["agent"]["gmm_data"]  # as written by a swim before the field was added
+    marker.write_text(json.dumps(stored))
+    assert cache.run("deploy", {"agent": AgentConfig(gmm_data="all")}, lambda f: None) == {"ok": 1}
+    with pytest.raises(StageError, match="other settings"):
+        cache.run("deploy", {"agent": AgentConfig()}, lambda f: None)

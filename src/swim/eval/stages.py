@@ -11,6 +11,7 @@ holds its default now, so new settings whose defaults keep the old behaviour do 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import time
@@ -79,13 +80,18 @@ class StageCache:
 
 
 def _plain(key: Any, defaults: bool = False) -> Any:
-    """``key`` as JSON values, configs as their dicts (``defaults``: as their class's default instance's dict,
-    and everything else as None)."""
+    """``key`` as JSON values, configs as their dicts (``defaults``: what a field missing from a stored key meant,
+    the class's :attr:`~swim.config.Config.LEGACY` value or else its default, and everything else as None)."""
     from swim.config import Config
+
+    def missing(x: Config) -> dict[str, Any]:
+        d = type(x)().to_dict()
+        d.update({f.name: missing(getattr(x, f.name)) for f in dataclasses.fields(x) if isinstance(getattr(x, f.name), Config)})
+        return {**d, **json.loads(json.dumps(dict(type(x).LEGACY), default=str))}
 
     def conv(x: Any) -> Any:
         if isinstance(x, Config):
-            return (type(x)() if defaults else x).to_dict()
+            return missing(x) if defaults else x.to_dict()
         if isinstance(x, Mapping):
             return {str(k): conv(v) for k, v in x.items()}
         if isinstance(x, (list, tuple)):
