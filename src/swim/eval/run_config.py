@@ -71,7 +71,7 @@ class RunConfig(Config):
 
     #: ``medium``: quick's W trained longer on more data, the joint W as many passes over each task's episodes as a single
     #: W (3 x 20 iterations: SWIM 0.52 -> 0.56 over three seeds), the continual round 4 iterations (with closed-loop
-    #: trials 12 lowered success: 0.61 against 0.64, validation worlds 0.59 against 0.62), for success in about 20
+    #: trials 12 lowered success: 0.61 against 0.64, validation worlds 0.59 against 0.62), for success in about 22
     #: minutes a seed on 2 cores (docs/run.md). G keeps quick's 60 steps: a 600-step G made success worse (seed 0: 0.44
     #: against 0.49)
     DERIVED_PRESETS: ClassVar = {
