@@ -152,6 +152,9 @@ def test_bc_affordance_replays_the_best_trajectory(mixed_rd, backend):
     # it executes one sample: asked to replan after every step, it says so instead of repeating its first action
     with pytest.raises(DeployError, match="plans once"):
         run_trials(agent, "cabinet", 1, seed=3, closed_loop=True)
+    # a closed-loop preset (quick, medium) is the agents' that replan: BC under it still executes its one sample
+    under = BCAffordanceAgent(backend, task_episodes([str(r) for r in mixed_rd], "cabinet"), cfg.with_overrides({"closed_loop": "true"}))
+    assert not run_trials(under, "cabinet", 1, seed=3).summary()["closed_loop"]
 
 
 def test_cli_finetune_trains_the_reward_head_on_goal_distances(mixed_rd, tmp_path, capsys):

@@ -101,13 +101,17 @@ class TrialResults:
 
 
 def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, image_size: int = 64,
-               closed_loop: bool = False, goal: np.ndarray | None = None,
+               closed_loop: bool | None = None, goal: np.ndarray | None = None,
                on_trial: Callable[[int, Episode], None] | None = None, robot: Robot | None = None) -> TrialResults:
     """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``) on ``robot`` (default: the
     simulated world of ``task``, :class:`swim.hardware.sim.SimRobot`); ``goal`` (H, W, 3) uint8 replaces each trial
-    world's own goal image (a real robot needs one). The robot is connected for the trials and stopped on any error."""
+    world's own goal image (a real robot needs one). The robot is connected for the trials and stopped on any error.
+    ``closed_loop`` None: as the agent's config says, for the agents that replan (filtered BC executes one sample);
+    True asks it of any agent."""
     if trials < 1:
         raise UserError(f"trials = {trials}: run at least one trial")
+    if closed_loop is None:
+        closed_loop = bool(agent.config.closed_loop) and getattr(agent, "replans", False)
     if closed_loop and not getattr(agent, "replans", False):
         raise DeployError(f"agent {agent.name!r} plans once and cannot replan from the steps so far; run it open-loop "
                           "(without --closed-loop / agent.closed_loop)")

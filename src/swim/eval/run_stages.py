@@ -153,9 +153,7 @@ def _deploy(ctx: RunContext, kind: AgentKind, task: str, seed0: int, model: Path
     if kind.uses_world_model:
         agent = agent.keep_pictures()
     writer = EpisodeWriter(folder / "episodes")
-    # closed loop is the world-model agents' (BC executes one sample)
-    res = run_trials(agent, task, c.trials, seed=seed0, image_size=c.image_size, closed_loop=c.agent.closed_loop and agent.replans,
-                     on_trial=lambda i, ep: writer.append(ep))
+    res = run_trials(agent, task, c.trials, seed=seed0, image_size=c.image_size, on_trial=lambda i, ep: writer.append(ep))
     s = res.summary()
     s["prepare_seconds"] = agent.prepare_seconds
     p = res.first_plan

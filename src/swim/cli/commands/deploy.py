@@ -59,8 +59,6 @@ def _deploy(args: argparse.Namespace) -> int:
     elif not args.goal:
         raise UserError(f"--robot {args.robot} needs --goal IMAGE: a real scene has no goal image of its own")
     config = config_from_args(AgentConfig, args)
-    if args.closed_loop:
-        config = config.with_overrides({"closed_loop": "true"})
     features = None
     kind = KINDS[args.agent]
     if not kind.uses_world_model or args.features == "r3m":
@@ -102,10 +100,9 @@ def _deploy(args: argparse.Namespace) -> int:
         return 0
     with claim(args.out, "swim deploy") if args.out else contextlib.nullcontext():
         writer = EpisodeWriter(args.out) if args.out else None
-        # the preset's closed loop is the world-model agents' (as in `swim run`); --closed-loop asks it of any agent
-        closed_loop = args.closed_loop or (config.closed_loop and agent.replans)
+        # the preset's closed loop for the agents that replan, as in `swim run`; --closed-loop asks it of any agent
         res = run_trials(agent, args.task, args.trials, seed=seed, image_size=args.image_size,
-                         closed_loop=closed_loop, goal=goal,
+                         closed_loop=True if args.closed_loop else None, goal=goal,
                          on_trial=(lambda i, ep: writer.append(ep)) if writer is not None else None, robot=robot)
     s = res.summary()
     s["rd_episodes"] = len(episodes)
