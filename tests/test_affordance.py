@@ -194,6 +194,30 @@ def test_proposals_are_valid_hybrid_actions(spec) -> None:
     assert np.allclose(exact[0], acts[0], atol=1e-5) and np.array_equal(exact[:, 0], acts[:, 0])
 
 
+def test_reused_passes_give_the_same_proposals_from_one_encoder_pass(monkeypatch) -> None:
+    from swim.affordance.sample import reused_passes
+
+    rgb, depth = _scene()
+    m = _model().eval()
+    cfg = DEBUG.sample.with_overrides({"waypoints": "2"})
+    draws = [(2, (0.0, 0.0, 1.0, 1.0)), (0, (0.0, 0.0, 1.0, 1.0)), (2, (0.25, 0.5, 0.75, 1.0))]
+
+    def proposals():
+        return [propose(m, rgb, depth, actions.FRANKA, 50, np.random.default_rng(i), box=box,
+                        config=cfg.with_overrides({"waypoints": str(k)})) for i, (k, box) in enumerate(draws)]
+
+    alone = proposals()
+    calls = []
+    encode = m.encode
+    monkeypatch.setattr(m, "encode", lambda x: calls.append(1) or encode(x))
+    with reused_passes():
+        shared = proposals()
+    assert len(calls) == 2  # one pass per (image, crop), not one per draw
+    assert all(np.array_equal(a, b) for a, b in zip(alone, shared))
+    proposals()  # outside the block every draw runs G again
+    assert len(calls) == 5
+
+
 def test_depth_at_reads_the_pixel_not_the_surface_behind_a_thin_bar() -> None:
     from swim.affordance.sample import depth_at
 

@@ -104,6 +104,21 @@ def test_trials_open_and_closed_loop(setup):
                                                                              "image_size"}
 
 
+def test_closed_loop_replans_every_k_steps(setup):
+    from swim.agents.deploy import closed_loop_episode
+    from swim.hardware.sim import SimRobot
+
+    agent = _agent(setup, closed_loop="true", replan_every="3")
+    L = agent.config.plan_length
+    with SimRobot("cabinet", detector=agent.needs_detector) as robot:
+        ep, plans = closed_loop_episode(robot, agent, 11)
+    # plans at steps 0, 3 and 6 of 8, each over the steps left; the trial executed each plan's first three actions
+    assert [len(p.actions) for p in plans] == [L, L - 3, L - 6] and ep.actions.shape == (L, A.DIM)
+    assert np.array_equal(ep.actions, np.concatenate([p.actions[:3] for p in plans]))
+    with pytest.raises(Exception, match="replan_every"):
+        AgentConfig.preset("debug").with_overrides({"replan_every": str(L + 1)})
+
+
 def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_cpu):
     from swim.sim.env import SwimEnv
 

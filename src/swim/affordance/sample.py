@@ -11,7 +11,9 @@ All N proposals share one encoder pass; the trajectory head runs on the K keypoi
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import contextlib
+from contextvars import ContextVar
+from typing import Any, Iterator, NamedTuple
 
 import numpy as np
 import torch
@@ -77,12 +79,39 @@ def _check_proposal_inputs(rgb: np.ndarray, depth: np.ndarray, n: int) -> None:
         raise UserError(f"n = {n}: ask for at least one proposal")
 
 
+#: G's passes on one view, kept while :func:`reused_passes` is open (one plan draws from the same view three times)
+_PASSES: ContextVar[dict[Any, Any] | None] = ContextVar("g_passes", default=None)
+
+
+@contextlib.contextmanager
+def reused_passes() -> Iterator[None]:
+    """Within this block, proposals on the same image and crop share G's encoder and keypoint-trajectory passes
+    (the same numbers as recomputing them; G's weights must not change inside the block)."""
+    token = _PASSES.set({})
+    try:
+        yield
+    finally:
+        _PASSES.reset(token)
+
+
+def _memo(key: tuple[Any, ...], compute):
+    store = _PASSES.get()
+    if store is None:
+        return compute()
+    if key not in store:
+        store[key] = compute()
+    return store[key]
+
+
 @torch.no_grad()
 def _encode(model: AffordanceModel, crop: np.ndarray, precision: str):
-    device = next(model.parameters()).device
-    x = prepare_image(crop, model.config.image_size)[None].to(device)
-    with autocast(precision, device):
-        return model.encode(x)
+    def compute():
+        device = next(model.parameters()).device
+        x = prepare_image(crop, model.config.image_size)[None].to(device)
+        with autocast(precision, device):
+            return model.encode(x)
+
+    return _memo(("encode", id(model), crop.shape, crop.tobytes(), precision), compute)
 
 
 @torch.no_grad()
@@ -178,14 +207,10 @@ def propose(
     if greedy_first:
         grasp[0] = keypoints[k[0]]
     grasp = np.clip(grasp, 0.0, 1.0).astype(np.float32)
-    device = enc.memory.device
-    with torch.no_grad(), autocast(precision, device):
-        if config.trajectory_per_proposal:
-            queries, index = torch.from_numpy(grasp), torch.zeros(n, dtype=torch.long)
-        else:
-            queries, index = torch.from_numpy(keypoints), torch.zeros(len(keypoints), dtype=torch.long)
-        traj = model.trajectory(enc.memory, queries.to(device), index.to(device)).float().cpu().numpy()
-    if not config.trajectory_per_proposal:
+    if config.trajectory_per_proposal:
+        traj = _trajectories(model, enc, grasp, precision)
+    else:
+        traj = _memo(("trajectory", id(enc)), lambda: _trajectories(model, enc, keypoints, precision))
         traj = traj[k] + (grasp - keypoints[k])[:, None]  # (n, W, 2) in crop coordinates
     W = traj.shape[1]
     m = config.waypoints
@@ -195,6 +220,15 @@ def propose(
         way[0] = traj[0, picks]
     pixels_c = np.concatenate([grasp[:, None], way], axis=1)  # (n, 1 + m, 2)
     return pixel_actions(pixels_c, box, depth, spec, rng, config, greedy_first=greedy_first)
+
+
+@torch.no_grad()
+def _trajectories(model: AffordanceModel, enc, queries: np.ndarray, precision: str) -> np.ndarray:
+    """(Q, W, 2) G's post-grasp trajectories from the grasp points ``queries`` (Q, 2), in crop coordinates."""
+    device = enc.memory.device
+    with autocast(precision, device):
+        index = torch.zeros(len(queries), dtype=torch.long, device=device)
+        return model.trajectory(enc.memory, torch.from_numpy(queries).to(device), index).float().cpu().numpy()
 
 
 def pixel_actions(pixels_c: np.ndarray, box: Box, depth: np.ndarray, spec: RobotActionSpec, rng: np.random.Generator,

@@ -59,16 +59,17 @@ class AgentPolicy:
 
 def closed_loop_episode(robot: Robot, agent: Any, seed: int, goal: np.ndarray | None = None,
                         task: str | None = None) -> tuple[Episode, list[Any]]:
-    """One trial on ``robot`` (:mod:`swim.hardware`; ``task`` labels a real robot's episode) replanning after each step;
-    the recorded episode and the plans made."""
+    """One trial on ``robot`` (:mod:`swim.hardware`; ``task`` labels a real robot's episode) replanning after every
+    ``agent.config.replan_every`` steps; the recorded episode and the plans made."""
     rec = EpisodeRecorder(robot, seed, task_label(robot, task))
     obs = rec.start()
     goal = robot.goal_image() if goal is None else goal
     plans = []
-    for _ in range(agent.config.plan_length):
+    while len(rec.actions) < agent.config.plan_length:
         p = agent.plan(obs, goal, robot.robot_spec, seed=seed, history=(rec.rgb, rec.actions))
         plans.append(p)
-        obs, _ = rec.step(p.actions[0])
+        for action in p.actions[: agent.config.replan_every]:
+            obs, _ = rec.step(action)
     # labelled with the agent's name as an open-loop trial is: a continual round tells trials from exploration by it
     return rec.finish(agent.name), plans
 

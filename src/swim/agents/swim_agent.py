@@ -25,6 +25,7 @@ import torch
 from torch import Tensor
 
 from swim import actions as A
+from swim.affordance.sample import reused_passes
 from swim.agents.kinds import KINDS
 from swim.agents.region import RegionConfig, task_region
 from swim.agents.sources import Source, propose_from
@@ -53,6 +54,8 @@ class AgentConfig(Config):
     #: replan after every executed step from the frames so far (W's state filtered through them): the paper plans
     #: once; quick and medium replan (medium, three seeds: docs/run.md)
     closed_loop: bool = False
+    #: closed loop: executed steps between two plans (1: replan after every step)
+    replan_every: int = 1
     #: which of R_D's episodes the GMM is fitted to: ``exploration`` (what the collection policy did) or ``all``,
     #: with the agents' own trials that a continual round adds (W trains on all of them either way)
     gmm_data: Literal["exploration", "all"] = "exploration"
@@ -62,6 +65,7 @@ class AgentConfig(Config):
 
     def validate(self) -> None:
         self.check(self.plan_length >= 2, "plan_length", "must be >= 2 (a grasp and a move)")
+        self.check(1 <= self.replan_every <= self.plan_length, "replan_every", "must lie in 1..plan_length")
         self.check(self.gmm_data in ("exploration", "all"), "gmm_data", "choose exploration or all")
 
 
@@ -141,10 +145,11 @@ class SwimAgent:
             cfg = replace(cfg, gmm_proposals=cfg.population, affordance_proposals=0, anchor_fraction=0.0)
         view = obs_view(obs)
         box = task_region(obs, goal, self.config.region) if self.affordance is not None else None
-        g_seqs = (affordance_proposals(self.affordance, obs, spec, cfg.affordance_proposals, length, seed, box)
-                  if cfg.affordance_proposals > 0 else None)
-        anchors = (affordance_grasps(self.affordance, obs, spec, cfg.num_anchored, seed, box, view)
-                   if cfg.num_anchored > 0 else None)
+        with reused_passes():  # three draws on one view: one pass of G
+            g_seqs = (affordance_proposals(self.affordance, obs, spec, cfg.affordance_proposals, length, seed, box)
+                      if cfg.affordance_proposals > 0 else None)
+            anchors = (affordance_grasps(self.affordance, obs, spec, cfg.num_anchored, seed, box, view)
+                       if cfg.num_anchored > 0 else None)
         part = feature_part(self.view, cfg.goal_feature) or slice(None)  # R_D is ranked in the objective's goal space
         props, _ = initial_proposals(goal_features[part], [f[:, part] for f in self.frame_features], self.actions, g_seqs, cfg,
                                      ActionBounds.for_robot(spec), length, seed, views=self.views, view=view, anchors=anchors)
