@@ -51,16 +51,17 @@ class AgentConfig(Config):
     planning: PlanningConfig = PlanningConfig()
     region: RegionConfig = RegionConfig()  # where G looks (collection and deployment)
     plan_length: int = 10  # actions per plan (the oracles use 9-10; collection 9-14)
-    #: replan after every executed step from the frames so far (W's state filtered through them): the paper plans
-    #: once; quick and medium replan (medium, three seeds: docs/run.md)
+    #: replan from the frames so far (W's state filtered through them): the paper plans once; quick and medium
+    #: replan (medium, three seeds: docs/run.md)
     closed_loop: bool = False
-    #: closed loop: executed steps between two plans (1: replan after every step)
+    #: closed loop: executed steps between two plans (1: after every step). Quick and medium replan every 3 (validation
+    #: worlds, medium's W's: every 1 step 0.61, 2 0.62, 3 0.64, 4 0.62, 5 0.60; open loop 0.54)
     replan_every: int = 1
     #: which of R_D's episodes the GMM is fitted to: ``exploration`` (what the collection policy did) or ``all``,
     #: with the agents' own trials that a continual round adds (W trains on all of them either way)
     gmm_data: Literal["exploration", "all"] = "exploration"
 
-    PRESETS = {"debug": {"plan_length": 8}, "quick": {"closed_loop": True}, "paper": {}}
+    PRESETS = {"debug": {"plan_length": 8}, "quick": {"closed_loop": True, "replan_every": 3}, "paper": {}}
     LEGACY = {"gmm_data": "all"}  # saved before the field: the GMM fitted all of R_D
 
     def validate(self) -> None:
