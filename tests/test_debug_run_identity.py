@@ -10,7 +10,8 @@ again where debug's planner came to filter grasp rotations (``planning.rotation_
 filter's rates came to leave the agent's own trials out (the continual round's plans), and where the run's settings
 gained ``joint_finetune_scale`` (1.0 in debug: the same weights, episodes and results but that setting) and where the
 continual round's GMM came to fit the collection's episodes only (``agent.gmm_data``: the round-1 plans), and
-where the trials' summaries came to say whether they replanned (``closed_loop``, false in debug: nothing else), with
+where the trials' summaries came to say whether they replanned (``closed_loop``, false in debug: nothing else), and
+where the agent's settings gained ``replan_every`` (1 in debug: nothing else), with
 
     PYTHONPATH=src python tests/test_debug_run_identity.py
 
