@@ -4,8 +4,8 @@ Trials run on a robot of :mod:`swim.hardware` (default: the simulated world, :cl
 a real or fake robot with ``swim deploy --robot``), so the benchmark measures the code path that moves a real arm.
 Trial i uses world seed ``seed + i``; in simulation its goal image is that world with the task achieved
 (:meth:`swim.sim.env.SwimEnv.goal_image`). Open-loop trials go through :func:`swim.hardware.episode.record_episode`
-(the agent is a policy that plans once from the first observation); closed-loop trials replan after every executed step from the frames and
-actions so far. Every trial is returned as an :class:`Episode`, so the
+(the agent is a policy that plans once from the first observation); closed-loop trials replan every ``agent.config.replan_every`` executed steps from
+the frames and actions so far. Every trial is returned as an :class:`Episode`, so the
 evaluation's episodes can join R_D (continual improvement).
 """
 

@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "fine-tuned without --init (on one task's episodes for *_single), *_pix = grasp and post-grasp pixels "
                         "uniform in the task's crop instead of G, bc_* = filtered BC without a world model")
     p.add_argument("--closed-loop", action="store_true",
-                   help="replan after every executed step (the quick and medium presets' agents with a W do; the paper plans once)")
+                   help="replan from the frames so far after every agent.replan_every executed steps (the quick and medium presets' "
+                        "agents with a W do, every 3; the paper plans once)")
     p.add_argument("--goal", help="goal image (PNG/JPEG of the camera's size) for every trial instead of each world's own; "
                    "on a real robot a photo from its camera at any size (centre-cropped and resized as the frames are)")
     p.add_argument("--image-size", type=int, default=64, help="camera size of the simulated robot (default 64)")
