@@ -115,7 +115,9 @@ def test_closed_loop_replans_every_k_steps(setup):
     # plans at steps 0, 3 and 6 of 8, each over the steps left; the trial executed each plan's first three actions
     assert [len(p.actions) for p in plans] == [L, L - 3, L - 6] and ep.actions.shape == (L, A.DIM)
     assert np.array_equal(ep.actions, np.concatenate([p.actions[:3] for p in plans]))
-    with pytest.raises(Exception, match="replan_every"):
+    from swim.config import ConfigError
+
+    with pytest.raises(ConfigError, match="replan_every"):
         AgentConfig.preset("debug").with_overrides({"replan_every": str(L + 1)})
 
 

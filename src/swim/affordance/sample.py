@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import contextlib
 from contextvars import ContextVar
-from typing import Any, Iterator, NamedTuple
+from typing import Any, Callable, Iterator, NamedTuple, TypeVar
 
 import numpy as np
 import torch
@@ -94,7 +94,11 @@ def reused_passes() -> Iterator[None]:
         _PASSES.reset(token)
 
 
-def _memo(key: tuple[Any, ...], compute):
+T = TypeVar("T")
+
+
+def _memo(key: tuple[Any, ...], compute: Callable[[], T]) -> T:
+    """``compute()``, or inside :func:`reused_passes` the value it gave for ``key`` the first time."""
     store = _PASSES.get()
     if store is None:
         return compute()
@@ -210,6 +214,7 @@ def propose(
     if config.trajectory_per_proposal:
         traj = _trajectories(model, enc, grasp, precision)
     else:
+        # keyed by the encoding's identity: inside reused_passes the store holds enc, so its id is not reused
         traj = _memo(("trajectory", id(enc)), lambda: _trajectories(model, enc, keypoints, precision))
         traj = traj[k] + (grasp - keypoints[k])[:, None]  # (n, W, 2) in crop coordinates
     W = traj.shape[1]
