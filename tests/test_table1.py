@@ -114,12 +114,17 @@ def test_every_agent_trains_on_its_own_data(table1_run):
         for kind in KINDS.values():
             key = _key(run, names.deploy(kind.name, task))
             assert key["rd"] == [names.collection(task, kind.actions)]
-            if kind.world_model == "single":
-                assert key["model"] == names.model(kind, task)
-            elif kind.world_model == "joint":
-                assert key["model"] == names.model(kind, "stretch" if task == "drawer" else "franka")
-            else:
+            if not kind.uses_world_model:
                 assert key["model"] == "None"
+                continue
+            w = task if kind.world_model == "single" else "stretch" if task == "drawer" else "franka"
+            if kind.world_model == "single" or w == "franka":
+                assert key["model"] == names.model(kind, w)
+                continue
+            # the Stretch's joint W plans each task with its reward head refitted to that task's episodes alone
+            assert key["model"] == names.head(kind, w, task)
+            head = _key(run, key["model"])
+            assert head["model"] == names.model(kind, w) and head["roots"] == [names.collection(task, kind.actions)]
 
 
 def test_pix_collection_draws_pixels_in_the_crop_not_from_g(table1_run):

@@ -13,9 +13,12 @@ one function of :mod:`swim.eval.run_stages` per kind, named by :mod:`swim.eval.s
    ``finetune-<robot>``: SWIM's joint W per robot (Franka tasks, Stretch tasks) from the pre-trained W; the other
    agents' W (:func:`swim.eval.stage_names.model`): ``mbrl-<robot>`` without human pre-training
    (MBRL-Affordance-joint), ``finetune-<task>`` / ``mbrl-<task>`` / ``mbrl-pix-<task>`` one per task;
+   ``<W>-head-<task>``: a joint W of a robot in ``task_heads`` with its reward head refitted to one task's
+   episodes (:mod:`swim.worldmodel.head`), the W that task's trials plan with;
    ``deploy-<agent>-<task>``: ``trials`` trials per task and agent;
 7. continual rounds k = 1.. ``continual_rounds``, by the same function: the earlier rounds' SWIM trials join R_D,
-   ``round<k>-finetune-<robot>`` trains SWIM's W ``continual_iterations`` more, ``round<k>-deploy-swim-<task>``
+   ``round<k>-finetune-<robot>`` trains SWIM's W ``continual_iterations`` more (its task heads refitted on the grown
+   R_D), ``round<k>-deploy-swim-<task>``
    evaluates it in fresh worlds;
 8. the report (``OUT/report``, :mod:`swim.eval.results`): results.json, table1.md (every agent beside the paper's
    Table 1), plots, imagined-vs-real rollouts, CEM proposals, index.html.
@@ -37,7 +40,8 @@ from swim.data.lock import claim
 from swim.eval.report import write_report
 from swim.eval.results import run_pictures, run_results
 from swim.eval.run_config import RunConfig, robots_of
-from swim.eval.run_stages import collect, deploy, extract_clips, finetune, human_video, label, pretrain, train_affordance
+from swim.eval.run_stages import (collect, deploy, extract_clips, finetune, human_video, label, pretrain, task_head,
+                                  train_affordance)
 from swim.eval.run_state import Round, RunContext, RunState
 
 #: the agent that the continual rounds improve
@@ -93,6 +97,9 @@ def run_round(ctx: RunContext, state: RunState, k: int) -> Round:
         key_of = {t: key for key, tasks in model_groups(kind, c.tasks).items() for t in tasks}
         for t in c.tasks:
             model = rnd.models[kind.name][key_of[t]] if kind.uses_world_model else None
+            if model is not None and c.task_head(kind, key_of[t]):
+                roots = rnd.rd[kind.actions][t]
+                model = task_head(ctx, kind, key_of[t], t, k, model, roots, [label(ctx, r).path for r in roots]).path
             rnd.trials.setdefault(kind.name, {})[t] = deploy(ctx, kind, t, k, model, rnd.rd[kind.actions][t], state.affordance)
     return rnd
 

@@ -229,7 +229,9 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     if robot is None:
         raise UserError(f"task {task!r} is not one of the run's tasks ({', '.join(cfg.tasks)})")
     stages = run / "stages"
-    collection, model = names.collection(task, "affordance"), names.model(KINDS["swim"], robot)
+    swim = KINDS["swim"]
+    collection = names.collection(task, "affordance")
+    model = names.planner(swim, robot, task, cfg.task_head(swim, robot))
     for need in (names.AFFORDANCE, model, collection):
         if not (stages / need / "stage.json").is_file():
             raise FileNotFoundError(f"{stages / need}: stage not finished; run `swim run` on {run} to the end first")

@@ -8,13 +8,14 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping
 
 from swim.affordance.config import AffordanceConfig
-from swim.agents.kinds import AGENTS
+from swim.agents.kinds import AGENTS, AgentKind
 from swim.agents.swim_agent import AgentConfig
 from swim.config import Config
 from swim.extraction.extract import ExtractionConfig
 from swim.humanvideo.config import HumanVideoConfig
 from swim.sim.tasks.base import TASKS, task_names
 from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
+from swim.worldmodel.head import HeadConfig
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,11 @@ class RunConfig(Config):
     features: str = "efficientnet_lite0"  # goal-distance space of the reward labels (and BC): or "r3m"
     r3m_weights: str = ""
     feature_input_size: int = 224
+    #: robots whose joint W plans each task with its reward head refitted to that task's episodes, the rest of W frozen
+    #: (:mod:`swim.worldmodel.head`). The Stretch's joint head carries the dishwasher's rule over to the can's lid; the
+    #: Franka's tasks share one scene and plan better with the joint head (validation worlds, docs/run.md)
+    task_heads: tuple[str, ...] = ("stretch",)
+    head: HeadConfig = HeadConfig()
     agent: AgentConfig = AgentConfig()
     agents: tuple[str, ...] = ("swim", "mbrl_affordance", "bc_affordance")  # all of Table 1: `swim run --table1`
     trials: int = 25
@@ -55,7 +61,7 @@ class RunConfig(Config):
     NESTED: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "debug": {"humanvideo.width": "160", "humanvideo.height": "120", "extraction.compensate_camera": "false",
                   "finetune.iterations": "2", "finetune.batches_per_iteration": "3", "finetune.batch_size": "4",
-                  "finetune.seq_len": "6", "finetune.free_nats": "0", "finetune.pictures": "false", "finetune.precision": "float32",
+                  "finetune.seq_len": "6", "finetune.free_nats": "0", "head.steps": "20", "head.batch_size": "32", "finetune.pictures": "false", "finetune.precision": "float32",
                   "pretrain.train.pictures": "false"},
         "quick": {"humanvideo.width": "160", "humanvideo.height": "128", "extraction.compensate_camera": "false",
                   "extraction.image_size": "64", "affordance.train.steps": "60", "affordance.train.batch_size": "16",
@@ -66,8 +72,8 @@ class RunConfig(Config):
         "paper": {"finetune.seq_len": "10", "finetune.iterations": "200", "finetune.batch_size": "24"},
     }
 
-    #: saved before the field: a joint W trained as long as a single one
-    LEGACY: ClassVar = {"joint_finetune_scale": 1.0}
+    #: saved before the fields: a joint W trained as long as a single one; planned with W's own reward head
+    LEGACY: ClassVar = {"joint_finetune_scale": 1.0, "task_heads": ()}
 
     #: ``medium``: quick's W trained longer on more data, the joint W as many passes over each task's episodes as a single
     #: W (3 x 20 iterations: SWIM 0.52 -> 0.56 over three seeds), two continual rounds of 4 iterations each (with
@@ -100,23 +106,32 @@ class RunConfig(Config):
         self.check(self.joint_finetune_scale > 0, "joint_finetune_scale", "must be > 0 (1.0: a joint W trains as long as a single one)")
         self.check(all(a in AGENTS for a in self.agents) and "swim" in self.agents, "agents",
                    f"choose among {', '.join(AGENTS)}, swim included")
+        robots = {TASKS[t].robot_name for t in known}
+        self.check(set(self.task_heads) <= robots, "task_heads", f"name robots among {', '.join(sorted(robots))} (or none)")
         self.check(self.features in ("efficientnet_lite0", "r3m"), "features", "efficientnet_lite0 or r3m")
         self.check(self.features != "r3m" or bool(self.r3m_weights), "r3m_weights",
                    "features = r3m needs the R3M ResNet18 file: --set r3m_weights=PATH")
 
     def seeded(self) -> "RunConfig":
-        """The config the stages run: ``seed`` added to the training seeds of G, W's pre-training and fine-tuning,
+        """The config the stages run: ``seed`` added to the training seeds of G, W's pre-training and fine-tuning
+        and the task heads,
         so that one seed changes every random draw of the run (human videos, initial weights, batches, robot
         data, trials). Seed 0 leaves the parts' seeds as they are."""
         if self.seed == 0:
             return self
         return self.with_overrides({"affordance.train.seed": str(self.affordance.train.seed + self.seed),
                                     "pretrain.train.seed": str(self.pretrain.train.seed + self.seed),
-                                    "finetune.seed": str(self.finetune.seed + self.seed)})
+                                    "finetune.seed": str(self.finetune.seed + self.seed),
+                                    "head.seed": str(self.head.seed + self.seed)})
 
     def joint_iterations(self) -> int:
         """Round 0's fine-tuning iterations of a joint W: ``finetune.iterations`` x ``joint_finetune_scale``, at least 1."""
         return max(1, round(self.finetune.iterations * self.joint_finetune_scale))
+
+    def task_head(self, kind: AgentKind, key: str) -> bool:
+        """Whether agent ``kind``'s W for ``key`` (a robot or a task) plans each task with a task head: a joint W of a
+        robot in ``task_heads``."""
+        return kind.world_model == "joint" and key in self.task_heads
 
     def finetune_job(self, iterations: int | None = None) -> WorldModelJobConfig:
         """The fine-tuning job: the pre-trained model's architecture with the fine-tuning schedule."""

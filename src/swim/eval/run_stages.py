@@ -27,6 +27,7 @@ from swim.extraction.pipeline import run_extraction
 from swim.humanvideo.generate import generate
 from swim.sim.rollout import make_policy
 from swim.worldmodel.data import ClipSequences, EpisodeSequences
+from swim.worldmodel.head import train as train_head
 from swim.worldmodel.train import train as train_w
 
 
@@ -129,6 +130,22 @@ def _finetune(ctx: RunContext, roots: list[Path], labels: list[Path], init: Path
     src = EpisodeSequences([str(r) for r in roots], job.model.image_size, job.train.seq_len, reward_fn(rewards))
     r = train_w(job, src, folder, init=init)
     return {"step": r.step, **r.metrics, "precision": r.precision}
+
+
+def task_head(ctx: RunContext, kind: AgentKind, key: str, task: str, round_: int, model: Path, roots: list[Path],
+              labels: list[Path]) -> Done:
+    """The W in ``model`` (agent ``kind``'s for ``key`` in round ``round_``) with its reward head fitted to ``task``'s
+    episodes in ``roots``, labelled in ``labels`` (one per root)."""
+    key_ = {"cfg": ctx.config.head, "model": ctx.rel(model), "roots": [ctx.rel(r) for r in roots]}
+    return ctx.stage(names.head(kind, key, task, round_), key_, partial(_task_head, ctx, model, roots, labels))
+
+
+def _task_head(ctx: RunContext, model: Path, roots: list[Path], labels: list[Path], folder: Path) -> dict[str, Any]:
+    rewards = [r for root, lab in zip(roots, labels) for r in load_labels(lab, [root])]
+    src = EpisodeSequences([str(r) for r in roots], ctx.config.pretrain.model.image_size, ctx.config.finetune.seq_len,
+                           reward_fn(rewards))
+    r = train_head(ctx.config.head, model, src, folder)
+    return {"step": r.step, **r.metrics}
 
 
 def deploy(ctx: RunContext, kind: AgentKind, task: str, round_: int, model: Path | None, rd: list[Path],

@@ -38,6 +38,18 @@ def model(kind: AgentKind, key: str, round_: int = 0) -> str:
     return _round(round_) + ("finetune" if kind.pretrained else "mbrl") + space + f"-{key}"
 
 
+def head(kind: AgentKind, key: str, task: str, round_: int = 0) -> str:
+    """The W of an agent with its reward head fitted to one task (:mod:`swim.worldmodel.head`): the W's name, then
+    ``-head-<task>``: finetune-stretch-head-can, round1-finetune-stretch-head-can."""
+    return f"{model(kind, key, round_)}-head-{task}"
+
+
+def planner(kind: AgentKind, key: str, task: str, task_heads: bool, round_: int = 0) -> str:
+    """The W that the agent plans ``task`` with: its task head's (``task_heads``: :meth:`RunConfig.task_head`) or
+    the W itself."""
+    return head(kind, key, task, round_) if task_heads else model(kind, key, round_)
+
+
 def deploy(agent: str, task: str, round_: int = 0) -> str:
     """The trials of ``agent`` in ``task``: deploy-swim-cabinet, round1-deploy-swim-cabinet."""
     return f"{_round(round_)}deploy-{agent}-{task}"

@@ -121,7 +121,15 @@ class EpisodeSequences:
         ep = self.data[index]
         frames = ep.rgb.shape[0]
         start = int(rng.integers(0, frames - self.max_frames + 1)) if frames > self.max_frames else 0
-        stop = min(frames, start + self.max_frames)
+        return self._item(index, ep, start, min(frames, start + self.max_frames))
+
+    def whole(self, index: int) -> SequenceItem:
+        """Episode ``index`` from its first frame to its last, whatever ``seq_len``."""
+        ep = self.data[index]
+        return self._item(index, ep, 0, ep.rgb.shape[0])
+
+    def _item(self, index: int, ep: Episode, start: int, stop: int) -> SequenceItem:
+        frames = ep.rgb.shape[0]
         reward = rmask = goal = None
         if self.reward_fn is not None:
             out = self.reward_fn(index, ep)

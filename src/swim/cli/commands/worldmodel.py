@@ -1,4 +1,5 @@
-"""``swim worldmodel pretrain | finetune | rollout``: train W on clips or episodes, picture its rollouts."""
+"""``swim worldmodel pretrain | finetune | head | rollout``: train W on clips or episodes, refit its reward head to
+one task, picture its rollouts."""
 
 from __future__ import annotations
 
@@ -28,6 +29,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fine.add_argument("--r3m-weights", help="R3M ResNet18 checkpoint file (with --rewards r3m)")
     add_config_args(fine)
     fine.set_defaults(func=_finetune)
+
+    head = sub.add_parser("head", help="W with its reward head refitted to one task's episodes (the rest frozen): "
+                                       "the W to plan that task with (swim deploy --world-model OUT)")
+    head.add_argument("--model", required=True, help="a trained W (output dir of finetune)")
+    head.add_argument("--episodes", required=True, nargs="+", help="the task's episode directories (swim.episodes)")
+    head.add_argument("--out", required=True, help="output directory (a W: checkpoint/ and head.json)")
+    head.add_argument("--rewards", default="efficientnet_lite0", choices=("efficientnet_lite0", "r3m"),
+                      help="the goal-distance feature space of the labels (cached in OUT/rewards.npz; default "
+                           "efficientnet_lite0, as finetune's)")
+    head.add_argument("--r3m-weights", help="R3M ResNet18 checkpoint file (with --rewards r3m)")
+    add_config_args(head)
+    head.set_defaults(func=_head)
 
     roll = sub.add_parser("rollout", help="PNG of real frames, reconstructions and open-loop imagination")
     roll.add_argument("--model", required=True, help="a trained W (output dir of pretrain/finetune)")
@@ -75,6 +88,22 @@ def _finetune(args: argparse.Namespace) -> int:
         if rewards:
             source.reward_fn = _reward_labels(args, backend)
         return _report(train(job, source, args.out, init=args.init))
+
+
+def _head(args: argparse.Namespace) -> int:
+    from swim.data.lock import claim
+    from swim.worldmodel.data import EpisodeSequences
+    from swim.worldmodel.head import HeadConfig, train
+    from swim.worldmodel.train import load
+
+    config = config_from_args(HeadConfig, args)
+    _, job = load(args.model)  # the W and its image size before OUT is touched
+    source = EpisodeSequences(args.episodes, job.model.image_size, job.train.seq_len)
+    source.check()
+    backend = _backend(args)
+    with claim(args.out, "swim worldmodel head labels"):
+        source.reward_fn = _reward_labels(args, backend)
+    return _report(train(config, args.model, source, args.out))
 
 
 def _backend(args: argparse.Namespace):  # type: ignore[no-untyped-def]
