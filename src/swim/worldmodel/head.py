@@ -40,7 +40,7 @@ class HeadConfig(Config):
 
     PRESETS: ClassVar = {"debug": {"steps": 20, "batch_size": 32}}
 
-    steps: int = 3000  # Adam steps over minibatches of frames
+    steps: int = 1000  # Adam steps over minibatches of frames (300 and 3000 planned alike in the validation worlds)
     batch_size: int = 256  # frames per step, drawn with replacement from all of the task's frames
     lr: float = 3e-4
     seed: int = 0
