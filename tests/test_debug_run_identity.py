@@ -12,7 +12,9 @@ gained ``joint_finetune_scale`` (1.0 in debug: the same weights, episodes and re
 continual round's GMM came to fit the collection's episodes only (``agent.gmm_data``: the round-1 plans), and
 where the trials' summaries came to say whether they replanned (``closed_loop``, false in debug: nothing else), and
 where the agent's settings gained ``replan_every`` (1 in debug: nothing else), and where the Stretch's joint W
-came to plan each task with a head refitted to it (``task_heads``: the drawer's head stages and plans), with
+came to plan each task with a head refitted to it (``task_heads``: the drawer's head stages and plans), and
+where the Stretch's grasps came to start 20 cm behind their target (``STRETCH_APPROACH``: the drawer's
+collection, the Stretch's W and its plans; every Franka entry unchanged), with
 
     PYTHONPATH=src python tests/test_debug_run_identity.py
 

@@ -209,6 +209,26 @@ def test_suction_on_the_small_can_tab_needs_the_cups_along_it():
         w.close()
 
 
+
+def test_a_target_on_the_lid_behind_the_can_tab_is_reached_through_the_tab():
+    """A pixel on the lid's top at the tab's height deprojects behind the tab's face: the cups start far enough
+    back (``STRETCH_APPROACH``) to drive in, meet the face and seal; from the arms' 8 cm the pre-grasp point lies
+    over the lid already and the grasp fails."""
+    w = World(get_task("can"), 64)
+    try:
+        outcomes = {}
+        for distance in (S.STRETCH_APPROACH, 0.08):
+            w.reset(2)
+            w.robot.approach_distance = distance
+            tab = w.task.privileged(w)["target_pos"]
+            outcomes[distance] = _grasp_at(w, tab + [0.0, -0.15, 0.0], 0.0)
+            held = w.robot.holding
+            if distance == S.STRETCH_APPROACH:
+                assert held == "can/lid"
+        assert outcomes == {S.STRETCH_APPROACH: "ok", 0.08: "grasp_failed"}
+    finally:
+        w.close()
+
 def test_suction_on_nothing_or_on_the_fixed_kitchen_fails():
     w = World(get_task("drawer"), 64)
     try:

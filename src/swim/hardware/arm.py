@@ -92,6 +92,7 @@ class SafeBody:
     def __init__(self, arm: SafeArm, config: ArmConfig, spec: A.RobotActionSpec, rotation: Callable[[Any], np.ndarray]) -> None:
         self.arm, self.config, self.action_spec, self._rotation = arm, config, spec, rotation
         self.approach_distance = config.approach_distance
+        self.short_approach_distance: float | None = None  # one standoff: out of reach is unreachable
         self._holding: str | None = None
         self.rotation_target = self.ee_pose()[1]
 

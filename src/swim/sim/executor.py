@@ -9,7 +9,8 @@ Semantics of one action ``a`` (9,), checked first with ``swim.actions.validate(a
 * **mode 0, nothing held (grasp)**: the pixel (u, v) and depth d are deprojected through the
   world's camera into the robot base frame, giving p. The gripper rotation R comes from the action's
   (roll, pitch). The robot opens its gripper, goes to the pre-grasp point
-  ``p - approach_distance * approach_axis`` at R, then straight to p, then closes
+  ``p - approach_distance * approach_axis`` at R (``short_approach_distance`` instead, where the robot has one,
+  when that point is out of reach), then straight to p, then closes
   (:meth:`Robot.grasp`). If it grips a graspable body, that body is held from now on.
 * **mode 0, something held (post-grasp waypoint)**: the gripper carries what it holds along the
   straight line to p at R.
@@ -67,6 +68,7 @@ class Body(Protocol):
 
     action_spec: A.RobotActionSpec
     approach_distance: float
+    short_approach_distance: float | None
 
     @property
     def holding(self) -> str | None: ...
@@ -127,6 +129,8 @@ class HybridExecutor:
         robot = self.robot
         approach = R[:, 2]
         pre = target - robot.approach_distance * approach
+        if robot.short_approach_distance is not None and not robot.solve_ik(pre, R).reachable:
+            pre = target - robot.short_approach_distance * approach
         # the grasp pose must be reachable before anything moves (move_to checks the pre-grasp path)
         ik = robot.solve_ik(target, R)
         if not ik.reachable:

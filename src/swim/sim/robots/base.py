@@ -100,6 +100,8 @@ class Robot(ABC):
     ik_damping: float = 0.05
     #: a grasp first goes to this far behind the target along the approach axis (m)
     approach_distance: float = 0.08
+    #: the standoff used instead when the pre-grasp point at ``approach_distance`` is out of reach (None: none)
+    short_approach_distance: float | None = None
     #: a move ending farther than this from its target is ``blocked``
     block_tolerance: float = 0.03  # m
     #: physics steps of one move: the set-point ramp, then settling with the final set-point

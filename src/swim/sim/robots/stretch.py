@@ -29,6 +29,15 @@ declare their parts ``Graspable(..., rigid=False)``, a position-only weld anchor
 (a rubber cup holds the point but lets the surface turn, so a door swings about its hinge while held).
 Suction on nothing, or on the fixed kitchen, is a failed grasp (None).
 
+Approach (modelling choice). A grasp starts ``STRETCH_APPROACH`` (20 cm) behind its target along the
+approach axis (8 cm, the arms' default, where the retracted arm cannot reach that point), then drives
+the cups straight in until they reach the target or are stopped by what is in front of them (a
+guarded move, as the telescoping arm extends until contact), and turns the suction on there. A
+target that a camera pixel puts on the top of a part, behind the face the cups can seal on (the
+can's lid behind its tab), is thus reached through that face; from 8 cm the pre-grasp point of such
+a target already lay inside the part, behind the face, and the grasp failed (replayed from 20 cm,
+the recorded actions of quick seed 0's 25 can trials held their first grasp 21 times instead of 9).
+
 Motion. Moves ramp the servo set-points at most ``MAX_SPEED`` per joint (m/s, rad/s), then settle
 until the joints are within ``pos_tolerance`` of them or at rest (at most ``max_settle_steps``).
 """
@@ -83,6 +92,8 @@ CAMERA_FOVY = 55.0
 #: a cup face within this distance (m) of a surface facing it seals when suction turns on
 SUCTION_REACH = 0.01
 SUCTION_MAX_TILT = math.radians(35.0)
+#: a grasp's pre-grasp point lies this far behind its target along the approach axis (m; the module docstring)
+STRETCH_APPROACH = 0.20
 #: servo set-point speed limits of base_x, lift, arm (m/s) and roll (rad/s)
 MAX_SPEED = np.array([0.8, 0.8, 0.8, 4.0])
 #: joints slower than this (m/s, rad/s) count as at rest when a move settles
@@ -170,6 +181,8 @@ class Stretch(Robot):
     block_tolerance = 0.03
     move_steps = 30
     settle_steps = 5
+    approach_distance = STRETCH_APPROACH
+    short_approach_distance = Robot.approach_distance
 
     @property
     def arm_joints(self) -> tuple[str, ...]:

@@ -3,7 +3,8 @@
 A rectangular pedal bin stands on the floor in front of the counter. Its lid sits inside the rim,
 hinged at the back (``can/lid_hinge``, 0 .. 1.7 rad, the front rising); the only part of it a
 suction cup can seal on is a small tab (6 x 1.4 cm face) sticking out over the front rim, so only
-the roll that lays both cups along the tab works, and the point must be within a few millimetres:
+the roll that lays both cups along the tab works, and the point's height must be within a few
+millimetres of the tab's (its depth along the approach need not: the cups drive in until they meet the tab):
 the hardest of the Stretch tasks, as in the paper. Success: the lid is open by more than 0.5 rad.
 """
 
