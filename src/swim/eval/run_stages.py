@@ -123,12 +123,16 @@ def finetune(ctx: RunContext, kind: AgentKind, key: str, round_: int, roots: lis
                      partial(_finetune, ctx, roots, labels, init, iterations))
 
 
+def _labelled(ctx: RunContext, roots: list[Path], labels: list[Path]) -> EpisodeSequences:
+    """The episodes in ``roots`` with their reward labels from ``labels`` (one per root), at fine-tuning's sizes."""
+    job = ctx.config.finetune_job()
+    rewards = [r for root, lab in zip(roots, labels) for r in load_labels(lab, [root])]
+    return EpisodeSequences([str(r) for r in roots], job.model.image_size, job.train.seq_len, reward_fn(rewards))
+
+
 def _finetune(ctx: RunContext, roots: list[Path], labels: list[Path], init: Path | None, iterations: int | None,
               folder: Path) -> dict[str, Any]:
-    job = ctx.config.finetune_job(iterations)
-    rewards = [r for root, lab in zip(roots, labels) for r in load_labels(lab, [root])]
-    src = EpisodeSequences([str(r) for r in roots], job.model.image_size, job.train.seq_len, reward_fn(rewards))
-    r = train_w(job, src, folder, init=init)
+    r = train_w(ctx.config.finetune_job(iterations), _labelled(ctx, roots, labels), folder, init=init)
     return {"step": r.step, **r.metrics, "precision": r.precision}
 
 
@@ -141,10 +145,7 @@ def task_head(ctx: RunContext, kind: AgentKind, key: str, task: str, round_: int
 
 
 def _task_head(ctx: RunContext, model: Path, roots: list[Path], labels: list[Path], folder: Path) -> dict[str, Any]:
-    rewards = [r for root, lab in zip(roots, labels) for r in load_labels(lab, [root])]
-    src = EpisodeSequences([str(r) for r in roots], ctx.config.pretrain.model.image_size, ctx.config.finetune.seq_len,
-                           reward_fn(rewards))
-    r = train_head(ctx.config.head, model, src, folder)
+    r = train_head(ctx.config.head, model, _labelled(ctx, roots, labels), folder)
     return {"step": r.step, **r.metrics}
 
 
