@@ -68,7 +68,7 @@ def head_inputs(model: WorldModel, source: EpisodeSequences) -> tuple[Tensor, Te
         feats = model.observe(torch.from_numpy(item.frames)[None], torch.from_numpy(item.actions)[None]).feature[0]
         goal = None if item.goal is None else model.features(torch.from_numpy(item.goal).permute(2, 0, 1)[None])[0]
         keep = torch.from_numpy(item.reward_mask).to(feats.device)
-        xs.append(model._reward_input(feats, goal)[keep])
+        xs.append(model.reward_input(feats, goal)[keep])
         ys.append(torch.from_numpy(item.reward).to(feats.device)[keep])
     if not ys or sum(len(y) for y in ys) == 0:
         raise TrainingError("no labelled frame in the episodes: nothing to fit the task's reward head on")
@@ -77,8 +77,7 @@ def head_inputs(model: WorldModel, source: EpisodeSequences) -> tuple[Tensor, Te
 
 def fit(head: nn.Module, x: Tensor, y: Tensor, config: HeadConfig) -> dict[str, float]:
     """Re-initialise ``head`` (seeded, its output bias at the labels' mean) and fit it to ``y`` (N,) from ``x``
-    (N, F') in place; returns the mean
-    unit-variance NLL over all frames before (W's own head) and after."""
+    (N, F') in place; returns the mean unit-variance NLL over all frames before (W's own head) and after."""
     def nll() -> float:
         with torch.no_grad():
             return float(L.reward_nll(head(x).squeeze(-1), y).mean())

@@ -182,10 +182,10 @@ class WorldModel(nn.Module):
         if features.shape[-1] != self.cfg.feature_size:
             raise WorldModelInputError(f"features: last dim {features.shape[-1]}, expected {self.cfg.feature_size}")
         with torch.inference_mode():
-            x = self._reward_input(features.to(self.device, torch.float32), goal)
+            x = self.reward_input(features.to(self.device, torch.float32), goal)
             return self._compiled.get("reward", self.reward_head)(x).squeeze(-1)
 
-    def _reward_input(self, features: Tensor, goal: Tensor | None) -> Tensor:
+    def reward_input(self, features: Tensor, goal: Tensor | None) -> Tensor:
         """The head's input (..., cfg.reward_input_size): features (..., F), with the stochastic part of the
         goal's features (F,) or (..., F) appended when the head is goal-conditioned."""
         if not self.cfg.reward_goal:
@@ -291,7 +291,7 @@ class WorldModel(nn.Module):
         with autocast(train.precision, self.device):
             recon = self.decoder(feat[mask])
         goal = self._goal_features(batch, train)
-        reward_pred = self.reward_head(self._reward_input(feat, goal)).squeeze(-1)
+        reward_pred = self.reward_head(self.reward_input(feat, goal)).squeeze(-1)
         image = L.image_nll(recon, x[mask])
         image_per = torch.zeros(mask.shape, dtype=image.dtype, device=image.device).index_put((mask,), image)
         kl = self.rssm.kl(post.stats.float(), prior.stats.float(), train.kl_balance)
@@ -363,7 +363,7 @@ class WorldModel(nn.Module):
         terms = {"open_kl": L.masked_mean(L.free_kl(kl, train.free_nats), later)}
         if "reward" in batch:
             rmask = later & batch["reward_mask"][:, 1:].to(self.device, torch.bool)
-            rew = L.reward_nll(self.reward_head(self._reward_input(feats, goal)).squeeze(-1),
+            rew = L.reward_nll(self.reward_head(self.reward_input(feats, goal)).squeeze(-1),
                                batch["reward"][:, 1:].to(self.device))
             terms["open_reward"] = train.reward_scale * L.masked_mean(rew, rmask)
         else:
