@@ -14,7 +14,8 @@ where the trials' summaries came to say whether they replanned (``closed_loop``,
 where the agent's settings gained ``replan_every`` (1 in debug: nothing else), and where the Stretch's joint W
 came to plan each task with a head refitted to it (``task_heads``: the drawer's head stages and plans), and
 where the Stretch's grasps came to start 20 cm behind their target (``STRETCH_APPROACH``: the drawer's
-collection, the Stretch's W and its plans; every Franka entry unchanged), with
+collection, the Stretch's W and its plans; every Franka entry unchanged), and where the agent's settings gained
+``regrasp`` and ``regrasp_radius`` (off in debug: nothing else), with
 
     PYTHONPATH=src python tests/test_debug_run_identity.py
 

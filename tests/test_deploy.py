@@ -17,6 +17,7 @@ from swim.affordance import AffordanceConfig, AffordanceModel  # noqa: E402
 from swim.agents.deploy import build_agent, run_trials, task_episodes  # noqa: E402
 from swim.agents.policy import collect_episodes  # noqa: E402
 from swim.agents.swim_agent import AgentConfig, DeployError  # noqa: E402
+from swim.camera import deproject  # noqa: E402
 from swim.training import checkpoint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -119,6 +120,61 @@ def test_closed_loop_replans_every_k_steps(setup):
 
     with pytest.raises(ConfigError, match="replan_every"):
         AgentConfig.preset("debug").with_overrides({"replan_every": str(L + 1)})
+
+
+def test_closed_loop_regrasps_at_once_after_a_grasp_that_holds_nothing(setup):
+    from swim.agents.deploy import closed_loop_episode
+    from swim.hardware.sim import SimRobot
+
+    agent = _agent(setup, closed_loop="true", replan_every="3", regrasp="true", regrasp_radius="0.02")
+    L = agent.config.plan_length
+    with SimRobot("cabinet", detector=agent.needs_detector) as robot:
+        ep, plans = closed_loop_episode(robot, agent, 12)
+    starts = [L - len(p.actions) for p in plans]
+    grasps = [t for t in range(L) if ep.actions[t, A.MODE_COLUMN] == 0 and "ok" not in ep.step_outcomes[:t]]
+    failed = [t for t in grasps if ep.step_outcomes[t] != "ok"]
+    assert failed, "the untrained agent's grasps are expected to miss in this world; pick another seed"
+    m = agent.config.planning.gmm_proposals
+    for t in failed:  # a grasp that held nothing: the next plan is made right after it, over whole proposals
+        assert t + 1 in starts or t + 1 == L
+        if t + 1 < L:  # G's proposals from their grasp: all 3-4 of their mode-0 actions (the tails from step t+1 lack one)
+            g = plans[starts.index(t + 1)].proposals[m:]
+            assert set((g[:, :, A.MODE_COLUMN] == 0).sum(1).tolist()) <= {3, 4} and ep.actions[t + 1, A.MODE_COLUMN] == 0
+            # none of its proposals grasps within 2 cm of the grasps that missed
+            p = plans[starts.index(t + 1)].proposals[:, 0]
+            gone = [ep.actions[k] for k in failed if k <= t]
+            d = deproject(p[:, A.PIXEL], p[:, A.DEPTH_COLUMN], ep.intrinsics)[:, None] - deproject(
+                np.stack(gone)[:, A.PIXEL], np.stack(gone)[:, A.DEPTH_COLUMN], ep.intrinsics)[None]
+            assert np.linalg.norm(d, axis=-1).min() > 0.02
+    # otherwise every 3 steps, executing each plan's first actions
+    for a, b in zip(starts, starts[1:] + [L]):
+        assert b - a == 3 or (b - a < 3 and (b - 1 in failed or b == L))
+        assert np.array_equal(ep.actions[a:b], plans[starts.index(a)].actions[: b - a])
+
+
+def test_regrasp_proposals_keep_away_from_missed_grasps():
+    from swim.agents.swim_agent import away_from
+    from swim.camera import Extrinsics, Intrinsics
+    from swim.planning.proposals import View
+
+    view = View(Intrinsics(fx=64.0, fy=64.0, cx=32.0, cy=32.0, width=64, height=64), Extrinsics(np.eye(4)))
+    grasps = np.zeros((3, A.DIM), np.float32)
+    grasps[:, A.PIXEL] = [[0.5, 0.5], [0.51, 0.5], [0.7, 0.5]]  # at 1 m: 0, 1 and 13 cm from the missed one
+    grasps[:, A.DEPTH_COLUMN] = 1.0
+    assert away_from(grasps, grasps[:1], view, 0.05).tolist() == [False, False, True]
+    assert away_from(grasps, grasps[:1], view, 0.005).tolist() == [False, True, True]
+    assert away_from(grasps[:2], grasps[:1], view, 0.05).all()  # none would be left: all kept
+
+
+def test_a_grasp_is_needed_when_one_was_tried_and_nothing_is_held():
+    from swim.agents.swim_agent import needs_grasp
+
+    grasp, move = np.zeros(A.DIM, np.float32), np.eye(A.DIM, dtype=np.float32)[0]  # mode 0, mode 1
+    obs = lambda held: {"proprioception": np.array([0, 0, 0, 0, 0, 0, float(held)])}  # noqa: E731
+    assert needs_grasp(obs(False), [grasp, move]) and not needs_grasp(obs(True), [grasp, move])
+    assert not needs_grasp(obs(False), []) and not needs_grasp(obs(False), [move, move])  # no grasp tried yet
+    with pytest.raises(DeployError, match="proprioception"):
+        needs_grasp({"rgb": None}, [grasp])
 
 
 def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_cpu):

@@ -20,7 +20,8 @@ import numpy as np
 from swim.affordance.config import SampleConfig
 from swim.agents.kinds import AGENTS, KINDS
 from swim.agents.sources import CartesianSource, CropSource, source_for
-from swim.agents.swim_agent import BCAffordanceAgent, DeployError, SwimAgent
+from swim import actions as A
+from swim.agents.swim_agent import BCAffordanceAgent, DeployError, SwimAgent, holding
 from swim.agents.view import WorldModelView
 from swim.data.episodes import Episode, EpisodeDataset, episode_paths
 from swim.errors import UserError
@@ -64,12 +65,16 @@ def closed_loop_episode(robot: Robot, agent: Any, seed: int, goal: np.ndarray | 
     rec = EpisodeRecorder(robot, seed, task_label(robot, task))
     obs = rec.start()
     goal = robot.goal_image() if goal is None else goal
-    plans = []
+    plans, missed = [], []
     while len(rec.actions) < agent.config.plan_length:
-        p = agent.plan(obs, goal, robot.robot_spec, seed=seed, history=(rec.rgb, rec.actions))
+        p = agent.plan(obs, goal, robot.robot_spec, seed=seed, history=(rec.rgb, rec.actions), missed=missed)
         plans.append(p)
         for action in p.actions[: agent.config.replan_every]:
+            grasp = agent.config.regrasp and int(action[A.MODE_COLUMN]) == A.MODE_AFFORDANCE and not holding(obs)
             obs, _ = rec.step(action)
+            if grasp and not holding(obs):
+                missed.append(action)
+                break  # the grasp left the gripper empty: replan now, from a grasp
     # labelled with the agent's name as an open-loop trial is: a continual round tells trials from exploration by it
     return rec.finish(agent.name), plans
 

@@ -33,6 +33,7 @@ from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.config import Config
 from swim.data.episodes import Episode
 from swim.errors import SwimError
+from swim.hardware.robot import PROPRIOCEPTION
 from swim.nn.precision import choice
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, initial_proposals, plan
 from swim.planning.grasps import RotationPrior
@@ -60,14 +61,23 @@ class AgentConfig(Config):
     #: which of R_D's episodes the GMM is fitted to: ``exploration`` (what the collection policy did) or ``all``,
     #: with the agents' own trials that a continual round adds (W trains on all of them either way)
     gmm_data: Literal["exploration", "all"] = "exploration"
+    #: closed loop: when a grasp leaves the gripper empty (the robot's ``holding`` proprioception), replan at once,
+    #: the new plan starting with a grasp (without it the plan's waypoints run on with nothing held). On in quick and
+    #: medium (validation worlds, medium's W's: 0.73 -> 0.81; with regrasp_radius 0.02 0.85: docs/run.md)
+    regrasp: bool = False
+    #: regrasping: proposals whose grasp lies within this distance (m) of a grasp that held nothing in this trial are
+    #: left out (0: none are; 0.02 and 0.05 planned alike)
+    regrasp_radius: float = 0.0
 
-    PRESETS = {"debug": {"plan_length": 8}, "quick": {"closed_loop": True, "replan_every": 3}, "paper": {}}
+    PRESETS = {"debug": {"plan_length": 8}, "quick": {"closed_loop": True, "replan_every": 3, "regrasp": True,
+                                                     "regrasp_radius": 0.02}, "paper": {}}
     LEGACY = {"gmm_data": "all"}  # saved before the field: the GMM fitted all of R_D
 
     def validate(self) -> None:
         self.check(self.plan_length >= 2, "plan_length", "must be >= 2 (a grasp and a move)")
         self.check(1 <= self.replan_every <= self.plan_length, "replan_every", "must lie in 1..plan_length")
         self.check(self.gmm_data in ("exploration", "all"), "gmm_data", "choose exploration or all")
+        self.check(self.regrasp_radius >= 0, "regrasp_radius", "must be >= 0 (metres)")
 
 
 @dataclass
@@ -101,6 +111,29 @@ def episode_arrays(episodes: Sequence[Episode]) -> tuple[list[np.ndarray], list[
     if not eps:
         raise DeployError("R_D is empty: no robot episodes to rank; collect some with `swim collect --policy affordance`")
     return [e.rgb for e in eps], [np.asarray(e.actions, np.float32) for e in eps], [View(e.intrinsics, e.extrinsics) for e in eps]
+
+
+def holding(obs: dict[str, np.ndarray]) -> bool:
+    """Whether the robot holds something, from the observation's ``proprioception`` (:data:`PROPRIOCEPTION`)."""
+    if "proprioception" not in obs:
+        raise DeployError("the observation has no 'proprioception': regrasping (agent.regrasp) needs the robot's "
+                          "holding flag; use a robot of swim.hardware, or set agent.regrasp=false")
+    return bool(obs["proprioception"][PROPRIOCEPTION.index("holding")] > 0.5)
+
+
+def needs_grasp(obs: dict[str, np.ndarray], done: Sequence[np.ndarray]) -> bool:
+    """After ``done`` actions, whether the next plan must start with a grasp: a grasp was tried and nothing is held."""
+    tried = any(int(a[A.MODE_COLUMN]) == A.MODE_AFFORDANCE for a in done)
+    return tried and not holding(obs)
+
+
+def away_from(grasps: np.ndarray, missed: np.ndarray, view: View, radius: float) -> np.ndarray:
+    """(P,) bool: which grasp actions (P, 9) lie farther than ``radius`` (m) from every missed grasp (K, 9), both
+    deprojected in ``view``'s camera; all True where none would be left."""
+    def points(a: np.ndarray) -> np.ndarray:
+        return deproject(a[:, A.PIXEL], a[:, A.DEPTH_COLUMN], view.intrinsics)
+    far = (np.linalg.norm(points(grasps)[:, None] - points(missed)[None], axis=-1) > radius).all(1)
+    return far if far.any() else np.ones(len(grasps), bool)
 
 
 def obs_view(obs: dict[str, np.ndarray]) -> View:
@@ -161,11 +194,12 @@ class SwimAgent:
         return props, cfg.gmm_proposals
 
     def plan(self, obs: dict[str, np.ndarray], goal: np.ndarray, spec: A.RobotActionSpec, seed: int,
-             history: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Plan:
+             history: tuple[list[np.ndarray], list[np.ndarray]] | None = None, missed: Sequence[np.ndarray] = ()) -> Plan:
         """Plan from ``obs`` (rgb, depth) towards ``goal`` (H, W, 3) uint8.
 
         ``history`` (frames, actions) so far for closed-loop replanning: the state is filtered through
-        them and the plan covers the remaining ``plan_length - len(actions)`` steps."""
+        them and the plan covers the remaining ``plan_length - len(actions)`` steps. ``missed``: the trial's grasp
+        actions (9,) that held nothing (``agent.regrasp_radius``)."""
         check_goal(goal, obs["rgb"])
         start = time.perf_counter()
         cfg = self.config.planning
@@ -177,7 +211,12 @@ class SwimAgent:
             goal_f = self.view.features(goal[None])[0]
             state = self.view.observe(np.stack(frames)[None], torch.from_numpy(np.asarray(done, np.float32).reshape(1, len(done), A.DIM)))
         full, m = self.proposals(obs, goal, goal_f, spec, self.config.plan_length, seed)
-        props = full[:, len(done):]
+        # the steps left of whole proposals; after a grasp that left the gripper empty, whole proposals from their grasp
+        first = 0 if self.config.regrasp and needs_grasp(obs, done) else len(done)
+        props = full[:, first:first + length]
+        if first == 0 and missed and self.config.regrasp_radius > 0:
+            keep = away_from(props[:, 0].numpy(), np.stack(missed), obs_view(obs), self.config.regrasp_radius)
+            props, m = props[torch.from_numpy(keep)], int(keep[:m].sum())
         objective = GoalObjective.from_config(self.view, state, goal_f, cfg)
         groups = (torch.arange(props.shape[0]) >= m).long()  # 0: from R_D's GMM, 1: from G
         result = plan(objective, props, ActionBounds.for_robot(spec), replace(cfg, seed=cfg.seed + seed), groups)
