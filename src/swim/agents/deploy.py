@@ -5,7 +5,7 @@ a real or fake robot with ``swim deploy --robot``), so the benchmark measures th
 Trial i uses world seed ``seed + i``; in simulation its goal image is that world with the task achieved
 (:meth:`swim.sim.env.SwimEnv.goal_image`). Open-loop trials go through :func:`swim.hardware.episode.record_episode`
 (the agent is a policy that plans once from the first observation); closed-loop trials replan every ``agent.config.replan_every`` executed steps from
-the frames and actions so far. Every trial is returned as an :class:`Episode`, so the
+the frames and actions so far, and with ``agent.config.regrasp`` at once after a grasp that left the gripper empty. Every trial is returned as an :class:`Episode`, so the
 evaluation's episodes can join R_D (continual improvement).
 """
 
@@ -17,10 +17,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from swim import actions as A
 from swim.affordance.config import SampleConfig
 from swim.agents.kinds import AGENTS, KINDS
 from swim.agents.sources import CartesianSource, CropSource, source_for
-from swim import actions as A
 from swim.agents.swim_agent import BCAffordanceAgent, DeployError, SwimAgent, holding
 from swim.agents.view import WorldModelView
 from swim.data.episodes import Episode, EpisodeDataset, episode_paths
@@ -61,7 +61,8 @@ class AgentPolicy:
 def closed_loop_episode(robot: Robot, agent: Any, seed: int, goal: np.ndarray | None = None,
                         task: str | None = None) -> tuple[Episode, list[Any]]:
     """One trial on ``robot`` (:mod:`swim.hardware`; ``task`` labels a real robot's episode) replanning after every
-    ``agent.config.replan_every`` steps; the recorded episode and the plans made."""
+    ``agent.config.replan_every`` steps (and, with ``regrasp``, right after a grasp that held nothing, passing the
+    trial's missed grasps to the planner); the recorded episode and the plans made."""
     rec = EpisodeRecorder(robot, seed, task_label(robot, task))
     obs = rec.start()
     goal = robot.goal_image() if goal is None else goal
