@@ -3,24 +3,12 @@ weights and the same robot episodes as the code the golden file was made with.
 
 Golden: ``tests/data/debug_run.json`` holds the run's results.json without its run-dependent fields (:func:`stable`)
 and the sha256 of every trained checkpoint (``model.safetensors``) and every executed episode (``episode_*.npz``,
-``first_plan.npz``) under ``OUT/stages``. It was made from main's code (commit 1b25d39), again where imagine
-came to run the training-time prior step (the scores in ``first_plan.npz`` moved in the last float bits), again
-where W's reward head came to see the goal's features (``WorldModelConfig.reward_goal``: new weights and plans), and
-again where debug's planner came to filter grasp rotations (``planning.rotation_floor``: new plans) and where the
-filter's rates came to leave the agent's own trials out (the continual round's plans), and where the run's settings
-gained ``joint_finetune_scale`` (1.0 in debug: the same weights, episodes and results but that setting) and where the
-continual round's GMM came to fit the collection's episodes only (``agent.gmm_data``: the round-1 plans), and
-where the trials' summaries came to say whether they replanned (``closed_loop``, false in debug: nothing else), and
-where the agent's settings gained ``replan_every`` (1 in debug: nothing else), and where the Stretch's joint W
-came to plan each task with a head refitted to it (``task_heads``: the drawer's head stages and plans), and
-where the Stretch's grasps came to start 20 cm behind their target (``STRETCH_APPROACH``: the drawer's
-collection, the Stretch's W and its plans; every Franka entry unchanged), and where the agent's settings gained
-``regrasp`` and ``regrasp_radius`` (off in debug: nothing else), with
+``first_plan.npz``) under ``OUT/stages``. It is made from main's code with
 
     PYTHONPATH=src python tests/test_debug_run_identity.py
 
 which runs the debug preset the way the test does and writes the file. Regenerate it that way only where a change
-of behaviour is intended (and say so in the commit), or where the versions recorded in it differ from the installed
+of behaviour is intended (and say so in the commit: `git log tests/data/debug_run.json` lists each), or where the versions recorded in it differ from the installed
 ones (the test skips then, saying so).
 
 Run-dependent, hence left out: wall-clock seconds (``timings``, ``*_seconds*``) and package versions

@@ -217,12 +217,12 @@ def test_deploy_cli_end_to_end(setup, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": "egl"}
     base = [sys.executable, "-m", "swim", "deploy", "--task", "cabinet", "--world-model", str(setup / "W"),
             "--affordance", str(setup / "G"), "--episodes", str(setup / "rd"), "--trials", "2", "--preset", "debug"]
-    out = subprocess.run(base + ["--json", "--out", str(tmp_path / "trials"), "--seed", "1", "--round", "2"],
+    out = subprocess.run(base + ["--json", "--out", str(tmp_path / "trials"), "--seed", "1", "--practice", "1"],
                          capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     s = json.loads(out.stdout)
     assert s["task"] == "cabinet" and s["trials"] == 2 and 0.0 <= s["success_rate"] <= 1.0 and s["plan_seconds_median"] > 0
-    assert s["seeds"] == [101004, 101005]  # the worlds of `swim run --set seed=1`'s continual round 2 (2 trials a round)
+    assert s["seeds"] == [101004, 101005]  # the worlds of `swim run --set seed=1`'s round-1 practice (2 trials a round)
     assert len(list((tmp_path / "trials").glob("episode_*.npz"))) == 2
     from PIL import Image
 

@@ -82,7 +82,7 @@ def test_layout_and_csv_are_epic(noisy_set: Path) -> None:
 
 def test_same_seed_same_bytes_and_resume(noisy_set: Path, tmp_path: Path) -> None:
     again = tmp_path / "again"
-    generate(again, CLIPS, SEED, _cfg())
+    generate(again, CLIPS, SEED, _cfg(), workers=2)  # two processes render what one did (as swim run renders it)
     files = sorted(p.relative_to(noisy_set) for p in noisy_set.rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file())
     for f in files:

@@ -61,8 +61,11 @@ def test_collection_and_deployment_worlds_are_disjoint():
     for seed in (0, 1, 7):
         cfg = RunConfig.preset("quick").with_overrides({"seed": str(seed), "continual_rounds": "2"})
         worlds = {t: set(range(collection_seed(t, seed), collection_seed(t, seed) + cfg.episodes_per_task)) for t in cfg.tasks}
-        rounds = [set(range(trial_seed(seed, k, cfg.trials), trial_seed(seed, k, cfg.trials) + cfg.trials)) for k in range(3)]
-        assert all(not rounds[a] & rounds[b] for a in range(3) for b in range(a))  # each round in fresh worlds
+        # every round evaluates in the same worlds; each round's practice (the next round's data) in worlds of its own
+        blocks = [trial_seed(seed, None, cfg.trials)] + [trial_seed(seed, k, cfg.trials) for k in range(2)]
+        assert blocks == [trial_seed(seed)] + [trial_seed(seed) + (k + 1) * cfg.trials for k in range(2)]
+        rounds = [set(range(b, b + cfg.trials)) for b in blocks]
+        assert all(not rounds[a] & rounds[b] for a in range(3) for b in range(a))
         trials = set().union(*rounds)
         for t, w in worlds.items():
             assert not w & trials  # no trial replays a collection world
@@ -79,18 +82,20 @@ def test_stage_names_are_those_of_existing_run_folders():
     assert names.model(KINDS["mbrl_pix_single"], "can") == "mbrl-pix-can"
     assert names.model(KINDS["swim"], "franka", 2) == "round2-finetune-franka"
     assert names.deploy("bc_pix", "can") == "deploy-bc_pix-can" and names.deploy("swim", "can", 1) == "round1-deploy-swim-can"
+    assert names.practice("swim", "can") == "practice-swim-can" and names.practice("swim", "can", 1) == "round1-practice-swim-can"
 
 
-def test_each_round_plans_on_the_collection_and_every_earlier_round_of_swim_trials():
+def test_each_round_plans_on_the_collection_and_every_earlier_round_of_swim_practice():
     stages = Path("stages")
     state = RunState(stages / "humanvideo", stages / "clips", stages / "affordance", stages / "pretrain",
                      collections={a: {"can": Done(stages / names.collection("can", a), {})} for a in ("affordance", "pix")})
-    for k in range(2):  # rounds 0 and 1 ran: SWIM's and a baseline's trials
+    for k in range(2):  # rounds 0 and 1 ran: SWIM's and a baseline's evaluation trials, SWIM's practice
         state.rounds.append(Round(k, round_data(state, k), trials={
-            a: {"can": Done(stages / names.deploy(a, "can", k), {})} for a in ("swim", "bc_affordance")}))
-    rd = round_data(state, 2)
-    assert rd["affordance"]["can"] == [stages / "collect-can", stages / "deploy-swim-can" / "episodes",
-                                       stages / "round1-deploy-swim-can" / "episodes"]
+            a: {"can": Done(stages / names.deploy(a, "can", k), {})} for a in ("swim", "bc_affordance")},
+            practice={"can": Done(stages / names.practice("swim", "can", k), {})}))
+    rd = round_data(state, 2)  # the evaluation trials never join R_D: their worlds are every round's test
+    assert rd["affordance"]["can"] == [stages / "collect-can", stages / "practice-swim-can" / "episodes",
+                                       stages / "round1-practice-swim-can" / "episodes"]
     assert rd["pix"]["can"] == [stages / "collect-pix-can"] and state.rounds[0].rd["affordance"]["can"] == [stages / "collect-can"]
     cfg = RunConfig.preset("debug").with_overrides({"agents": "swim,bc_affordance,mbrl_pix_single"})
     assert [a.name for a in round_agents(cfg, 0)] == ["swim", "bc_affordance", "mbrl_pix_single"]
@@ -140,6 +145,14 @@ def test_swim_run_debug_end_to_end(tmp_path):
     report = tmp_path / "run" / "report"
     res = json.loads((report / "results.json").read_text())
     assert set(res["tasks"]) == {"cabinet", "drawer"} and len(res["continual"]) == 2
+    # round 1 is evaluated in round 0's worlds; it learnt from practice trials in worlds of their own
+    stages = tmp_path / "run" / "stages"
+    seeds = {name: json.loads((stages / name / "stage.json").read_text())["summary"]["seeds"]
+             for name in ("deploy-swim-cabinet", "round1-deploy-swim-cabinet", "practice-swim-cabinet")}
+    assert seeds["round1-deploy-swim-cabinet"] == seeds["deploy-swim-cabinet"] == [100000, 100001]
+    assert seeds["practice-swim-cabinet"] == [100002, 100003]
+    assert "practice" in res["continual"][0] and "practice" not in res["continual"][1]
+    assert not (stages / "round1-practice-swim-cabinet").exists()  # the last round has no next round to practise for
     # what each part's precision resolved to, from the stages that ran it (the debug preset pins float32)
     assert set(res["precision"]) == {"affordance_training", "worldmodel_pretraining", "worldmodel_finetuning", "planning",
                                      "bc_features"}

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import importlib.metadata
+import os
 import platform
 from pathlib import Path
 
@@ -36,6 +37,13 @@ def cpu_model() -> str:
     """The CPU's model string (``model name`` of /proc/cpuinfo, else what the platform says)."""
     info = _cpuinfo()
     return info.get("model name") or info.get("hardware") or platform.processor() or platform.machine() or "unknown"
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask where the OS keeps one, else every core)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
 
 
 def cpu_flags() -> frozenset[str]:

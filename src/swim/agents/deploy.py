@@ -35,11 +35,12 @@ from swim.worldmodel.train import load
 DEPLOY_SEED = 100_000
 
 
-def trial_seed(seed: int, round_: int = 0, trials: int = 0) -> int:
-    """World seed of trial 0 of continual round ``round_`` (0: the first evaluation) in a run of ``seed`` with
-    ``trials`` trials a round: each round evaluates in fresh worlds, never in those whose trials joined R_D in an
-    earlier round (``swim run`` and ``swim deploy --seed`` share it)."""
-    return DEPLOY_SEED + 1000 * seed + round_ * trials
+def trial_seed(seed: int, practice: int | None = None, trials: int = 0) -> int:
+    """World seed of trial 0 in a run of ``seed`` with ``trials`` trials a round: every round's evaluation (``practice``
+    None) in the same worlds, so that the rounds' W's are compared in the same worlds; the practice trials of continual
+    round ``practice`` (whose episodes join R_D of the next round) in fresh worlds of their own, never evaluated in
+    (``swim run`` and ``swim deploy --seed``/``--practice`` share it)."""
+    return DEPLOY_SEED + 1000 * seed + (0 if practice is None else (practice + 1) * trials)
 
 
 class AgentPolicy:

@@ -16,10 +16,10 @@ one function of :mod:`swim.eval.run_stages` per kind, named by :mod:`swim.eval.s
    ``<W>-head-<task>``: a joint W of a robot in ``task_heads`` with its reward head refitted to one task's
    episodes (:mod:`swim.worldmodel.head`), the W that task's trials plan with;
    ``deploy-<agent>-<task>``: ``trials`` trials per task and agent;
-7. continual rounds k = 1.. ``continual_rounds``, by the same function: the earlier rounds' SWIM trials join R_D,
-   ``round<k>-finetune-<robot>`` trains SWIM's W ``continual_iterations`` more (its task heads refitted on the grown
-   R_D), ``round<k>-deploy-swim-<task>``
-   evaluates it in fresh worlds;
+7. continual rounds k = 1.. ``continual_rounds``, by the same function: before each, ``[round<k-1>-]practice-swim-<task>``
+   runs SWIM's trials in worlds of their own (never evaluated in) and they join R_D; ``round<k>-finetune-<robot>``
+   trains SWIM's W ``continual_iterations`` more (its task heads refitted on the grown R_D),
+   ``round<k>-deploy-swim-<task>`` evaluates it in round 0's worlds, so the rounds' W's meet the same worlds;
 8. the report (``OUT/report``, :mod:`swim.eval.results`): results.json, table1.md (every agent beside the paper's
    Table 1), plots, imagined-vs-real rollouts, CEM proposals, index.html.
    results.json records the versions of the key packages (``settings.versions``) and what each part's
@@ -79,7 +79,8 @@ def run_round(ctx: RunContext, state: RunState, k: int) -> Round:
     """Round ``k`` on R_D of :func:`round_data`: the W of each agent of :func:`round_agents` (round 0: from the
     pre-trained W or from scratch, the fine-tuning schedule, a joint W's scaled by ``joint_finetune_scale``; round k:
     from round k-1's W, ``continual_iterations``),
-    then every such agent's trials in every task."""
+    then every such agent's trials in every task (the same worlds every round), and before a further round SWIM's
+    practice trials, in worlds of their own, that join R_D of the next."""
     c = ctx.config
     agents = round_agents(c, k)
     rnd = Round(k, round_data(state, k))
@@ -101,6 +102,8 @@ def run_round(ctx: RunContext, state: RunState, k: int) -> Round:
                 roots = rnd.rd[kind.actions][t]
                 model = task_head(ctx, kind, key_of[t], t, k, model, roots, [label(ctx, r).path for r in roots]).path
             rnd.trials.setdefault(kind.name, {})[t] = deploy(ctx, kind, t, k, model, rnd.rd[kind.actions][t], state.affordance)
+            if kind == CONTINUAL and k < c.continual_rounds:  # the next round's data, from worlds never evaluated in
+                rnd.practice[t] = deploy(ctx, kind, t, k, model, rnd.rd[kind.actions][t], state.affordance, practice=True)
     return rnd
 
 
@@ -110,10 +113,11 @@ def round_agents(config: RunConfig, k: int) -> list[AgentKind]:
 
 
 def round_data(state: RunState, k: int) -> dict[str, dict[str, list[Path]]]:
-    """R_D of round ``k`` per action space and task: the task's collection, then the SWIM trials of rounds 0..k-1."""
+    """R_D of round ``k`` per action space and task: the task's collection, then SWIM's practice trials of rounds
+    0..k-1."""
     rd = {actions: {t: [done.path] for t, done in per_task.items()} for actions, per_task in state.collections.items()}
     for earlier in state.rounds[:k]:
-        for t, done in earlier.trials[CONTINUAL.name].items():
+        for t, done in earlier.practice.items():
             rd[CONTINUAL.actions][t].append(done.path / "episodes")
     return rd
 

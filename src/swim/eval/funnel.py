@@ -250,7 +250,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
         log(f"[funnel] {run.name} {task}: collection success {collection['success']:.2f}, contact {collection['contact']:.2f}")
         trials = []
         for i in range(config.trials):
-            seed = trial_seed(cfg.seed, 0, cfg.trials) + i
+            seed = trial_seed(cfg.seed) + i
             trials.append(trial_funnel(agents, replay, env, seed, config, backend))
             t = trials[-1]
             log(f"[funnel] {task} trial {i} (seed {seed}): any {t['any']}, random G {t['affordance']['success']}, "

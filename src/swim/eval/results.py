@@ -14,7 +14,7 @@ from swim.data.episodes import EpisodeDataset
 from swim.errors import library_errors
 from swim.eval.pictures import imagined_vs_real, proposals_on_frame
 from swim.eval.run_config import RunConfig, collection_seed, robots_of
-from swim.eval.run_state import Done, RunContext, RunState
+from swim.eval.run_state import Round, RunContext, RunState
 from swim.eval.stages import StageError
 from swim.machine import package_versions
 from swim.worldmodel.train import load
@@ -36,14 +36,15 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
                     + f". G's crop: {c.agent.region.describe()['what']}."),
         "tasks": swim,
         "baselines": {k: v for k, v in results.items() if k != "swim"},
-        "continual": [_round_summary(r.index, r.trials["swim"]) for r in state.rounds],
+        "continual": [_round_summary(r) for r in state.rounds],
         "collection": {t: done.summary for t, done in state.collections["affordance"].items()},
         **{f"collection_{space}": {t: done.summary for t, done in per_task.items()}
            for space, per_task in state.collections.items() if space != "affordance"},
         "settings": {**ctx.spec.to_dict(), "versions": package_versions()},
         "precision": _precisions(ctx, state),
         "stand_ins": {"region": c.agent.region.describe()},
-        "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": f"100000 + 1000 * seed + round * {c.trials} + i",
+        "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": "100000 + 1000 * seed + i (every round's evaluation)",
+                  "practice": f"100000 + 1000 * seed + (round + 1) * {c.trials} + i",
                   "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
                                "finetune": c.finetune.seed}},
         "timings": {**ctx.cache.timings, "total_this_invocation": seconds},
@@ -83,9 +84,15 @@ def load_results(out: str | Path) -> dict:
         return json.loads(path.read_text())
 
 
-def _round_summary(k: int, trials: dict[str, Done]) -> dict[str, Any]:
-    return {"round": k, "success_rate": float(np.mean([d.summary["success_rate"] for d in trials.values()])),
-            "per_task": {t: d.summary["success_rate"] for t, d in trials.items()}}
+def _round_summary(r: Round) -> dict[str, Any]:
+    """A round's SWIM evaluation (the same worlds every round) and, before a further round, its practice trials."""
+    trials = r.trials["swim"]
+    out = {"round": r.index, "success_rate": float(np.mean([d.summary["success_rate"] for d in trials.values()])),
+           "per_task": {t: d.summary["success_rate"] for t, d in trials.items()}}
+    if r.practice:
+        out["practice"] = {"success_rate": float(np.mean([d.summary["success_rate"] for d in r.practice.values()])),
+                           "per_task": {t: d.summary["success_rate"] for t, d in r.practice.items()}}
+    return out
 
 
 def _precisions(ctx: RunContext, state: RunState) -> dict[str, Any]:

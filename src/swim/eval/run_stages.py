@@ -24,7 +24,8 @@ from swim.eval.run_config import collection_seed
 from swim.eval.run_state import Done, RunContext
 from swim.eval.stages import StageError
 from swim.extraction.pipeline import run_extraction
-from swim.humanvideo.generate import generate
+from swim.humanvideo.generate import generate, plan
+from swim.machine import usable_cores
 from swim.sim.rollout import make_policy
 from swim.worldmodel.data import ClipSequences, EpisodeSequences
 from swim.worldmodel.head import train as train_head
@@ -39,7 +40,9 @@ def human_video(ctx: RunContext) -> Done:
 
 def _human_video(ctx: RunContext, folder: Path) -> dict[str, Any]:
     c = ctx.config
-    s = generate(folder, c.human_clips, c.seed, c.humanvideo)
+    # each video is rendered from its own seed, so the frames are the same however many processes render them
+    videos = len(plan(c.human_clips, c.humanvideo))
+    s = generate(folder, c.human_clips, c.seed, c.humanvideo, workers=min(usable_cores(), videos))
     return {k: s[k] for k in s if isinstance(s[k], (int, float, str))}
 
 
@@ -150,14 +153,16 @@ def _task_head(ctx: RunContext, model: Path, roots: list[Path], labels: list[Pat
 
 
 def deploy(ctx: RunContext, kind: AgentKind, task: str, round_: int, model: Path | None, rd: list[Path],
-           affordance: Path) -> Done:
-    """The trials of agent ``kind`` in ``task`` in round ``round_`` (each round in fresh worlds), planning through the
-    W in ``model`` (None: a BC agent) over the episodes in ``rd``, with G from ``affordance``."""
+           affordance: Path, practice: bool = False) -> Done:
+    """The trials of agent ``kind`` in ``task`` in round ``round_``, planning through the W in ``model`` (None: a BC
+    agent) over the episodes in ``rd``, with G from ``affordance``: its evaluation (every round in the same worlds) or,
+    with ``practice``, its practice trials in the round's own fresh worlds (:func:`~swim.agents.deploy.trial_seed`)."""
     c = ctx.config
-    seed0 = trial_seed(c.seed, round_, c.trials)
+    seed0 = trial_seed(c.seed, round_ if practice else None, c.trials)
     key = {"kind": kind.name, "task": task, "model": ctx.rel(model), "rd": [ctx.rel(r) for r in rd], "trials": c.trials,
            "agent": c.agent, "seed0": seed0}
-    return ctx.stage(names.deploy(kind.name, task, round_), key, partial(_deploy, ctx, kind, task, seed0, model, rd, affordance))
+    name = (names.practice if practice else names.deploy)(kind.name, task, round_)
+    return ctx.stage(name, key, partial(_deploy, ctx, kind, task, seed0, model, rd, affordance))
 
 
 def _deploy(ctx: RunContext, kind: AgentKind, task: str, seed0: int, model: Path | None, rd: list[Path],

@@ -27,12 +27,13 @@ class Done:
 @dataclass
 class Round:
     """One evaluation. Round 0 trains every agent's W and deploys every agent; continual round k >= 1 fine-tunes
-    SWIM's W on R_D grown by the earlier rounds' SWIM trials and deploys SWIM again."""
+    SWIM's W on R_D grown by the earlier rounds' practice trials and deploys SWIM again, in round 0's worlds."""
 
     index: int
     rd: dict[str, dict[str, list[Path]]]  # R_D per action space ("affordance", "pix", "cartesian") and task: episode folders
     models: dict[str, dict[str, Path]] = field(default_factory=dict)  # W per agent and robot (joint) or task (single)
-    trials: dict[str, dict[str, Done]] = field(default_factory=dict)  # the deploy stage per agent and task
+    trials: dict[str, dict[str, Done]] = field(default_factory=dict)  # the evaluation's deploy stage per agent and task
+    practice: dict[str, Done] = field(default_factory=dict)  # SWIM's practice trials per task (R_D of the next round)
 
 
 @dataclass

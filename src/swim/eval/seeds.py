@@ -64,6 +64,9 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
         rounds.append({"round": entries[0]["round"], "success_rate": float(np.mean([e["success_rate"] for e in entries])),
                        "per_seed": [e["success_rate"] for e in entries],
                        "per_task": {t: float(np.mean([e["per_task"][t] for e in entries])) for t in entries[0]["per_task"]}})
+        if all("practice" in e for e in entries):
+            rounds[-1]["practice"] = {"success_rate": float(np.mean([e["practice"]["success_rate"] for e in entries])),
+                                      "per_seed": [e["practice"]["success_rate"] for e in entries]}
 
     def line(name: str) -> str:
         return f"{name} {np.mean(means[name]):.2f} (per seed {', '.join(f'{m:.2f}' for m in means[name])})"

@@ -1,7 +1,7 @@
 """The names of ``swim run``'s stages, each a folder of ``OUT/stages/``: written here once for the runner, the report
 and the tools that read a finished run (``swim diagnose``). Round 0, the first evaluation, names its stages without a
-prefix (``finetune-franka``, ``deploy-swim-cabinet``); continual round k >= 1 prefixes ``round<k>-``
-(``round1-finetune-franka``, ``round1-deploy-swim-cabinet``)."""
+prefix (``finetune-franka``, ``deploy-swim-cabinet``, ``practice-swim-cabinet``); continual round k >= 1 prefixes
+``round<k>-`` (``round1-finetune-franka``, ``round1-deploy-swim-cabinet``)."""
 
 from __future__ import annotations
 
@@ -51,5 +51,11 @@ def planner(kind: AgentKind, key: str, task: str, task_heads: bool, round_: int 
 
 
 def deploy(agent: str, task: str, round_: int = 0) -> str:
-    """The trials of ``agent`` in ``task``: deploy-swim-cabinet, round1-deploy-swim-cabinet."""
+    """The evaluation trials of ``agent`` in ``task``: deploy-swim-cabinet, round1-deploy-swim-cabinet."""
     return f"{_round(round_)}deploy-{agent}-{task}"
+
+
+def practice(agent: str, task: str, round_: int = 0) -> str:
+    """The practice trials of ``agent`` in ``task`` (data for the next round): practice-swim-cabinet,
+    round1-practice-swim-cabinet."""
+    return f"{_round(round_)}practice-{agent}-{task}"

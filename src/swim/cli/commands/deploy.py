@@ -23,9 +23,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--affordance", help="trained G (output dir of `swim affordance train`) for the N affordance proposals")
     p.add_argument("--episodes", required=True, nargs="+", help="robot episode directories R_D (episodes of --task are used)")
     p.add_argument("--trials", type=int, default=25)
-    p.add_argument("--seed", type=int, default=0, help="trial i runs in world seed 100000 + 1000 * SEED + ROUND * TRIALS + i")
-    p.add_argument("--round", type=int, default=0,
-                   help="the worlds of continual round ROUND of `swim run --set seed=SEED` (0: its first evaluation)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="trial i runs in world seed 100000 + 1000 * SEED + i: the evaluation worlds of every round of "
+                        "`swim run --set seed=SEED` (with --practice K: + (K + 1) * TRIALS)")
+    p.add_argument("--practice", type=int, default=None,
+                   help="the worlds of the practice trials of continual round K of `swim run --set seed=SEED` instead "
+                        "(those whose episodes join R_D of round K + 1)")
     p.add_argument("--agent", default="swim", choices=AGENTS,
                    help="swim (default); the baselines of the paper's Table 1 (swim.agents.kinds): mbrl_* = swim over a W "
                         "fine-tuned without --init (on one task's episodes for *_single), *_pix = grasp and post-grasp pixels "
@@ -81,9 +84,9 @@ def _deploy(args: argparse.Namespace) -> int:
     agent = build_agent(args.agent, episodes, config, world_model=args.world_model, affordance=g, features=features)
     robot = robot_from_args(args, args.task, detector=getattr(agent, "needs_detector", False),
                             judge=None if args.robot == "sim" else ask_success)
-    if args.round < 0:
-        raise UserError(f"--round {args.round}: rounds count from 0 (the first evaluation)")
-    seed = trial_seed(args.seed, args.round, args.trials)
+    if args.practice is not None and args.practice < 0:
+        raise UserError(f"--practice {args.practice}: rounds count from 0 (the first evaluation's round)")
+    seed = trial_seed(args.seed, args.practice, args.trials)
     if goal is not None and args.robot != "sim" and goal.shape[:2] != (robot.image_size, robot.image_size):
         from swim.hardware.camera import fit_image
 
