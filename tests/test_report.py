@@ -40,6 +40,9 @@ def test_report_files(tmp_path):
     assert "cabinet" in text and "continual.png" in text and "success_per_task.png" in text
     with pytest.raises(ValueError, match="empty"):
         write_report(tmp_path / "rep2", {"tasks": {}})
+    one = {**_results(), "continual": _results()["continual"][:1]}  # a run without continual rounds (quick)
+    assert "continual.png" not in write_report(tmp_path / "rep3", one).read_text()
+    assert not (tmp_path / "rep3" / "continual.png").exists()
 
 
 def _chromium() -> str | None:

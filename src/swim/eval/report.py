@@ -112,9 +112,10 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
     if table1.plot_joint_vs_single(results, out / "joint_vs_single.png") is not None:
         figures.append(("joint_vs_single.png", "Mean success with one W per task (single) or one per robot (joint), "
                                                "with and without human-video pre-training; black: the paper (its Figure 5)."))
-    if results.get("continual"):
+    if len(results.get("continual", [])) > 1:  # round 0 alone is no curve
         plot_continual(results["continual"], out / "continual.png")
-        figures.append(("continual.png", "Continual improvement: success after each round of fine-tuning on the aggregated data."))
+        figures.append(("continual.png", "Continual improvement: success after each round of fine-tuning on R_D grown by "
+                                         "the earlier rounds' practice trials, every round in the same worlds."))
     for name, (src, caption) in (pictures or {}).items():
         if Path(src).resolve() != (out / name).resolve():
             shutil.copyfile(src, out / name)

@@ -53,8 +53,9 @@ class RunConfig(Config):
         "debug": {"tasks": ("cabinet", "drawer"), "human_clips": 10, "episodes_per_task": 4, "trials": 2,
                   "feature_input_size": 64, "agents": ("swim", "bc_affordance"), "continual_iterations": 1,
                   "joint_finetune_scale": 1.0},
+        # quick leaves out the continual rounds (medium's two), whose practice trials would double its deployment time
         "quick": {"human_clips": 60, "episodes_per_task": 25, "feature_input_size": 128, "agents": ("swim", "bc_affordance"),
-                  "continual_iterations": 2, "joint_finetune_scale": 1.0},
+                  "continual_rounds": 0, "continual_iterations": 2, "joint_finetune_scale": 1.0},
         "paper": {},
     }
     #: preset values of nested fields (Config.PRESETS holds only this class's own fields)
