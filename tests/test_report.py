@@ -7,7 +7,7 @@ import tempfile
 import pytest
 
 from swim.eval.report import write_report
-from swim.stats import success_summary, wilson_interval
+from swim.stats import sign_test, success_summary, wilson_interval
 
 
 def test_wilson_interval_known_values():
@@ -16,6 +16,14 @@ def test_wilson_interval_known_values():
     assert wilson_interval(0, 25)[0] == 0.0 and wilson_interval(25, 25)[1] == 1.0
     with pytest.raises(ValueError, match="trials"):
         wilson_interval(0, 0)
+
+
+def test_sign_test_known_values():
+    assert sign_test(0, 0) == 1.0 and sign_test(3, 3) == 1.0
+    assert sign_test(5, 0) == pytest.approx(2 / 32) and sign_test(0, 5) == sign_test(5, 0)
+    assert sign_test(52, 37) == pytest.approx(0.137, abs=0.002)  # medium's round 1 against round 0
+    with pytest.raises(ValueError, match="counts"):
+        sign_test(-1, 2)
 
 
 def test_wilson_interval_holds_the_rate_despite_rounding():
@@ -28,7 +36,7 @@ def test_wilson_interval_holds_the_rate_despite_rounding():
 
 def _results():
     tasks = {t: {"robot": "franka", **success_summary([True, False, True, True]), "plan_seconds_median": 0.4} for t in ("cabinet", "knife")}
-    continual = [{"round": 0, "success_rate": 0.5, "per_task": {"cabinet": 0.5, "knife": 0.5}},
+    continual = [{"round": 0, "success_rate": 0.5, "per_task": {"cabinet": 0.5, "knife": 0.5}, "practice": {"success_rate": 0.6}},
                  {"round": 1, "success_rate": 0.75, "per_task": {"cabinet": 0.75, "knife": 0.75}}]
     return {"tasks": tasks, "continual": continual, "settings": {"preset": "debug"}, "seeds": {"run": 0}, "timings": {"deploy": 1.0}}
 

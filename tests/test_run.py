@@ -152,6 +152,7 @@ def test_swim_run_debug_end_to_end(tmp_path):
     assert seeds["round1-deploy-swim-cabinet"] == seeds["deploy-swim-cabinet"] == [100000, 100001]
     assert seeds["practice-swim-cabinet"] == [100002, 100003]
     assert "practice" in res["continual"][0] and "practice" not in res["continual"][1]
+    assert set(res["continual"][1]["paired"]) == {"cabinet", "drawer"} and "paired" not in res["continual"][0]
     assert not (stages / "round1-practice-swim-cabinet").exists()  # the last round has no next round to practise for
     # what each part's precision resolved to, from the stages that ran it (the debug preset pins float32)
     assert set(res["precision"]) == {"affordance_training", "worldmodel_pretraining", "worldmodel_finetuning", "planning",

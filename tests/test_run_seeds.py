@@ -44,6 +44,20 @@ def test_aggregate_pools_trials_and_keeps_every_seed():
     assert "0.62" in agg["summary"] and "0.88" in agg["summary"]
 
 
+def test_aggregate_pools_the_rounds_paired_trials():
+    """Round 1 against round 0, trial by trial in the same worlds: the seeds' gains and losses add up."""
+    runs = {}
+    for seed, (gained, lost) in {0: (3, 1), 1: (2, 0)}.items():
+        r = result({"cabinet": 2, "drawer": 2})
+        r["continual"][0]["practice"] = {"success_rate": 0.5, "per_task": {"cabinet": 0.5, "drawer": 0.5}}
+        r["continual"][1]["paired"] = {"cabinet": {"gained": gained, "lost": lost}, "drawer": {"gained": 0, "lost": 0}}
+        runs[seed] = r
+    rounds = aggregate(runs)["continual"]
+    assert rounds[1]["paired"]["gained"] == 5 and rounds[1]["paired"]["lost"] == 1
+    assert rounds[1]["paired"]["sign_test_p"] == pytest.approx(2 * 7 / 64)
+    assert rounds[0]["practice"]["per_seed"] == [0.5, 0.5] and "paired" not in rounds[0]
+
+
 def test_aggregate_refuses_runs_of_other_tasks(tmp_path):
     with pytest.raises(ValueError, match="seed 1 has no swim result for task 'drawer'"):
         aggregate({0: result({"cabinet": 1, "drawer": 2}), 1: result({"cabinet": 1})})

@@ -24,3 +24,15 @@ def success_summary(outcomes: list[bool]) -> dict[str, float | int | list[float]
     n, k = len(outcomes), int(sum(bool(o) for o in outcomes))
     lo, hi = wilson_interval(k, n)
     return {"trials": n, "successes": k, "success_rate": k / n, "ci95": [lo, hi]}
+
+
+def sign_test(gained: int, lost: int) -> float:
+    """Two-sided exact sign test of paired trials (the same worlds under two agents): the chance of a split at least
+    as uneven as ``gained`` against ``lost`` if either agent were as likely to win each discordant pair."""
+    if gained < 0 or lost < 0:
+        raise ValueError(f"sign_test: gained = {gained}, lost = {lost}; counts must be >= 0")
+    n = gained + lost
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(gained, lost) + 1)) / 2 ** n
+    return min(1.0, 2 * tail)

@@ -46,9 +46,12 @@ def plot_continual(rounds: list[Mapping[str, Any]], path: Path) -> None:
     for t in tasks:
         ax.plot(xs, [r["per_task"].get(t, np.nan) for r in rounds], marker=".", alpha=0.5, label=t)
     ax.plot(xs, [r["success_rate"] for r in rounds], marker="o", color="black", linewidth=2, label="mean")
+    practice = [(r["round"], r["practice"]["success_rate"]) for r in rounds if "practice" in r]
+    if practice:  # the trials that became the next round's data, in worlds of their own
+        ax.plot(*zip(*practice), marker="x", color="grey", linestyle="--", label="practice (mean)")
     ax.set_xticks(xs)
     ax.set_ylim(0, 1.05)
-    ax.set_xlabel("round (fine-tune on aggregated data, re-evaluate)")
+    ax.set_xlabel("round (W fine-tuned on R_D + practice; same worlds)")
     ax.set_ylabel("success rate")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()

@@ -14,7 +14,7 @@ from swim.data.episodes import EpisodeDataset
 from swim.errors import library_errors
 from swim.eval.pictures import imagined_vs_real, proposals_on_frame
 from swim.eval.run_config import RunConfig, collection_seed, robots_of
-from swim.eval.run_state import Round, RunContext, RunState
+from swim.eval.run_state import Done, Round, RunContext, RunState
 from swim.eval.stages import StageError
 from swim.machine import package_versions
 from swim.worldmodel.train import load
@@ -36,7 +36,7 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
                     + f". G's crop: {c.agent.region.describe()['what']}."),
         "tasks": swim,
         "baselines": {k: v for k, v in results.items() if k != "swim"},
-        "continual": [_round_summary(r) for r in state.rounds],
+        "continual": [_round_summary(r, state.rounds[0]) for r in state.rounds],
         "collection": {t: done.summary for t, done in state.collections["affordance"].items()},
         **{f"collection_{space}": {t: done.summary for t, done in per_task.items()}
            for space, per_task in state.collections.items() if space != "affordance"},
@@ -84,11 +84,25 @@ def load_results(out: str | Path) -> dict:
         return json.loads(path.read_text())
 
 
-def _round_summary(r: Round) -> dict[str, Any]:
-    """A round's SWIM evaluation (the same worlds every round) and, before a further round, its practice trials."""
+def _outcomes(done: Done) -> dict[int, bool]:
+    """World seed -> success of a deploy stage's trials, from the episodes' metadata."""
+    ds = EpisodeDataset(done.path / "episodes")
+    return {int(m["seed"]): bool(m["success"]) for m in (ds.meta(i) for i in range(len(ds)))}
+
+
+def _round_summary(r: Round, first: Round) -> dict[str, Any]:
+    """A round's SWIM evaluation (the same worlds every round), trial by trial against round 0's (``paired``:
+    worlds it won and lost, per task), and, before a further round, its practice trials."""
     trials = r.trials["swim"]
     out = {"round": r.index, "success_rate": float(np.mean([d.summary["success_rate"] for d in trials.values()])),
            "per_task": {t: d.summary["success_rate"] for t, d in trials.items()}}
+    if r.index > 0:
+        paired = {}
+        for t, d in trials.items():
+            before, now = _outcomes(first.trials["swim"][t]), _outcomes(d)
+            paired[t] = {"gained": sum(now[s] and not before[s] for s in now if s in before),
+                         "lost": sum(before[s] and not now[s] for s in now if s in before)}
+        out["paired"] = paired
     if r.practice:
         out["practice"] = {"success_rate": float(np.mean([d.summary["success_rate"] for d in r.practice.values()])),
                            "per_task": {t: d.summary["success_rate"] for t, d in r.practice.items()}}

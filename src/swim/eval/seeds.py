@@ -21,7 +21,7 @@ from swim.eval.run_config import RunConfig
 from swim.eval.plotting import pyplot, save_figure
 from swim.eval.report import write_report
 from swim.eval.results import load_results
-from swim.stats import wilson_interval
+from swim.stats import sign_test, wilson_interval
 
 
 def folder_of(seed: int) -> str:
@@ -64,6 +64,10 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
         rounds.append({"round": entries[0]["round"], "success_rate": float(np.mean([e["success_rate"] for e in entries])),
                        "per_seed": [e["success_rate"] for e in entries],
                        "per_task": {t: float(np.mean([e["per_task"][t] for e in entries])) for t in entries[0]["per_task"]}})
+        if all("paired" in e for e in entries):  # round k against round 0, trial by trial in the same worlds
+            gained = sum(p["gained"] for e in entries for p in e["paired"].values())
+            lost = sum(p["lost"] for e in entries for p in e["paired"].values())
+            rounds[-1]["paired"] = {"gained": gained, "lost": lost, "sign_test_p": sign_test(gained, lost)}
         if all("practice" in e for e in entries):
             rounds[-1]["practice"] = {"success_rate": float(np.mean([e["practice"]["success_rate"] for e in entries])),
                                       "per_seed": [e["practice"]["success_rate"] for e in entries]}
