@@ -162,6 +162,7 @@ class Robot(ABC):
             name = model.equality(i).name
             if name.startswith(prefix):
                 self.welds[name[len(prefix):]] = i
+        self._graspable_ids = {model.body(b).id: b for b in self.welds}
         self._scratch = mujoco.MjData(model)
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
@@ -386,3 +387,12 @@ class Robot(ABC):
 
     def graspable_bodies(self) -> tuple[str, ...]:
         return tuple(self.welds)
+
+    def graspable_of(self, body_id: int) -> str | None:
+        """The graspable body ``body_id`` belongs to (itself or an ancestor), or None."""
+        m = self.model
+        while body_id > 0:
+            if body_id in self._graspable_ids:
+                return self._graspable_ids[body_id]
+            body_id = int(m.body_parentid[body_id])
+        return None

@@ -159,7 +159,6 @@ class Franka(Robot):
         self.finger_act = np.array([model.actuator(self.n(f"finger_{s}")).id for s in ("left", "right")])
         self.finger_qadr = np.array([model.joint(self.n(f"finger_{s}")).qposadr[0] for s in ("left", "right")])
         self.pad_geoms = {s: model.geom(self.n(f"{s}_pad")).id for s in ("left", "right")}
-        self._body_of_graspable = {model.body(b).id: b for b in self.welds}
 
     def ik_seeds(self, pos_base: np.ndarray, R_base: np.ndarray | None) -> list[np.ndarray]:
         """Home turned towards the target (joint 1 = its azimuth) with the wrist pitched as the target
@@ -227,16 +226,7 @@ class Franka(Robot):
                 side = pad_side.get(int(mine))
                 if side is None:
                     continue
-                body = self._root_graspable(int(m.geom_bodyid[other]))
+                body = self.graspable_of(int(m.geom_bodyid[other]))
                 if body is not None:
                     out[side].add(body)
         return out
-
-    def _root_graspable(self, body_id: int) -> str | None:
-        """The graspable body ``body_id`` belongs to (itself or an ancestor), or None."""
-        m = self.model
-        while body_id > 0:
-            if body_id in self._body_of_graspable:
-                return self._body_of_graspable[body_id]
-            body_id = int(m.body_parentid[body_id])
-        return None

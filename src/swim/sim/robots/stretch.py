@@ -261,7 +261,6 @@ class Stretch(Robot):
         super().bind(model, data)
         self.cup_geoms = tuple(model.geom(self.n(f"cup_{s}")).id for s in ("l", "r"))
         self.tool_id = model.body(self.n("tool")).id
-        self._graspable_ids = {model.body(b).id: b for b in self.welds}
 
     # ---- rotations and IK ---------------------------------------------------------------------------
     def rotation_matrix(self, rotation: Sequence[float]) -> np.ndarray:
@@ -325,18 +324,9 @@ class Stretch(Robot):
                 continue
             if float(-normal @ approach) < math.cos(SUCTION_MAX_TILT):
                 continue
-            body = self._graspable_body(int(m.geom_bodyid[geomid[0]]))
+            body = self.graspable_of(int(m.geom_bodyid[geomid[0]]))
             if body is not None:
                 return body
-        return None
-
-    def _graspable_body(self, body_id: int) -> str | None:
-        """The graspable body ``body_id`` belongs to (itself or an ancestor), or None."""
-        m = self.model
-        while body_id > 0:
-            if body_id in self._graspable_ids:
-                return self._graspable_ids[body_id]
-            body_id = int(m.body_parentid[body_id])
         return None
 
     def grasp(self) -> str | None:
