@@ -62,9 +62,4 @@ class DishwasherTask(ArticulatedTask):
         mj.box(door, self.part("inner", "appliance"), (dx - 0.02, 0.002, dz - 0.02), pos=(0, -0.002, dz), rgba=(0.6, 0.6, 0.62, 1), mass=0.01, **VISUAL)
         mj.box(door, self.part("controls", "interior"), (dx, 0.002, 0.035), pos=(0, 2 * dy + 0.002, 2 * dz - 0.04), rgba=(0.1, 0.1, 0.1, 1), mass=0.01, **VISUAL)
         mj.box(door, self.part("display", "metal"), (0.04, 0.002, 0.012), pos=(0.17, 2 * dy + 0.004, 2 * dz - 0.04), rgba=(0.8, 0.8, 0.8, 1), mass=0.01, **VISUAL)
-        hx, hy, hz = HANDLE_HALF
-        bar_y = 2 * dy + HANDLE_STANDOFF + hy
-        mj.box(door, self.part("handle", "metal"), HANDLE_HALF, pos=(0, bar_y, HANDLE_Z), rgba=(0.8, 0.8, 0.8, 1), mass=0.1, **STATIC)
-        for side, x in (("l", hx - 0.015), ("r", -hx + 0.015)):
-            mj.box(door, self.part(f"post_{side}", "metal"), (0.008, HANDLE_STANDOFF / 2, 0.008), pos=(x, 2 * dy + HANDLE_STANDOFF / 2, HANDLE_Z), rgba=(0.8, 0.8, 0.8, 1), mass=0.01, **VISUAL)
-        mj.site(door, self.handle_site, pos=(0, bar_y + hy, HANDLE_Z))
+        self.bar_handle(door, 2 * dy, HANDLE_Z, HANDLE_HALF, HANDLE_STANDOFF, post=0.008, inset=0.015)

@@ -59,10 +59,4 @@ class DrawerTask(ArticulatedTask):
         for side, x in (("l", fx - 0.02), ("r", -fx + 0.02)):
             mj.box(drawer, self.part(f"box_{side}"), (0.006, box_d / 2, fz - 0.02), pos=(x, -box_d / 2, 0), **inner)
         mj.box(drawer, self.part("box_back"), (fx - 0.02, 0.006, fz - 0.02), pos=(0, -box_d, 0), **inner)
-        # the handle: a bar on two posts
-        hx, hy, hz = HANDLE_HALF
-        bar_y = 2 * fy + HANDLE_STANDOFF + hy
-        mj.box(drawer, self.part("handle", "metal"), HANDLE_HALF, pos=(0, bar_y, 0), rgba=(0.8, 0.8, 0.8, 1), mass=0.1, **STATIC)
-        for side, x in (("l", hx - 0.01), ("r", -hx + 0.01)):
-            mj.box(drawer, self.part(f"post_{side}", "metal"), (0.006, HANDLE_STANDOFF / 2, 0.006), pos=(x, 2 * fy + HANDLE_STANDOFF / 2, 0), rgba=(0.8, 0.8, 0.8, 1), mass=0.01, **VISUAL)
-        mj.site(drawer, self.handle_site, pos=(0, bar_y + hy, 0))
+        self.bar_handle(drawer, 2 * fy, 0, HANDLE_HALF, HANDLE_STANDOFF, post=0.006, inset=0.01)

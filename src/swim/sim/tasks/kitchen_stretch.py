@@ -192,6 +192,17 @@ class ArticulatedTask(StretchKitchenTask):
     waypoint_fractions: tuple[float, ...] = (0.25, 0.5, 0.7)
     cartesian_steps: int = 6
 
+    def bar_handle(self, body: ET.Element, front: float, z: float, half: tuple[float, float, float], standoff: float,
+                   post: float, inset: float) -> None:
+        """A bar of half size ``half`` on two posts (half side ``post``, ``inset`` in from the bar's ends) standing
+        ``standoff`` off the face at y = ``front`` of ``body``, at height ``z``; :attr:`handle_site` on its front face."""
+        hx, hy, _ = half
+        bar_y = front + standoff + hy
+        mj.box(body, self.part("handle", "metal"), half, pos=(0, bar_y, z), rgba=(0.8, 0.8, 0.8, 1), mass=0.1, **STATIC)
+        for side, x in (("l", hx - inset), ("r", -hx + inset)):
+            mj.box(body, self.part(f"post_{side}", "metal"), (post, standoff / 2, post), pos=(x, front + standoff / 2, z), rgba=(0.8, 0.8, 0.8, 1), mass=0.01, **VISUAL)
+        mj.site(body, self.handle_site, pos=(0, bar_y + hy, z))
+
     def joint_value(self, world: World) -> float:
         return world.joint_qpos(self.joint)
 
