@@ -26,11 +26,11 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
-from swim.data.npz import DataFormatError, Record, check_format, write_format, write_record
+from swim.data.npz import DataFormatError, Record, RecordDataset, check_format, write_format, write_record
 from swim.errors import reason
 
 FORMAT = "swim.clips"
@@ -153,31 +153,13 @@ def read_clip(path: str | Path) -> AffordanceClip:
     return clip
 
 
-class ClipDataset:
+class ClipDataset(RecordDataset[AffordanceClip]):
     """Lazy read access to a clip directory: the index is a list of paths, a clip is read when asked for."""
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         self.info = check_format(self.root, FORMAT, VERSION)
-        self.paths = clip_paths(self.root)
-        self._checked = False
-
-    def __len__(self) -> int:
-        return len(self.paths)
-
-    def __getitem__(self, i: int) -> AffordanceClip:
-        return read_clip(self.paths[i])
-
-    def __iter__(self) -> Iterator[AffordanceClip]:
-        for path in self.paths:
-            yield read_clip(path)
-
-    def check(self) -> None:
-        """Read and validate every clip once (later calls return at once); raises DataFormatError naming the file."""
-        if not self._checked:
-            for path in self.paths:
-                read_clip(path)
-            self._checked = True
+        super().__init__(clip_paths(self.root), read_clip)
 
     def require_nonempty(self) -> "ClipDataset":
         if not self.paths:

@@ -24,13 +24,13 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
 from swim import actions as A
 from swim.camera import Extrinsics, Intrinsics
-from swim.data.npz import DataFormatError, Record, check_format, write_format, write_record
+from swim.data.npz import DataFormatError, Record, RecordDataset, check_format, write_format, write_record
 from swim.errors import reason
 
 FORMAT = "swim.episodes"
@@ -171,28 +171,18 @@ def _read_episode(path: Path) -> Episode:
     return ep
 
 
-class EpisodeDataset:
+class EpisodeDataset(RecordDataset[Episode]):
     """Lazy read access to one or more episode directories (``swim.episodes`` v1)."""
 
     def __init__(self, *roots: str | Path) -> None:
         if not roots:
             raise DataFormatError("EpisodeDataset: no episode directory given")
         self.roots = [Path(r) for r in roots]
-        self._checked = False
-        self.paths: list[Path] = []
+        paths: list[Path] = []
         for root in self.roots:
             check_format(root, FORMAT, VERSION)
-            self.paths.extend(episode_paths(root))
-
-    def __len__(self) -> int:
-        return len(self.paths)
-
-    def __getitem__(self, i: int) -> Episode:
-        return read_episode(self.paths[i])
-
-    def __iter__(self) -> Iterator[Episode]:
-        for path in self.paths:
-            yield read_episode(path)
+            paths.extend(episode_paths(root))
+        super().__init__(paths, read_episode)
 
     def meta(self, i: int) -> dict[str, Any]:
         """The metadata of episode ``i`` without reading its images."""
@@ -208,13 +198,6 @@ class EpisodeDataset:
         contact = [m.get("info", {}).get("contact") for m in metas]
         return {"episodes": n, "successes": k, "success_rate": k / n if n else 0.0,
                 "contact_rate": sum(map(bool, contact)) / n if n and None not in contact else None}
-
-    def check(self) -> None:
-        """Read and validate every episode once (later calls return at once); raises DataFormatError naming the file."""
-        if not self._checked:
-            for path in self.paths:
-                read_episode(path)
-            self._checked = True
 
     def require_nonempty(self) -> "EpisodeDataset":
         if not self.paths:

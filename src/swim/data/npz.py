@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Generic, Iterator, Mapping, TypeVar
 
 import numpy as np
 
@@ -83,6 +83,35 @@ class Record:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+T = TypeVar("T")
+
+
+class RecordDataset(Generic[T]):
+    """Lazy read access to record files: the index is the list ``paths``, a record is read (by ``read``) when asked for."""
+
+    def __init__(self, paths: list[Path], read: Callable[[Path], T]) -> None:
+        self.paths = paths
+        self._read = read
+        self._checked = False
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __getitem__(self, i: int) -> T:
+        return self._read(self.paths[i])
+
+    def __iter__(self) -> Iterator[T]:
+        for path in self.paths:
+            yield self._read(path)
+
+    def check(self) -> None:
+        """Read and validate every record once (later calls return at once); raises DataFormatError naming the file."""
+        if not self._checked:
+            for path in self.paths:
+                self._read(path)
+            self._checked = True
 
 
 def write_format(root: Path, name: str, version: int, **extra: Any) -> None:
