@@ -19,7 +19,7 @@ from pathlib import Path
 from swim.atomic import atomic_write_text, remove_stale_temporaries
 from swim.data.clips import ClipWriter, shard_dir
 from swim.data.lock import claim
-from swim.data.npz import DataFormatError
+from swim.data.npz import DataFormatError, read_json_object
 from swim.video.detections import DetectionFormatError, FrameDetections, detections_path, read_video_detections
 from swim.extraction.extract import REASONS, ExtractionConfig, Rejected, extract_clip
 from swim.progress import progress_bar
@@ -142,11 +142,7 @@ def _check_config(out: Path, cfg: ExtractionConfig) -> None:
     fmt = out / "format.json"
     if not fmt.exists():
         return
-    try:
-        info = json.loads(fmt.read_text())
-    except (OSError, ValueError) as e:
-        raise DataFormatError(f"{fmt}: invalid JSON ({e})") from None
-    old = info.get("extraction") if isinstance(info, dict) else None
+    old = read_json_object(fmt).get("extraction")
     if old is not None and old != cfg.to_dict():
         changed = sorted(k for k in set(old) | set(cfg.to_dict()) if old.get(k) != cfg.to_dict().get(k))
         raise DataFormatError(

@@ -21,6 +21,7 @@ import numpy as np
 from swim.camera import Extrinsics, Intrinsics, project
 from swim.atomic import atomic_directory, atomic_write_text
 from swim.data.lock import claim
+from swim.data.npz import DataFormatError, read_json_object
 from swim.errors import SwimError, library_errors
 from swim.video.detections import detections_path, write_video_detections
 from swim.humanvideo import epic
@@ -182,11 +183,9 @@ def _check_manifest(out: Path, manifest: dict) -> None:
     if not path.exists():
         return
     try:
-        old = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise GenerationError(f"{path}: unreadable ({exc}); delete it or choose another --out") from exc
-    if not isinstance(old, dict):
-        raise GenerationError(f"{path}: holds no generator manifest; delete it or choose another --out")
+        old = read_json_object(path)
+    except DataFormatError as exc:
+        raise GenerationError(f"{exc}; delete it or choose another --out") from exc
     for key in ("format", "version", "seed", "clips", "config"):
         if old.get(key) != manifest[key]:
             raise GenerationError(
