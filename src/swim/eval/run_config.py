@@ -101,7 +101,7 @@ class RunConfig(Config):
         self.check(1 <= self.episodes_per_task <= COLLECTION_STRIDE, "episodes_per_task",
                    f"must lie in 1..{COLLECTION_STRIDE} (each task's collection worlds span {COLLECTION_STRIDE} seeds)")
         self.check(1 <= self.trials and (self.continual_rounds + 1) * self.trials <= 1000, "trials",
-                   "(continual_rounds + 1) x trials must be <= 1000 (each round's trials in fresh worlds 100000 + 1000 s + ...)")
+                   "(continual_rounds + 1) x trials must be <= 1000 (the evaluation and each practice in worlds 100000 + 1000 s + ...)")
         self.check(self.continual_rounds >= 0, "continual_rounds", "must be >= 0")
         self.check(self.continual_iterations >= 1, "continual_iterations", "must be >= 1")
         self.check(self.joint_finetune_scale > 0, "joint_finetune_scale", "must be > 0 (1.0: a joint W trains as long as a single one)")
