@@ -24,7 +24,7 @@ from swim.eval.run_config import collection_seed
 from swim.eval.run_state import Done, RunContext
 from swim.eval.stages import StageError
 from swim.extraction.pipeline import run_extraction
-from swim.humanvideo.generate import generate, plan
+from swim.humanvideo.generate import generate
 from swim.machine import usable_cores
 from swim.sim.rollout import make_policy
 from swim.worldmodel.data import ClipSequences, EpisodeSequences
@@ -40,9 +40,7 @@ def human_video(ctx: RunContext) -> Done:
 
 def _human_video(ctx: RunContext, folder: Path) -> dict[str, Any]:
     c = ctx.config
-    # each video is rendered from its own seed, so the frames are the same however many processes render them
-    videos = len(plan(c.human_clips, c.humanvideo))
-    s = generate(folder, c.human_clips, c.seed, c.humanvideo, workers=min(usable_cores(), videos))
+    s = generate(folder, c.human_clips, c.seed, c.humanvideo, workers=usable_cores())
     return {k: s[k] for k in s if isinstance(s[k], (int, float, str))}
 
 

@@ -202,7 +202,8 @@ def _worker(args: tuple) -> list[dict[str, str]]:
 def generate(out: str | Path, clips: int, seed: int, config: HumanVideoConfig | None = None, workers: int = 1) -> dict:
     """Write ``clips`` annotated segments to ``out`` (EPIC-KITCHENS-100 layout); returns a summary dict.
 
-    Resumes: videos whose marker exists are kept. ``workers`` > 1 renders videos in parallel processes.
+    Resumes: videos whose marker exists are kept. ``workers`` > 1 renders videos in parallel processes, at most one
+    per video left to render (each video from its own seed: the same frames however many render them).
     """
     cfg = config or HumanVideoConfig()
     if clips < 1:
@@ -218,12 +219,12 @@ def generate(out: str | Path, clips: int, seed: int, config: HumanVideoConfig | 
         todo = [s for s in specs if not (out / MARKERS / f"{s.video_id}.json").exists()]
         with progress_bar() as bar:
             task = bar.add_task("humanvideo", total=clips, completed=clips - sum(len(s.clips) for s in todo), status="clips")
-            if workers == 1:
+            if min(workers, len(todo)) <= 1:
                 for spec in todo:
                     render_video(out, spec, cfg, seed, on_clip=lambda: bar.advance(task))
             else:
                 ctx = multiprocessing.get_context("spawn")
-                with cf.ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+                with cf.ProcessPoolExecutor(min(workers, len(todo)), mp_context=ctx) as pool:
                     futures = {pool.submit(_worker, (str(out), s, cfg.to_dict(), seed)): s for s in todo}
                     for fut in cf.as_completed(futures):
                         fut.result()
