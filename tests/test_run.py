@@ -64,6 +64,8 @@ def test_collection_and_deployment_worlds_are_disjoint():
         # every round evaluates in the same worlds; each round's practice (the next round's data) in worlds of its own
         blocks = [trial_seed(seed, None, cfg.trials)] + [trial_seed(seed, k, cfg.trials) for k in range(2)]
         assert blocks == [trial_seed(seed)] + [trial_seed(seed) + (k + 1) * cfg.trials for k in range(2)]
+        with pytest.raises(ValueError, match="trials"):
+            trial_seed(seed, 0)  # a practice block without the round's size would be the evaluation's worlds
         rounds = [set(range(b, b + cfg.trials)) for b in blocks]
         assert all(not rounds[a] & rounds[b] for a in range(3) for b in range(a))
         trials = set().union(*rounds)

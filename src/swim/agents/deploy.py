@@ -40,6 +40,8 @@ def trial_seed(seed: int, practice: int | None = None, trials: int = 0) -> int:
     None) in the same worlds, so that the rounds' W's are compared in the same worlds; the practice trials of continual
     round ``practice`` (whose episodes join R_D of the next round) in fresh worlds of their own, never evaluated in
     (``swim run`` and ``swim deploy --seed``/``--practice`` share it)."""
+    if practice is not None and trials < 1:
+        raise ValueError(f"trial_seed: practice round {practice} needs the round's trials (got {trials})")
     return DEPLOY_SEED + 1000 * seed + (0 if practice is None else (practice + 1) * trials)
 
 
