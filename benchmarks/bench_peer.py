@@ -218,7 +218,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.compile:
         rows["rollout_swim_compiled"] = row(roll, peer_roll, "swim_compiled", roll_gflop)
     out: dict[str, Any] = {
-        "cpu": machine.cpu_model(), "cpu_flags": machine.relevant_flags(), "torch": torch.__version__,
+        "cpu": machine.cpu_name(), "cpu_flags": machine.relevant_flags(), "torch": torch.__version__,
         "threads": torch.get_num_threads(), "swim_precision": precision, "peer_precision": "float32",
         "peer": {"checkout": str(path), "overrides": {k: vars(peer_cfg)[k] for k in
                  ("dyn_deter", "dyn_stoch", "dyn_hidden", "dyn_discrete", "units", "size", "device")}},

@@ -52,10 +52,10 @@ def run_debug(out: Path) -> dict[str, Any]:
 
 
 def stable(value: Any) -> Any:
-    """``value`` (results.json's content) without the run-dependent fields: ``timings``, every key naming seconds,
-    and ``settings.versions`` (kept beside it in the golden, to tell when it no longer applies)."""
+    """``value`` (results.json's content) without the run-dependent fields: ``timings``, ``machine`` (the CPU and
+    threads), every key naming seconds, and ``settings.versions`` (kept beside it in the golden, to tell when it no longer applies)."""
     if isinstance(value, dict):
-        return {k: stable(v) for k, v in value.items() if k not in ("timings", "versions") and "seconds" not in k}
+        return {k: stable(v) for k, v in value.items() if k not in ("timings", "versions", "machine") and "seconds" not in k}
     if isinstance(value, list):
         return [stable(v) for v in value]
     return value

@@ -155,6 +155,17 @@ def test_entry_points_take_aliases():
     assert precision_arg("bf16") == "bfloat16"
 
 
+def test_cpu_name_carries_family_and_model(monkeypatch):
+    from swim import machine
+
+    monkeypatch.setattr(machine, "_cpuinfo", lambda: {"model name": "AMD EPYC", "cpu family": "26", "model": "2"})
+    assert machine.cpu_id() == "family 26 model 2" and machine.cpu_name() == "AMD EPYC (family 26 model 2)"
+    monkeypatch.setattr(machine, "_cpuinfo", lambda: {"hardware": "Apple M2"})  # no family numbers: the name alone
+    assert machine.cpu_id() == "" and machine.cpu_name() == "Apple M2"
+    described = machine.describe()
+    assert described["cpu"] == "Apple M2" and described["torch_threads"] == torch.get_num_threads() and described["cores"] >= 1
+
+
 def test_swim_info(fake_cpu, capsys, monkeypatch):
     from swim.cli.main import main
 

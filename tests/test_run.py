@@ -165,6 +165,8 @@ def test_swim_run_debug_end_to_end(tmp_path):
     assert res["stand_ins"]["region"]["source"] == "detector" and res["stand_ins"]["region"]["privileged"] is True
     assert "detector stand-in" in res["summary"]
     assert res["settings"]["versions"]["torch"] == torch.__version__ and res["settings"]["versions"]["mujoco"]
+    # the CPU and threads every figure of the run depends on
+    assert res["machine"]["torch_threads"] >= 1 and res["machine"]["cpu"] and set(res["machine"]["flags"]) >= {"avx2", "amx_bf16"}
     for name in ("index.html", "success_per_task.png", "continual.png", "rollouts_franka.png", "proposals_cabinet.png"):
         assert (report / name).is_file(), name
     browser = shutil.which("chromium") or shutil.which("chromium-browser")

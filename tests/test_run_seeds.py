@@ -27,7 +27,8 @@ def result(rates: dict[str, int], trials: int = 4, rounds: tuple[float, ...] = (
     return {"tasks": {t: task(k) for t, k in rates.items()},
             "baselines": {"bc_affordance": {t: task(trials - k) for t, k in rates.items()}},
             "continual": [{"round": i, "success_rate": r, "per_task": {t: r for t in rates}} for i, r in enumerate(rounds)],
-            "settings": {"seed": 0, "trials": trials}, "timings": {"total_this_invocation": 1.0}}
+            "settings": {"seed": 0, "trials": trials}, "timings": {"total_this_invocation": 1.0},
+            "machine": {"cpu": "AMD EPYC (family 26 model 2)", "torch_threads": 1}}
 
 
 def test_aggregate_pools_trials_and_keeps_every_seed():
@@ -42,6 +43,7 @@ def test_aggregate_pools_trials_and_keeps_every_seed():
     assert [r["success_rate"] for r in agg["continual"]] == [0.5, 0.375] and agg["continual"][0]["per_seed"] == [0.25, 0.75]
     assert agg["seeds"] == {"runs": [0, 5], "folders": ["seed-0", "seed-5"]} and "seed" not in agg["settings"]
     assert "0.62" in agg["summary"] and "0.88" in agg["summary"]
+    assert agg["machine"]["5"]["cpu"] == "AMD EPYC (family 26 model 2)"  # where each seed ran (seeds may run apart)
 
 
 def test_aggregate_pools_the_rounds_paired_trials():

@@ -11,6 +11,7 @@ import importlib.metadata
 import os
 import platform
 from pathlib import Path
+from typing import Any
 
 #: the x86 CPU flags that decide how fast float32 and bf16 matmuls run
 RELEVANT_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
@@ -37,6 +38,30 @@ def cpu_model() -> str:
     """The CPU's model string (``model name`` of /proc/cpuinfo, else what the platform says)."""
     info = _cpuinfo()
     return info.get("model name") or info.get("hardware") or platform.processor() or platform.machine() or "unknown"
+
+
+def cpu_id() -> str:
+    """The vendor's family and model numbers (x86), e.g. ``family 25 model 1``: "AMD EPYC" alone names Zen 3 and
+    Zen 5 parts alike, whose float32 and bf16 speeds differ; empty where /proc/cpuinfo has none."""
+    info = _cpuinfo()
+    if "cpu family" not in info:
+        return ""
+    return f"family {info['cpu family']} model {info.get('model', '?')}"
+
+
+def cpu_name() -> str:
+    """The model string with the family and model numbers where there are any, e.g. ``AMD EPYC (family 26 model 2)``."""
+    ident = cpu_id()
+    return f"{cpu_model()} ({ident})" if ident else cpu_model()
+
+
+def describe() -> dict[str, Any]:
+    """What a measured figure depends on: the CPU (name, flags, torch's kernel capability), the usable cores and
+    torch's thread count (for results.json beside each run's figures)."""
+    import torch
+
+    return {"cpu": cpu_name(), "flags": relevant_flags(), "torch_capability": str(torch.backends.cpu.get_cpu_capability()),
+            "cores": usable_cores(), "torch_threads": torch.get_num_threads()}
 
 
 def usable_cores() -> int:

@@ -144,7 +144,7 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
         seed_header="<th>per seed</th>" if per_seed else "",
         figures=figs,
         table1=table1.html_table(results),
-        settings=html.escape(json.dumps({k: results.get(k) for k in ("stand_ins", "settings", "precision", "seeds", "timings") if k in results}, indent=2, default=float)),
+        settings=html.escape(json.dumps({k: results.get(k) for k in ("stand_ins", "settings", "precision", "machine", "seeds", "timings") if k in results}, indent=2, default=float)),
     )
     atomic_write_text(out / "index.html", page)
     return out / "index.html"

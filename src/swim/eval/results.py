@@ -16,7 +16,7 @@ from swim.eval.pictures import imagined_vs_real, proposals_on_frame
 from swim.eval.run_config import RunConfig, collection_seed, robots_of
 from swim.eval.run_state import Done, Round, RunContext, RunState
 from swim.eval.stages import StageError
-from swim.machine import package_versions
+from swim.machine import describe as describe_machine, package_versions
 from swim.worldmodel.train import load
 
 
@@ -42,6 +42,7 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
            for space, per_task in state.collections.items() if space != "affordance"},
         "settings": {**ctx.spec.to_dict(), "versions": package_versions()},
         "precision": _precisions(ctx, state),
+        "machine": describe_machine(),
         "stand_ins": {"region": c.agent.region.describe()},
         "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": "100000 + 1000 * seed + i (every round's evaluation)",
                   "practice": f"100000 + 1000 * seed + (round + 1) * {c.trials} + i",

@@ -91,6 +91,7 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
         "precision": runs[0].get("precision"),
         "stand_ins": runs[0].get("stand_ins"),
         "timings": {str(s): r.get("timings", {}).get("total_this_invocation") for s, r in zip(seeds, runs)},
+        "machine": {str(s): r.get("machine") for s, r in zip(seeds, runs)},
     }
 
 

@@ -140,7 +140,7 @@ def cpu_probe() -> dict[str, Any]:
 
     A corrupt or unreadable cache is ignored (and rewritten); an unwritable one only costs the next process
     another probe."""
-    key = f"{machine.cpu_model()} | {cpu_capability()} | torch {torch.__version__}"
+    key = f"{machine.cpu_name()} | {cpu_capability()} | torch {torch.__version__}"
     path = cache_path()
     entries = _read_entries(path)
     entry = entries.get(key)

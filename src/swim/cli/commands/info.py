@@ -28,7 +28,7 @@ def collect() -> dict[str, Any]:
         "swim": __version__,
         "python": platform.python_version(),
         "platform": platform.platform(),
-        "cpu": {"model": machine.cpu_model(), "cores": os.cpu_count(), "flags": machine.relevant_flags(),
+        "cpu": {"model": machine.cpu_name(), "cores": os.cpu_count(), "flags": machine.relevant_flags(),
                 "torch_capability": P.cpu_capability()},
         "versions": machine.package_versions(),
         "torch_threads": torch.get_num_threads(),
