@@ -102,3 +102,13 @@ def test_two_seeds_end_to_end(tmp_path):
     run_seeds(cfg, [0, 1], tmp_path, log=logs.append)
     stages = [m for m in logs if m.startswith("[stage]")]
     assert stages and all(m.endswith("s when it ran)") for m in stages), stages
+
+
+def test_a_seeds_title_names_its_preset():
+    from swim.agents.kinds import AGENTS
+    from swim.eval.results import _preset_name
+
+    medium = RunConfig.preset("medium")
+    assert _preset_name(medium.with_overrides({"seed": "2"})) == "medium"  # --seeds 0,1,2 runs the preset in each seed
+    assert _preset_name(medium.with_overrides({"seed": "1", "agents": ",".join(AGENTS)})) == "medium, --table1"
+    assert _preset_name(medium.with_overrides({"trials": "3"})) == "custom"

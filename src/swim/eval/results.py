@@ -124,7 +124,7 @@ def _precisions(ctx: RunContext, state: RunState) -> dict[str, Any]:
 
 def _preset_name(spec: RunConfig) -> str:
     for name in RunConfig.preset_names():
-        preset = RunConfig.preset(name)
+        preset = RunConfig.preset(name).with_overrides({"seed": str(spec.seed)})  # --seeds 1 is still the preset
         if preset == spec:
             return name
         if preset.with_overrides({"agents": ",".join(AGENTS)}) == spec:
