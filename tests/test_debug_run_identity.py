@@ -1,21 +1,23 @@
 """The behaviour guard of refactors: ``swim run --preset debug`` gives the same results.json, the same trained
 weights and the same robot episodes as the code the golden file was made with.
 
-Golden: ``tests/data/debug_run.json`` holds the run's results.json without its run-dependent fields (:func:`stable`)
+Golden: ``tests/data/debug_run/<cpu kind>.json`` (one per CPU kind, :func:`golden_path`) holds the run's results.json without its run-dependent fields (:func:`stable`)
 and the sha256 of every trained checkpoint (``model.safetensors``) and every executed episode (``episode_*.npz``,
 ``first_plan.npz``) under ``OUT/stages``. It is made from main's code with
 
     PYTHONPATH=src python tests/test_debug_run_identity.py
 
-which runs the debug preset the way the test does and writes the file. Regenerate it that way only where a change
-of behaviour is intended (and say so in the commit: `git log tests/data/debug_run.json` lists each), or where the versions recorded in it differ from the installed
+which runs the debug preset the way the test does and writes this CPU kind's file. Regenerate it that way only where a change
+of behaviour is intended (and say so in the commit: `git log tests/data/debug_run` lists each), or where the versions recorded in it differ from the installed
 ones (the test skips then, saying so).
 
 Run-dependent, hence left out: wall-clock seconds (``timings``, ``*_seconds*``) and package versions
 (``settings.versions``). Two runs of the same code agree on everything else, byte for byte. What the run pins so that
 this holds on any machine: one torch thread (with two, G's weights differ from one thread's: float sums in another
 order), the CPU (no GPU), and float32 wherever precision is ``auto`` (``SWIM_PRECISION``), without the user's
-precision cache. Another CPU family may still round differently: regenerate the golden there from main's code.
+precision cache. Another CPU kind rounds differently (torch's AVX-512 kernels sum in another order than its AVX2
+ones; the Zen 3 and the Zen 5 golden differ), so each kind has its own file, named by the CPU with its family and
+model and by torch's CPU capability; on a kind without one the test skips, saying how to make it from main's code.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -31,7 +34,7 @@ from typing import Any
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-GOLDEN = ROOT / "tests" / "data" / "debug_run.json"
+GOLDEN_DIR = ROOT / "tests" / "data" / "debug_run"
 #: the stage files that must be byte-identical: trained weights and what the robot executed
 ARTIFACTS = ("**/model.safetensors", "**/episode_*.npz", "**/first_plan.npz")
 
@@ -51,6 +54,15 @@ def run_debug(out: Path) -> dict[str, Any]:
     return {"versions": results["settings"]["versions"], "results": stable(results), "files": dict(sorted(files.items()))}
 
 
+def golden_path() -> Path:
+    """This CPU kind's golden, e.g. ``debug_run/amd-epyc-family-25-model-1-avx2.json``."""
+    from swim import machine
+    from swim.nn.precision import cpu_capability
+
+    slug = re.sub(r"[^a-z0-9]+", "-", f"{machine.cpu_name()} {cpu_capability()}".lower()).strip("-")
+    return GOLDEN_DIR / f"{slug}.json"
+
+
 def stable(value: Any) -> Any:
     """``value`` (results.json's content) without the run-dependent fields: ``timings``, ``machine`` (the CPU and
     threads), every key naming seconds, and ``settings.versions`` (kept beside it in the golden, to tell when it no longer applies)."""
@@ -63,7 +75,11 @@ def stable(value: Any) -> Any:
 
 @pytest.mark.slow
 def test_debug_run_matches_the_golden(tmp_path):
-    golden = json.loads(GOLDEN.read_text())
+    path = golden_path()
+    if not path.is_file():
+        pytest.skip(f"no golden for this CPU kind ({path.name}; made for: {', '.join(sorted(p.name for p in GOLDEN_DIR.glob('*.json')))}): "
+                    f"make one from main's code (`PYTHONPATH=src python {Path(__file__).relative_to(ROOT)}`)")
+    golden = json.loads(path.read_text())
     now = run_debug(tmp_path / "run")
     if now["versions"] != golden["versions"]:
         pytest.skip(f"golden made with {golden['versions']}, installed {now['versions']}: regenerate it from main's code "
@@ -76,6 +92,7 @@ if __name__ == "__main__":
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
-        GOLDEN.write_text(json.dumps(run_debug(Path(tmp) / "run"), indent=1, sort_keys=True) + "\n")
-    print(f"wrote {GOLDEN}")
+        path = golden_path()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(run_debug(Path(tmp) / "run"), indent=1, sort_keys=True) + "\n")
+    print(f"wrote {path}")
