@@ -57,9 +57,8 @@ def run_debug(out: Path) -> dict[str, Any]:
 def golden_path() -> Path:
     """This CPU kind's golden, e.g. ``debug_run/amd-epyc-family-25-model-1-avx2.json``."""
     from swim import machine
-    from swim.nn.precision import cpu_capability
 
-    slug = re.sub(r"[^a-z0-9]+", "-", f"{machine.cpu_name()} {cpu_capability()}".lower()).strip("-")
+    slug = re.sub(r"[^a-z0-9]+", "-", f"{machine.cpu_name()} {machine.cpu_capability()}".lower()).strip("-")
     return GOLDEN_DIR / f"{slug}.json"
 
 

@@ -55,12 +55,19 @@ def cpu_name() -> str:
     return f"{cpu_model()} ({ident})" if ident else cpu_model()
 
 
+def cpu_capability() -> str:
+    """torch's CPU dispatch level (``AVX2``, ``AVX512``, ``DEFAULT``, ...)."""
+    import torch
+
+    return str(torch.backends.cpu.get_cpu_capability())
+
+
 def describe() -> dict[str, Any]:
     """What a measured figure depends on: the CPU (name, flags, torch's kernel capability), the usable cores and
     torch's thread count (for results.json beside each run's figures)."""
     import torch
 
-    return {"cpu": cpu_name(), "flags": relevant_flags(), "torch_capability": str(torch.backends.cpu.get_cpu_capability()),
+    return {"cpu": cpu_name(), "flags": relevant_flags(), "torch_capability": cpu_capability(),
             "cores": usable_cores(), "torch_threads": torch.get_num_threads()}
 
 

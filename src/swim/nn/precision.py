@@ -100,12 +100,7 @@ def native_bf16() -> tuple[bool, str]:
     found = [f for f in _NATIVE_FLAGS if f in machine.cpu_flags()]
     if found:
         return True, "CPU flags " + ", ".join(found)
-    return False, f"no native bf16 (none of {', '.join(_NATIVE_FLAGS)}; torch CPU capability {cpu_capability()})"
-
-
-def cpu_capability() -> str:
-    """torch's CPU dispatch level (``AVX2``, ``AVX512``, ``DEFAULT``, ...)."""
-    return str(torch.backends.cpu.get_cpu_capability())
+    return False, f"no native bf16 (none of {', '.join(_NATIVE_FLAGS)}; torch CPU capability {machine.cpu_capability()})"
 
 
 def probe_timings(size: int = PROBE_SIZE, repeats: int = PROBE_REPEATS) -> dict[str, float]:
@@ -140,7 +135,7 @@ def cpu_probe() -> dict[str, Any]:
 
     A corrupt or unreadable cache is ignored (and rewritten); an unwritable one only costs the next process
     another probe."""
-    key = f"{machine.cpu_name()} | {cpu_capability()} | torch {torch.__version__}"
+    key = f"{machine.cpu_name()} | {machine.cpu_capability()} | torch {torch.__version__}"
     path = cache_path()
     entries = _read_entries(path)
     entry = entries.get(key)

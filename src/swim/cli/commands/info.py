@@ -29,7 +29,7 @@ def collect() -> dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "cpu": {"model": machine.cpu_name(), "cores": os.cpu_count(), "flags": machine.relevant_flags(),
-                "torch_capability": P.cpu_capability()},
+                "torch_capability": machine.cpu_capability()},
         "versions": machine.package_versions(),
         "torch_threads": torch.get_num_threads(),
         "precision": {
