@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import time
@@ -52,8 +53,15 @@ def timeit(fn: Callable[[], object], reps: int, warmup: int = 1) -> float:
     return compare({"f": fn}, reps, warmup)["f"]["cpu_s"]
 
 
+def _linear_pointwise_flops(x_shape, w_shape, *args, **kwargs) -> int:  # type: ignore[no-untyped-def]
+    """oneDNN's linear (swim.nn.linear): 2 (rows) (in) (out)."""
+    return 2 * math.prod(x_shape[:-1]) * x_shape[-1] * w_shape[0]
+
+
 def flops(fn: Callable[[], object]) -> int:
-    with FlopCounterMode(display=False) as counter:
+    """FLOPs of ``fn()``: torch's counts, and oneDNN's linear (which torch does not count) as a GEMM."""
+    mapping = {torch.ops.mkldnn._linear_pointwise.default: _linear_pointwise_flops}
+    with FlopCounterMode(display=False, custom_mapping=mapping) as counter:
         fn()
     return int(counter.get_total_flops())
 

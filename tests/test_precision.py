@@ -73,11 +73,48 @@ def test_swim_precision_forces_auto_only(fake_cpu, monkeypatch):
     fake_cpu(native=False, **SLOW)
     monkeypatch.setenv(P.ENV, "bf16")
     assert P.choice("auto") == {"requested": "auto", "resolved": "bfloat16", "device": "cpu",
-                                "reason": f"forced by {P.ENV}", "probe": None}
+                                "reason": f"forced by {P.ENV}", "probe": None, "float32_gemm": "aten"}
     assert P.resolve("float32") == "float32"  # explicit values stay as given
     monkeypatch.setenv(P.ENV, "fp16")
     with pytest.raises(ValueError, match="SWIM_PRECISION = 'fp16': choose auto, float32 or bfloat16"):
         P.resolve("auto")
+
+
+def test_float32_gemm_kernel_is_onednn_only_where_measured_clearly_faster(fake_cpu, monkeypatch, tmp_path):
+    fake_cpu(native=False, **SLOW, aten_s=2.2, onednn_s=1.0)  # an AMD CPU with AVX-512: MKL runs AVX2 code
+    gemm = P.float32_gemm()
+    assert gemm["kernel"] == "onednn" and gemm["probe"]["speedup"] == 2.2 and "2.20x" in gemm["reason"]
+    assert P.choice("float32")["float32_gemm"] == "onednn" and "float32_gemm" not in P.choice("float32", "cuda")
+    entries = json.loads((tmp_path / "precision.json").read_text())["entries"]
+    (key, entry), = entries.items()  # its own entry in the probes' file, beside the bf16 probe's
+    assert key.startswith("float32 gemm | ") and "torch" in key and entry["aten_s"] == 2.2 and entry["onednn_s"] == 1.0
+    fake_cpu(native=False, **SLOW, aten_s=1.1, onednn_s=1.0)  # both on AVX2 code: within noise, stays aten
+    assert P.gemm_kernel() == "aten" and f"< {P.GEMM_MIN_SPEEDUP}x" in P.float32_gemm()["reason"]
+    P.clear_cache()
+    monkeypatch.setattr(P, "gemm_probe_timings", lambda: pytest.fail("the cached GEMM probe should be reused"))
+    assert P.gemm_kernel() == "aten" and P.float32_gemm()["probe"]["cached"] is True
+
+
+def test_float32_gemm_forced_unavailable_and_misspelt(monkeypatch):
+    real_check = P.onednn_linear
+    monkeypatch.setenv(P.GEMM_ENV, "onednn")
+    P.clear_cache()
+    assert P.float32_gemm() == {"kernel": "onednn", "reason": f"forced by {P.GEMM_ENV}", "probe": None}
+    monkeypatch.setattr(P, "onednn_linear", lambda: (False, "this torch build has no oneDNN"))
+    P.clear_cache()
+    with pytest.raises(ValueError, match="SWIM_FLOAT32_GEMM = onednn, but this torch build has no oneDNN: unset it"):
+        P.gemm_kernel()
+    monkeypatch.delenv(P.GEMM_ENV)
+    P.clear_cache()
+    assert P.float32_gemm() == {"kernel": "aten", "reason": "this torch build has no oneDNN", "probe": None}
+    monkeypatch.setenv(P.GEMM_ENV, "mkl")
+    P.clear_cache()
+    with pytest.raises(ValueError, match="SWIM_FLOAT32_GEMM = 'mkl': choose auto, aten or onednn"):
+        P.gemm_kernel()
+    monkeypatch.setenv(P.GEMM_ENV, "aten")
+    P.clear_cache()
+    if torch.backends.mkldnn.is_available():  # the real check, on this machine's torch
+        assert real_check() == (True, "")
 
 
 def test_explicit_precisions_and_aliases():
@@ -85,7 +122,7 @@ def test_explicit_precisions_and_aliases():
     with pytest.raises(ValueError, match="precision = 'fp16': choose auto, float32 or bfloat16"):
         P.canonical("fp16")
     assert P.choice("bf16") == {"requested": "bfloat16", "resolved": "bfloat16", "device": "cpu", "reason": "explicit",
-                                "probe": None}
+                                "probe": None, "float32_gemm": "aten"}
     with P.autocast("bfloat16", "cpu"):
         assert torch.is_autocast_enabled("cpu") and (torch.ones(2, 2) @ torch.ones(2, 2)).dtype == torch.bfloat16
     with P.autocast("float32", "cpu"):
@@ -182,3 +219,4 @@ def test_swim_info(fake_cpu, capsys, monkeypatch):
     text = capsys.readouterr().out
     assert "precision auto on cpu: float32" in text and "cpu flags: avx2" in text
     assert "bfloat16 2000.00 ms" in text
+    assert info["precision"]["float32_gemm"]["kernel"] == "aten" and "float32 linears: aten (forced by SWIM_FLOAT32_GEMM)" in text

@@ -13,6 +13,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from swim.nn.linear import Linear
 from swim.worldmodel.config import WorldModelConfig
 
 
@@ -40,7 +41,7 @@ class ConvDecoder(nn.Module):
         n = cfg.conv_layers
         self.side = cfg.image_size // 2**n
         self.top = cfg.conv_depth * 2 ** (n - 1)
-        self.linear = nn.Linear(cfg.feature_size, self.top * self.side * self.side)
+        self.linear = Linear(cfg.feature_size, self.top * self.side * self.side)
         layers: list[nn.Module] = []
         channels = self.top
         for i in reversed(range(n)):

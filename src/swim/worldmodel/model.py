@@ -21,6 +21,7 @@ from torch import Tensor, nn
 
 from swim import actions as A
 from swim.errors import SwimError
+from swim.nn.linear import Linear
 from swim.nn.precision import autocast, dtype as precision_dtype
 from swim.worldmodel import losses as L
 from swim.worldmodel.config import TrainConfig, WorldModelConfig
@@ -56,9 +57,9 @@ class WorldModel(nn.Module):
         layers: list[nn.Module] = []
         width = cfg.reward_input_size
         for _ in range(cfg.reward_layers):
-            layers += [nn.Linear(width, cfg.reward_hidden), nn.ELU()]
+            layers += [Linear(width, cfg.reward_hidden), nn.ELU()]
             width = cfg.reward_hidden
-        self.reward_head = nn.Sequential(*layers, nn.Linear(width, 1))
+        self.reward_head = nn.Sequential(*layers, Linear(width, 1))
         self.register_buffer("action_offset", torch.tensor(cfg.action_offset, dtype=torch.float32), persistent=False)
         self.register_buffer("action_scale", torch.tensor(cfg.action_scale, dtype=torch.float32), persistent=False)
         self._compiled: dict[str, Any] = {}  # see compile_imagine()

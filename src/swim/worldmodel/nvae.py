@@ -13,6 +13,7 @@ from __future__ import annotations
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from swim.nn.linear import Linear
 from swim.worldmodel.config import WorldModelConfig
 
 
@@ -25,8 +26,8 @@ class SqueezeExcite(nn.Module):
     def __init__(self, channels: int) -> None:
         super().__init__()
         mid = max(channels // 16, 4)
-        self.fc1 = nn.Linear(channels, mid)
-        self.fc2 = nn.Linear(mid, channels)
+        self.fc1 = Linear(channels, mid)
+        self.fc2 = Linear(mid, channels)
 
     def forward(self, x: Tensor) -> Tensor:
         gate = self.fc2(F.relu(self.fc1(x.mean((2, 3))))).sigmoid()
@@ -70,7 +71,7 @@ class NVAEEncoder(nn.Module):
             layers += [nn.Conv2d(channels, out, 3, 2, 1), EncoderCell(out)]
             channels = out
         side = cfg.image_size // 2 ** len(cfg.nvae_channels)
-        self.net = nn.Sequential(*layers, nn.SiLU(), nn.Flatten(), nn.Linear(channels * side * side, cfg.embed))
+        self.net = nn.Sequential(*layers, nn.SiLU(), nn.Flatten(), Linear(channels * side * side, cfg.embed))
         self.out_size = cfg.embed
 
     def forward(self, images: Tensor) -> Tensor:
@@ -84,7 +85,7 @@ class NVAEDecoder(nn.Module):
         chans = list(reversed(cfg.nvae_channels))
         self.side = cfg.image_size // 2 ** len(chans)
         self.top = chans[0]
-        self.linear = nn.Linear(cfg.feature_size, self.top * self.side * self.side)
+        self.linear = Linear(cfg.feature_size, self.top * self.side * self.side)
         layers: list[nn.Module] = []
         channels = self.top
         for out in chans[1:] + [chans[-1]]:

@@ -17,6 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from swim.nn.linear import Linear, linear
 from swim.worldmodel.config import WorldModelConfig
 
 
@@ -69,7 +70,7 @@ class FusedGRU(nn.Module):
     def __init__(self, inp: int, hidden: int, norm: bool = True) -> None:
         super().__init__()
         self.hidden = hidden
-        self.linear = nn.Linear(inp + hidden, 3 * hidden, bias=not norm)
+        self.linear = Linear(inp + hidden, 3 * hidden, bias=not norm)
         self.norm = nn.LayerNorm(3 * hidden) if norm else nn.Identity()
 
     def gates(self, pre: Tensor, h: Tensor) -> Tensor:
@@ -86,7 +87,7 @@ class FusedGRU(nn.Module):
         if h.shape[:-1] == x.shape[:-1]:
             return self.gates(self.linear(torch.cat([x, h], -1)), h)
         w, inp = self.linear.weight, x.shape[-1]
-        return self.gates(F.linear(x, w[:, :inp]) + F.linear(h, w[:, inp:], self.linear.bias), h)
+        return self.gates(linear(x, w[:, :inp]) + linear(h, w[:, inp:], self.linear.bias), h)
 
 
 class RSSM(nn.Module):
@@ -98,16 +99,16 @@ class RSSM(nn.Module):
         stoch, deter, hidden = cfg.stoch_size, cfg.deter, cfg.hidden
         stat_size = 2 * cfg.stoch if cfg.stoch_kind == "gaussian" else cfg.stoch * cfg.classes
         # the input projection is split into its z and a parts, so imagine() can project every action at once
-        self.in_stoch = nn.Linear(stoch, hidden)
-        self.in_action = nn.Linear(action_dim, hidden, bias=False)
+        self.in_stoch = Linear(stoch, hidden)
+        self.in_action = Linear(action_dim, hidden, bias=False)
         self.gru = FusedGRU(hidden, deter, cfg.gru_norm)
-        self.prior_hidden = nn.Linear(deter, hidden)
-        self.prior_out = nn.Linear(hidden, stat_size)
+        self.prior_hidden = Linear(deter, hidden)
+        self.prior_out = Linear(hidden, stat_size)
         # the posterior's hidden layer on [h, e], split likewise: the e part of every frame is one GEMM before
         # the time loop (per-step weight gradients of a 4096-wide input were ~15% of a training step)
-        self.post_deter = nn.Linear(deter, hidden, bias=False)
-        self.post_embed = nn.Linear(embed, hidden)
-        self.post_out = nn.Linear(hidden, stat_size)
+        self.post_deter = Linear(deter, hidden, bias=False)
+        self.post_embed = Linear(embed, hidden)
+        self.post_out = Linear(hidden, stat_size)
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):  # type: ignore[no-untyped-def]
         # checkpoints written before the posterior's layer was split hold one Linear on [h, e]: split it

@@ -36,6 +36,7 @@ def collect() -> dict[str, Any]:
             "SWIM_PRECISION": os.environ.get(P.ENV),
             "cache": str(P.cache_path()),
             "probe": P.cpu_probe(),
+            "float32_gemm": P.float32_gemm(),
             "auto": {"cpu": P.choice("auto", "cpu"), **({"cuda": P.choice("auto", "cuda")} if gpus else {})},
         },
         "MUJOCO_GL": os.environ.get("MUJOCO_GL") or "egl (unset: swim's default)",
@@ -60,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"precision probe: {probe['size']}x{probe['size']} matmul, float32 {1e3 * probe['float32_s']:.2f} ms, "
           f"bfloat16 {1e3 * probe['bfloat16_s']:.2f} ms (bf16 {probe['speedup']:.2f}x float32; "
           f"{'cached' if probe['cached'] else 'measured now'}, {prec['cache']})")
+    gemm = prec["float32_gemm"]
+    print(f"float32 linears: {gemm['kernel']} ({gemm['reason']})")
     print(f"SWIM_PRECISION: {prec['SWIM_PRECISION'] or 'unset'}")
     print(f"MUJOCO_GL: {info['MUJOCO_GL']}")
     print(f"gpus: {', '.join(info['gpus']) or 'none'}")
