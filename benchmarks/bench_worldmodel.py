@@ -60,7 +60,7 @@ def _linear_pointwise_flops(x_shape, w_shape, *args, **kwargs) -> int:  # type: 
 
 def flops(fn: Callable[[], object]) -> int:
     """FLOPs of ``fn()``: torch's counts, and oneDNN's linear (which torch does not count) as a GEMM."""
-    mapping = {torch.ops.mkldnn._linear_pointwise.default: _linear_pointwise_flops}
+    mapping = {torch.ops.mkldnn._linear_pointwise: _linear_pointwise_flops}
     with FlopCounterMode(display=False, custom_mapping=mapping) as counter:
         fn()
     return int(counter.get_total_flops())

@@ -41,3 +41,20 @@ def test_folder_without_the_peer_is_named(bench_peer, monkeypatch, tmp_path):
     monkeypatch.setenv("DREAMER_TORCH", str(tmp_path))
     msg = _exit_message(bench_peer)
     assert "DREAMER_TORCH" in msg and "networks.py" in msg and "configs.yaml" in msg and "models.py," not in msg
+
+
+def test_flop_count_includes_onednn_linears(bench_peer, monkeypatch):
+    import torch
+
+    from swim.nn import precision as P
+    from swim.nn.linear import linear
+
+    if not P.onednn_linear()[0]:
+        pytest.skip(P.onednn_linear()[1])
+    monkeypatch.setenv(P.GEMM_ENV, "onednn")
+    P.clear_cache()
+    assert P.gemm_kernel() == "onednn"  # resolved before counting (the resolution's own check multiplies)
+    x, w = torch.randn(256, 1024), torch.randn(1024, 1024)
+    with torch.inference_mode():  # a rollout's GEMM, which torch's counter alone puts at 0
+        assert bench_peer.flops(lambda: linear(x, w)) == 2 * 256 * 1024 * 1024
+    P.clear_cache()

@@ -14,10 +14,11 @@ ones (the test skips then, saying so).
 Run-dependent, hence left out: wall-clock seconds (``timings``, ``*_seconds*``) and package versions
 (``settings.versions``). Two runs of the same code agree on everything else, byte for byte. What the run pins so that
 this holds on any machine: one torch thread (with two, G's weights differ from one thread's: float sums in another
-order), the CPU (no GPU), and float32 wherever precision is ``auto`` (``SWIM_PRECISION``), without the user's
-precision cache. Another CPU kind rounds differently (torch's AVX-512 kernels sum in another order than its AVX2
-ones; the Zen 3 and the Zen 5 golden differ), so each kind has its own file, named by the CPU with its family and
-model and by torch's CPU capability; on a kind without one the test skips, saying how to make it from main's code.
+order), the CPU (no GPU), float32 wherever precision is ``auto`` (``SWIM_PRECISION``) and aten's float32 linears
+(``SWIM_FLOAT32_GEMM``: oneDNN's sum in another order), without the user's precision cache. Another CPU kind rounds
+differently (torch's AVX-512 kernels sum in another order than its AVX2 ones; the Zen 3 and the Zen 5 golden differ),
+so each kind has its own file, named by the CPU with its family and model and by torch's CPU capability; on a kind
+without one the test skips, saying how to make it from main's code.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ ARTIFACTS = ("**/model.safetensors", "**/episode_*.npz", "**/first_plan.npz")
 def run_debug(out: Path) -> dict[str, Any]:
     """Run ``swim run --preset debug`` into ``out`` with threads, device and precision pinned; the golden's content."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-           "OMP_NUM_THREADS": "1", "CUDA_VISIBLE_DEVICES": "", "SWIM_PRECISION": "float32",
+           "OMP_NUM_THREADS": "1", "CUDA_VISIBLE_DEVICES": "", "SWIM_PRECISION": "float32", "SWIM_FLOAT32_GEMM": "aten",
            "SWIM_PRECISION_CACHE": str(out.parent / "precision.json"), "SWIM_PROGRESS": "0"}
     cmd = [sys.executable, "-m", "swim", "run", "--preset", "debug", "--out", str(out)]
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=1800)

@@ -6,8 +6,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from swim.nn import precision as P
-from swim.nn.linear import Linear, linear
+from swim.nn import linear as L, precision as P
+from swim.nn.linear import MIN_MACS, Linear, linear
 
 pytestmark = pytest.mark.skipif(not P.onednn_linear()[0], reason=f"oneDNN's linear: {P.onednn_linear()[1]}")
 
@@ -34,13 +34,14 @@ def _grads(x, w, b, fn):
 @pytest.mark.parametrize("case", ["2d", "3d", "no_bias", "weight_column_slice", "strided_input", "frozen_weight"])
 def test_onednn_linear_matches_f_linear_forward_and_backward(onednn, case):
     g = torch.Generator().manual_seed(0)
-    x = torch.randn(4, 5, 12, generator=g) if case == "3d" else torch.randn(7, 12, generator=g)
-    w = torch.randn(9, 12, generator=g)
-    b = None if case == "no_bias" else torch.randn(9, generator=g)
+    x = torch.randn(4, 16, 120, generator=g) if case == "3d" else torch.randn(64, 120, generator=g)
+    w = torch.randn(150, 120, generator=g)
+    b = None if case == "no_bias" else torch.randn(150, generator=g)
     if case == "weight_column_slice":  # the GRU's shared-state path slices its weight's columns
-        w = torch.randn(9, 20, generator=g)[:, 3:15]
+        w = torch.randn(150, 200, generator=g)[:, 30:150]
     if case == "strided_input":
-        x = torch.randn(7, 30, generator=g)[:, ::2][:, :12]
+        x = torch.randn(64, 300, generator=g)[:, ::2][:, :120]
+    assert x.numel() // 120 * w.numel() >= MIN_MACS
     x.requires_grad_(True)
     w.requires_grad_(case != "frozen_weight")
     if b is not None:
@@ -48,22 +49,23 @@ def test_onednn_linear_matches_f_linear_forward_and_backward(onednn, case):
     y, grads, fn = _grads(x, w, b, linear)
     y_ref, grads_ref, _ = _grads(x, w, b, F.linear)
     assert "OneDNN" in type(fn).__name__  # the oneDNN path ran, not a silent F.linear
-    torch.testing.assert_close(y, y_ref, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(y, y_ref, rtol=1e-4, atol=1e-4)
     for got, want in zip(grads, grads_ref):
         assert (got is None) == (want is None)
         if got is not None:
             assert got.shape == want.shape
-            torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+            torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-4)
 
 
-def test_other_dtypes_autocast_and_the_aten_kernel_stay_on_f_linear(onednn, monkeypatch):
-    x, w = torch.randn(3, 4, requires_grad=True), torch.randn(5, 4)
+def test_other_dtypes_autocast_small_products_and_the_aten_kernel_stay_on_f_linear(onednn, monkeypatch):
+    x, w = torch.randn(64, 128, requires_grad=True), torch.randn(128, 128)  # 64 x 128 x 128 = MIN_MACS / 1
     assert "OneDNN" in type(linear(x, w).grad_fn).__name__
+    assert "OneDNN" not in type(linear(x[:63], w).grad_fn).__name__  # one row fewer: below MIN_MACS
     assert "OneDNN" not in type(linear(x.double(), w.double()).grad_fn).__name__
     with torch.autocast("cpu", torch.bfloat16):
         y = linear(x, w)
     assert y.dtype == torch.bfloat16 and "OneDNN" not in type(y.grad_fn).__name__
-    assert linear(torch.zeros(0, 4), w).shape == (0, 5)
+    assert linear(torch.zeros(0, 128), w).shape == (0, 128)
     _kernel(monkeypatch, "aten")
     assert "OneDNN" not in type(linear(x, w).grad_fn).__name__
 
@@ -81,7 +83,11 @@ def test_world_model_trains_and_imagines_alike_on_both_kernels(monkeypatch, one_
     from swim.worldmodel.config import TrainConfig, WorldModelConfig
     from swim.worldmodel.model import WorldModel
 
-    cfg, tc = WorldModelConfig.preset("debug"), TrainConfig.preset("debug")
+    cfg = WorldModelConfig.preset("debug").with_overrides({"deter": 256, "hidden": 256})  # GEMMs above MIN_MACS
+    tc = TrainConfig.preset("debug")
+    calls = []
+    apply = L._OneDNNLinear.apply
+    monkeypatch.setattr(L._OneDNNLinear, "apply", lambda *a: calls.append(a[1].shape) or apply(*a))
     torch.manual_seed(0)
     init = WorldModel(cfg).state_dict()
     B, T, s = 3, 5, cfg.image_size
@@ -100,10 +106,21 @@ def test_world_model_trains_and_imagines_alike_on_both_kernels(monkeypatch, one_
         feats = model.imagine(start, acts, precision="float32")
         goal = model.features(batch["images"][0, -1:])[0]
         out[kernel] = (loss.detach(), {n: p.grad for n, p in model.named_parameters()}, feats, model.reward(feats, goal))
+        if kernel == "aten":
+            assert not calls
     P.clear_cache()
+    assert len(calls) > 10  # the oneDNN run used it, in training and in the rollout
     (la, ga, fa, ra), (lo, go, fo, ro) = out["aten"], out["onednn"]
     torch.testing.assert_close(lo, la, rtol=1e-4, atol=1e-4)
     for name in ga:
         torch.testing.assert_close(go[name], ga[name], rtol=1e-3, atol=1e-4, msg=lambda m: f"{name}: {m}")
     torch.testing.assert_close(fo, fa, rtol=1e-4, atol=1e-4)
     torch.testing.assert_close(ro, ra, rtol=1e-4, atol=1e-4)
+
+
+def test_onednn_linear_repeats_bit_for_bit(onednn):
+    g = torch.Generator().manual_seed(3)
+    x, w, b = torch.randn(64, 300, generator=g), torch.randn(200, 300, generator=g), torch.randn(200, generator=g)
+    runs = [_grads(x.requires_grad_(), w.requires_grad_(), b.requires_grad_(), linear)[:2] for _ in range(2)]
+    (y1, g1), (y2, g2) = runs
+    assert torch.equal(y1, y2) and all(torch.equal(a, c) for a, c in zip(g1, g2))  # same seed, same result

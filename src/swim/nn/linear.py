@@ -4,8 +4,9 @@ torch's float32 ``F.linear`` on x86 calls MKL's SGEMM, which runs its AVX2 code 
 AVX-512 too; oneDNN's GEMM runs AVX-512 there and measured 2.2x faster on every GEMM shape of W, forward and
 backward (a Zen 5, one thread: docs/precision.md). :class:`Linear` is ``nn.Linear`` (the same parameters and
 state dict) whose forward and backward call oneDNN where that kernel was chosen, for float32 CPU tensors outside
-autocast and torch.compile; everything else (bf16, autocast, CUDA, compiled code) is ``F.linear``. The two
-kernels agree to float rounding, not bit for bit.
+autocast and torch.compile, whose product has at least :data:`MIN_MACS` multiply-adds; everything else (bf16,
+autocast, CUDA, compiled code, small products) is ``F.linear``. The two kernels agree to float rounding, not bit
+for bit.
 """
 
 from __future__ import annotations
@@ -15,6 +16,10 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from swim.nn.precision import gemm_kernel
+
+#: oneDNN's call costs ~10 us more than aten's (one thread, Zen 5): 12 x 200 -> 200 (480k multiply-adds) took
+#: 18 us against 13, 12 x 400 -> 600 (2.9M) 52 against 68; smaller products stay on aten
+MIN_MACS = 1 << 20
 
 
 class Linear(nn.Linear):
@@ -32,7 +37,8 @@ def linear(x: Tensor, weight: Tensor, bias: Tensor | None = None) -> Tensor:
 
 
 def _onednn(x: Tensor, weight: Tensor, bias: Tensor | None) -> bool:
-    return (x.device.type == "cpu" and x.dtype == weight.dtype == torch.float32 and x.numel() > 0
+    return (x.device.type == "cpu" and x.dtype == weight.dtype == torch.float32
+            and x.numel() // max(x.shape[-1], 1) * weight.numel() >= MIN_MACS
             and (bias is None or bias.dtype == torch.float32) and not torch.is_autocast_enabled("cpu")
             and not torch.compiler.is_compiling() and gemm_kernel() == "onednn")
 

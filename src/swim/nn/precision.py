@@ -51,10 +51,11 @@ MIN_SPEEDUP = 1.2
 PROBE_SIZE, PROBE_REPEATS = 256, 3
 
 #: the float32 GEMM kernels, the variable that forces one, and how much faster the probe must measure oneDNN
-#: for it to be picked: well clear of the 1.0-1.15x measured where both run AVX2 code, so that the choice does
-#: not flip between runs on such CPUs
+#: for it to be picked: between the 1.10-1.24x its probe measured where both kernels run AVX2 code and the
+#: 2.2-2.4x where oneDNN runs AVX-512 (a Zen 5, oneDNN capped at AVX2 and not), well clear of both, so that
+#: machines of one kind do not choose differently
 GEMM_KERNELS: tuple[str, ...] = ("aten", "onednn")
-GEMM_ENV, GEMM_MIN_SPEEDUP, GEMM_PROBE_SHAPE = "SWIM_FLOAT32_GEMM", 1.3, (256, 1024, 1024)
+GEMM_ENV, GEMM_MIN_SPEEDUP, GEMM_PROBE_SHAPE = "SWIM_FLOAT32_GEMM", 1.5, (256, 1024, 1024)
 
 _NATIVE_FLAGS = ("amx_bf16", "avx512_bf16", "bf16")
 _auto: dict[str, dict[str, Any]] = {}  # device type -> the resolution of auto (this process)
