@@ -103,11 +103,11 @@ def train_batch(B: int, T: int, size: int = 64) -> dict[str, torch.Tensor]:
 
 
 def trainer(cfg: WorldModelConfig, init: dict[str, torch.Tensor], precision: str,
-            data: dict[str, torch.Tensor]) -> Callable[[], float]:
+            data: dict[str, torch.Tensor], device: torch.device | str = "cpu") -> Callable[[], float]:
     """One training step of a fresh W (weights ``init``) on ``data`` as swim's trainer runs it: forward with
-    sampled posterior noise, backward, clip at 100, fused Adam. Returns the step, which returns the loss.
-    ``data`` is read at each call (update it in place to feed new batches of the same shape)."""
-    net = WorldModel(cfg)
+    sampled posterior noise, backward, clip at 100, fused Adam, on ``device``. Returns the step, which returns
+    the loss. ``data`` is read at each call (update it in place to feed new batches of the same shape)."""
+    net = WorldModel(cfg).to(device)
     net.load_state_dict(init)
     opt = torch.optim.Adam(net.parameters(), lr=3e-4, eps=1e-5, fused=True)  # as the trainer
     tc = TrainConfig(precision=precision)
@@ -115,7 +115,8 @@ def trainer(cfg: WorldModelConfig, init: dict[str, torch.Tensor], precision: str
     B, T = data["images"].shape[:2]
 
     def step() -> float:
-        loss, metrics = net(data, net.rssm.draw_noise((B, T), gen), tc)
+        batch = {k: v.to(device) for k, v in data.items()}  # as the trainer moves each batch
+        loss, metrics = net(batch, net.rssm.draw_noise((B, T), gen).to(device), tc)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), 100.0)

@@ -69,7 +69,7 @@ def feature_part(model: Any, name: str) -> slice | None:
 
 
 class GoalObjective:
-    """``objective(action_seqs (N, L, 9)) -> scores (N,)`` for :func:`swim.planning.cem.cem`."""
+    """``objective(action_seqs (N, L, 9)) -> scores (N,)`` on the sequences' device, for :func:`swim.planning.cem.cem`."""
 
     def __init__(
         self,
@@ -142,4 +142,5 @@ class GoalObjective:
         if feats.ndim != 3 or feats.shape[:2] != action_seqs.shape[:2]:
             raise PlanningError(f"imagine returned {tuple(feats.shape)} for actions {tuple(action_seqs.shape)}; expected (N, L, F)")
         r = self.step_rewards(feats)
-        return r.sum(dim=1) if self.aggregate == "sum" else r[:, -1]
+        scores = r.sum(dim=1) if self.aggregate == "sum" else r[:, -1]
+        return scores.to(action_seqs.device)  # W may run on a GPU while CEM keeps its samples on the CPU
