@@ -24,14 +24,29 @@ def onednn(monkeypatch):
     P.clear_cache()
 
 
+def _on_onednn(t: torch.Tensor) -> bool:
+    """Whether ``t``'s autograd graph holds the oneDNN linear (a node of :class:`_OneDNNLinear`)."""
+    todo, seen = [t.grad_fn], set()
+    while todo:
+        node = todo.pop()
+        if node is None or node in seen:
+            continue
+        seen.add(node)
+        if "OneDNN" in type(node).__name__:
+            return True
+        todo += [n for n, _ in node.next_functions]
+    return False
+
+
 def _grads(x, w, b, fn):
     leaves = [t.detach().clone().requires_grad_(t.requires_grad) if t is not None else None for t in (x, w, b)]
     y = fn(*leaves)
     (y * torch.linspace(-1, 1, y.numel()).reshape(y.shape)).sum().backward()
-    return y.detach(), [t.grad if t is not None and t.requires_grad else None for t in leaves], y.grad_fn
+    return y.detach(), [t.grad if t is not None and t.requires_grad else None for t in leaves], _on_onednn(y)
 
 
-@pytest.mark.parametrize("case", ["2d", "3d", "no_bias", "weight_column_slice", "strided_input", "frozen_weight"])
+@pytest.mark.parametrize("case", ["2d", "3d", "3d_transposed", "no_bias", "weight_column_slice", "strided_input",
+                                  "frozen_weight", "inplace_after"])
 def test_onednn_linear_matches_f_linear_forward_and_backward(onednn, case):
     g = torch.Generator().manual_seed(0)
     x = torch.randn(4, 16, 120, generator=g) if case == "3d" else torch.randn(64, 120, generator=g)
@@ -41,14 +56,17 @@ def test_onednn_linear_matches_f_linear_forward_and_backward(onednn, case):
         w = torch.randn(150, 200, generator=g)[:, 30:150]
     if case == "strided_input":
         x = torch.randn(64, 300, generator=g)[:, ::2][:, :120]
+    if case == "3d_transposed":  # imagine() projects its (N, H, 9) actions as (H, N, 9)
+        x = torch.randn(16, 4, 120, generator=g).transpose(0, 1)
     assert x.numel() // 120 * w.numel() >= MIN_MACS
     x.requires_grad_(True)
     w.requires_grad_(case != "frozen_weight")
     if b is not None:
         b.requires_grad_(True)
-    y, grads, fn = _grads(x, w, b, linear)
-    y_ref, grads_ref, _ = _grads(x, w, b, F.linear)
-    assert "OneDNN" in type(fn).__name__  # the oneDNN path ran, not a silent F.linear
+    then = (lambda y: F.elu(y, inplace=True)) if case == "inplace_after" else (lambda y: y)  # an inplace activation
+    y, grads, used = _grads(x, w, b, lambda *a: then(linear(*a)))
+    y_ref, grads_ref, _ = _grads(x, w, b, lambda *a: then(F.linear(*a)))
+    assert used  # the oneDNN path ran, not a silent F.linear
     torch.testing.assert_close(y, y_ref, rtol=1e-4, atol=1e-4)
     for got, want in zip(grads, grads_ref):
         assert (got is None) == (want is None)
@@ -59,15 +77,15 @@ def test_onednn_linear_matches_f_linear_forward_and_backward(onednn, case):
 
 def test_other_dtypes_autocast_small_products_and_the_aten_kernel_stay_on_f_linear(onednn, monkeypatch):
     x, w = torch.randn(64, 128, requires_grad=True), torch.randn(128, 128)  # 64 x 128 x 128 = MIN_MACS / 1
-    assert "OneDNN" in type(linear(x, w).grad_fn).__name__
-    assert "OneDNN" not in type(linear(x[:63], w).grad_fn).__name__  # one row fewer: below MIN_MACS
-    assert "OneDNN" not in type(linear(x.double(), w.double()).grad_fn).__name__
+    assert _on_onednn(linear(x, w))
+    assert not _on_onednn(linear(x[:63], w))  # one row fewer: below MIN_MACS
+    assert not _on_onednn(linear(x.double(), w.double()))
     with torch.autocast("cpu", torch.bfloat16):
         y = linear(x, w)
-    assert y.dtype == torch.bfloat16 and "OneDNN" not in type(y.grad_fn).__name__
+    assert y.dtype == torch.bfloat16 and not _on_onednn(y)
     assert linear(torch.zeros(0, 128), w).shape == (0, 128)
     _kernel(monkeypatch, "aten")
-    assert "OneDNN" not in type(linear(x, w).grad_fn).__name__
+    assert not _on_onednn(linear(x, w))
 
 
 def test_linear_is_an_nn_linear_with_the_same_state_dict():

@@ -32,7 +32,9 @@ class Linear(nn.Linear):
 def linear(x: Tensor, weight: Tensor, bias: Tensor | None = None) -> Tensor:
     """``F.linear``: x (..., in), weight (out, in) (any strides), bias (out,) -> (..., out)."""
     if _onednn(x, weight, bias):
-        return _OneDNNLinear.apply(x, weight, bias)
+        # the Function sees 2-D rows, so that its output is no view (in-place ops on it, as an inplace activation
+        # does, are then allowed); the reshapes are autograd's
+        return _OneDNNLinear.apply(x.reshape(-1, x.shape[-1]), weight, bias).reshape(*x.shape[:-1], weight.shape[0])
     return F.linear(x, weight, bias)
 
 
@@ -50,14 +52,14 @@ def _plain(t: Tensor) -> Tensor:
 
 
 def _product(a: Tensor, b_t: Tensor, bias: Tensor | None = None) -> Tensor:
-    """a (..., K) @ b_t.T (+ bias), b_t (N, K) -> (..., N) on oneDNN."""
-    a = _plain(a) if a.ndim == 2 else a
-    return torch.ops.mkldnn._linear_pointwise(a, _plain(b_t), bias, "none", [], "")
+    """a (M, K) @ b_t.T (+ bias), b_t (N, K) -> (M, N) on oneDNN."""
+    return torch.ops.mkldnn._linear_pointwise(_plain(a), _plain(b_t), bias, "none", [], "")
 
 
 class _OneDNNLinear(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:  # type: ignore[override]
+        """x (M, in), weight (out, in), bias (out,) -> (M, out)."""
         ctx.save_for_backward(x, weight)
         ctx.has_bias = bias is not None
         return _product(x, weight, bias)
@@ -66,12 +68,11 @@ class _OneDNNLinear(torch.autograd.Function):
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad: Tensor) -> tuple[Tensor | None, Tensor | None, Tensor | None]:  # type: ignore[override]
         x, weight = ctx.saved_tensors
-        g = grad.reshape(-1, grad.shape[-1])  # (M, out)
         gx = gw = gb = None
         if ctx.needs_input_grad[0]:
-            gx = _product(g, weight.t()).reshape(x.shape)  # g @ W
+            gx = _product(grad, weight.t())  # g @ W
         if ctx.needs_input_grad[1]:
-            gw = _product(g.t(), x.reshape(-1, x.shape[-1]).t())  # g^T @ x
+            gw = _product(grad.t(), x.t())  # g^T @ x
         if ctx.has_bias and ctx.needs_input_grad[2]:
-            gb = g.sum(0)
+            gb = grad.sum(0)
         return gx, gw, gb
