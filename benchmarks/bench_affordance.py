@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
 import torch
 
+from bench_device import best_seconds
 from swim import actions
 from swim.affordance import AffordanceConfig, AffordanceModel, propose
 from swim.affordance.losses import losses
@@ -23,15 +23,7 @@ from swim.affordance.model import parameter_count
 from swim.nn.precision import autocast, choice
 from swim.synthetic.handles import toy_clip
 
-
-def _time(fn, repeats: int) -> float:
-    fn()  # warm-up (one-time kernel selection)
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+CPU = torch.device("cpu")
 
 
 def main() -> None:
@@ -83,10 +75,10 @@ def main() -> None:
             opt.step()
 
         model.eval()
-        out[f"{precision}/encode_one_image_ms"] = 1e3 * _time(encode_one, args.repeats)
-        out[f"{precision}/propose_ms"] = 1e3 * _time(infer, args.repeats)
+        out[f"{precision}/encode_one_image_ms"] = 1e3 * best_seconds(encode_one, args.repeats, CPU)
+        out[f"{precision}/propose_ms"] = 1e3 * best_seconds(infer, args.repeats, CPU)
         model.train()
-        out[f"{precision}/train_step_ms"] = 1e3 * _time(step, max(2, args.repeats // 2))
+        out[f"{precision}/train_step_ms"] = 1e3 * best_seconds(step, max(2, args.repeats // 2), CPU)
         out[f"{precision}/train_clips_per_s"] = args.batch / (out[f"{precision}/train_step_ms"] / 1e3)
     model.eval()
     with torch.no_grad():
