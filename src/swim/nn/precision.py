@@ -224,11 +224,13 @@ def _resolve_gemm() -> dict[str, Any]:
     forced = os.environ.get(GEMM_ENV, "auto").strip() or "auto"
     if forced not in ("auto", *GEMM_KERNELS):
         raise UserError(f"{GEMM_ENV} = {forced!r}: choose auto, aten or onednn")
+    if forced == "aten":
+        return {"kernel": "aten", "reason": f"forced by {GEMM_ENV}", "probe": None}
     available, why = onednn_linear()
     if forced == "onednn" and not available:
         raise UserError(f"{GEMM_ENV} = onednn, but {why}: unset it, or set it to aten")
-    if forced != "auto":
-        return {"kernel": forced, "reason": f"forced by {GEMM_ENV}", "probe": None}
+    if forced == "onednn":
+        return {"kernel": "onednn", "reason": f"forced by {GEMM_ENV}", "probe": None}
     if not available:
         return {"kernel": "aten", "reason": why, "probe": None}
     probe = gemm_probe()
