@@ -36,6 +36,7 @@ from bench_worldmodel import train_batch, trainer
 from swim import actions as A, machine
 from swim.affordance import AffordanceConfig, AffordanceModel
 from swim.affordance.losses import losses
+from swim.affordance.train import make_optimizer
 from swim.agents.view import WorldModelView
 from swim.nn import precision as P
 from swim.planning import ActionBounds, GoalObjective, PlanningConfig, plan
@@ -65,7 +66,7 @@ def g_step(preset: str, device: torch.device, precision: str) -> tuple[Callable[
     cfg = AffordanceConfig.preset(preset)
     t, S, B = cfg.train, cfg.model.image_size, cfg.train.batch_size
     model = AffordanceModel(cfg.model).to(device).train()
-    opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay)
+    opt = make_optimizer(model, t)
     g = torch.Generator().manual_seed(0)
     batch = {"image": torch.rand(B, 3, S, S, generator=g), "grasp": torch.rand(B, 2, generator=g),
              "contacts": torch.rand(B, t.max_contacts, 2, generator=g),
@@ -89,9 +90,9 @@ def w_step(preset: str, device: torch.device, precision: str, batch: int = 0) ->
     preset's), and what it was sized by."""
     cfg, tc = WorldModelConfig.preset(preset), TrainConfig.preset(preset)
     torch.manual_seed(0)
-    data = train_batch(batch or tc.batch_size, tc.seq_len, cfg.image_size)
-    step = trainer(cfg, WorldModel(cfg).state_dict(), precision, data, device=device)
-    return step, {"encoder": cfg.encoder, "image_size": cfg.image_size, "batch": list(data["actions"].shape[:1]) + [tc.seq_len]}
+    B = batch or tc.batch_size
+    step = trainer(cfg, WorldModel(cfg).state_dict(), precision, train_batch(B, tc.seq_len, cfg.image_size), device=device)
+    return step, {"encoder": cfg.encoder, "image_size": cfg.image_size, "batch": [B, tc.seq_len]}
 
 
 def one_plan(preset: str, device: torch.device, length: int) -> tuple[Callable[[], object], dict[str, Any]]:

@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 import torch
 
-from swim.affordance.config import AffordanceConfig, AffordanceModelConfig
+from swim.affordance.config import AffordanceConfig, AffordanceModelConfig, AffordanceTrainConfig
 from swim.affordance.data import ClipSamples, StepBatches
 from swim.affordance.losses import losses
 from swim.affordance.model import AffordanceModel
@@ -66,17 +66,21 @@ def train(
         return _train(data, out, config, stop_after, log, info, precision)
 
 
+def make_optimizer(model: torch.nn.Module, t: AffordanceTrainConfig) -> torch.optim.AdamW:
+    """G's AdamW: weight decay on the matrices and kernels, none on biases and norms."""
+    decay = [p for p in model.parameters() if p.ndim > 1]
+    other = [p for p in model.parameters() if p.ndim <= 1]
+    return torch.optim.AdamW([{"params": decay, "weight_decay": t.weight_decay}, {"params": other, "weight_decay": 0.0}],
+                             lr=t.lr)
+
+
 def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: int | None, log: Callable[[str], None],
            info: distributed.DistInfo, precision: dict[str, Any]) -> TrainResult:
     """The body of :func:`train`, inputs checked and ``out`` held."""
     t = config.train
     seed_everything(t.seed)
     model = AffordanceModel(config.model).to(info.device)
-    decay = [p for n, p in model.named_parameters() if p.ndim > 1]
-    other = [p for n, p in model.named_parameters() if p.ndim <= 1]
-    optimizer = torch.optim.AdamW(
-        [{"params": decay, "weight_decay": t.weight_decay}, {"params": other, "weight_decay": 0.0}], lr=t.lr
-    )
+    optimizer = make_optimizer(model, t)
     ckpt = out / CHECKPOINT
     start = 0
     if checkpoint.exists(ckpt):
