@@ -70,6 +70,7 @@ class World:
         except KeyError as exc:
             raise ValueError(f"task {task.name}: its scene has no camera named {task.camera!r}") from exc
         self._renderer: RGBDRenderer | None = None
+        self._frame_renderers: dict[int, RGBDRenderer] = {}  # camera_rgb's, per size
         self.seed: int | None = None
         #: the task's privileged state right after the last reset (None while resetting)
         self.initial_privileged: dict[str, np.ndarray] | None = None
@@ -126,6 +127,14 @@ class World:
             "extrinsics": self.extrinsics().T_base_cam.copy(),
         }
 
+    def camera_rgb(self, size: int) -> np.ndarray:
+        """(size, size, 3) uint8: the camera's view now at ``size`` pixels (a camera's full frame, for a detector)."""
+        if size == self.image_size:
+            return self.renderer.render(self.data, self.camera_id)[0]
+        if size not in self._frame_renderers:
+            self._frame_renderers[size] = RGBDRenderer(self.model, size, size)
+        return self._frame_renderers[size].render(self.data, self.camera_id)[0]
+
     # ---- state helpers for tasks ------------------------------------------------------------------
     def body_pos(self, name: str) -> np.ndarray:
         """(3,) position of body ``name`` in the robot base frame."""
@@ -151,6 +160,7 @@ class World:
         self.data.qvel[v : v + 6] = 0.0
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        for r in [self._renderer, *self._frame_renderers.values()]:
+            if r is not None:
+                r.close()
+        self._renderer, self._frame_renderers = None, {}

@@ -50,6 +50,11 @@ class Task(ABC):
     graspables: tuple[Graspable, ...] = ()
     #: bodies whose grasp is contact with the task's object (default: every graspable of the task)
     target_bodies: tuple[str, ...] = ()
+    #: the whole objects of the scene as a person names them, each with the body whose subtree is the object: the
+    #: labels of the detector's training renders (:mod:`swim.sim.truth`); never the part that moves
+    scene_objects: dict[str, str] = {}
+    #: the names of the task's objects among ``scene_objects``: what a detector is asked to find (its prompts)
+    objects: tuple[str, ...] = ()
     #: physics steps after randomisation so loose objects come to rest
     settle_steps: int = 40
     #: a target counts as moved when it moved by more than this (m, or rad for joints)

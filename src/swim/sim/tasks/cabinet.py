@@ -18,6 +18,7 @@ class Cabinet(PlayKitchenTask):
     description = "open the cabinet door by its handle (success: the hinge opens past 0.6 rad, ~34 deg)"
     open_angle = 0.6
     target_bodies = ("cabinet/door",)
+    objects = ("cabinet",)
     #: the oracle's handle waypoints (hinge angles, rad) and its final Cartesian pulls
     waypoint_angles = (0.4, 0.75, 1.05)
     pull_steps = 6

@@ -32,6 +32,8 @@ class CanTask(ArticulatedTask):
     name = "can"
     description = "lift the garbage can's lid by its small handle (success: it opens past 0.5 rad, ~29 deg)"
     graspables = (Graspable("can/lid", rigid=False),)
+    scene_objects = {"can": "can/bin"}
+    objects = ("can",)
     joint = "can/lid_hinge"
     handle_site = "can/handle_grasp"
     threshold = 0.5

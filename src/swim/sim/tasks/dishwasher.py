@@ -29,6 +29,8 @@ class DishwasherTask(ArticulatedTask):
     name = "dishwasher"
     description = "open the dishwasher door, hinged at its bottom (success: it opens past 0.45 rad, ~26 deg)"
     graspables = (Graspable("dishwasher/door", rigid=False),)
+    scene_objects = {"dishwasher": "dishwasher/body"}
+    objects = ("dishwasher",)
     joint = "dishwasher/hinge"
     handle_site = "dishwasher/handle_grasp"
     threshold = 0.45

@@ -26,6 +26,8 @@ class DrawerTask(ArticulatedTask):
     name = "drawer"
     description = "pull the kitchen drawer out by its handle (success: it is out by more than 0.15 m)"
     graspables = (Graspable("drawer/drawer", rigid=False),)
+    scene_objects = {"drawer unit": "drawer/cabinet"}
+    objects = ("drawer unit",)
     joint = "drawer/slide"
     handle_site = "drawer/handle_grasp"
     threshold = 0.15

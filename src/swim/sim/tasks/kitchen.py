@@ -74,6 +74,7 @@ class PlayKitchenTask(Task):
         Graspable("carrot"),
         Graspable("eggplant"),
     )
+    scene_objects = {"cabinet": "cabinet", "knife": "knife", "carrot": "carrot", "eggplant": "eggplant"}
 
     def make_robot(self) -> Robot:
         return Franka()

@@ -16,6 +16,7 @@ class Knife(PlayKitchenTask):
     description = "lift the knife out of the knife block (success: the blade's tip clears the block's top)"
     clearance = 0.01  # m between the blade tip and the block top
     target_bodies = ("knife",)
+    objects = ("knife",)
 
     def blade_tip_z(self, world: World) -> float:
         """Lowest point of the blade (base frame z), for an upright knife."""

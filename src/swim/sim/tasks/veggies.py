@@ -16,6 +16,7 @@ class Veggies(PlayKitchenTask):
     description = "pick up one of the two vegetables and hold it in the air (success: one is 10 cm above the counter)"
     lift_height = 0.10
     target_bodies = tuple(VEGGIES)
+    objects = tuple(VEGGIES)
     hold_z = 0.22  # the oracle's carrying height (m above the counter)
 
     def heights(self, world: World) -> dict[str, float]:

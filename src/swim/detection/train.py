@@ -1,0 +1,126 @@
+"""Training of the learned detector: labelled renders in memory, AdamW with cosine decay, checkpoints, resume.
+
+Layout of ``OUT``: ``checkpoint/`` (config.json, model.safetensors, state.pt with the object names; replaced
+atomically), ``metrics.jsonl`` and ``tb/``. Rerunning the same command resumes from ``checkpoint/``. The network
+is small (about 0.1 GFLOP an image at 128 px): it trains in float32 on any CPU.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from swim.data.lock import claim
+from swim.detection.base import DetectionError
+from swim.detection.config import DetectorConfig
+from swim.detection.data import augment, read_split, targets, to_input
+from swim.detection.losses import losses
+from swim.detection.model import BoxNet
+from swim.progress import progress_bar
+from swim.training import checkpoint
+from swim.training.contract import CHECKPOINT, TrainResult, check_resumable, checkpoint_dir
+from swim.training.metrics import MetricsWriter
+from swim.training.rng import seed_everything
+
+
+def learning_rate(step: int, config: DetectorConfig) -> float:
+    """Linear warm-up over 5% of the steps, then cosine decay to 5% of ``train.lr``."""
+    t = config.train
+    warm = max(1, t.steps // 20)
+    if step < warm:
+        return t.lr * (step + 1) / warm
+    frac = (step - warm) / max(1, t.steps - warm)
+    return t.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(1.0, frac))))
+
+
+def train(config: DetectorConfig, renders: str | Path, out: str | Path, *, stop_after: int | None = None,
+          log: Callable[[str], None] = print) -> TrainResult:
+    """Train the detector on the ``train-*.npz`` renders in ``renders`` into ``out`` (resuming from
+    ``out/checkpoint``; only the step count may change under a resumed run). ``stop_after``: quit after this many
+    steps in all without saving, as a killed job would (tests). The renders are read before ``out`` is touched."""
+    data = read_split(renders, "train")
+    with claim(Path(out), "swim detector train"):
+        return _train(config, data, Path(out), stop_after, log)
+
+
+def _train(config: DetectorConfig, data: dict[str, np.ndarray], out: Path, stop_after: int | None,
+           log: Callable[[str], None]) -> TrainResult:
+    t, mc = config.train, config.model
+    seed_everything(t.seed)
+    names = [str(n) for n in data["names"]]
+    model = BoxNet(mc, names)
+    decay = [p for p in model.parameters() if p.ndim > 1]
+    other = [p for p in model.parameters() if p.ndim <= 1]
+    optimizer = torch.optim.AdamW([{"params": decay, "weight_decay": t.weight_decay},
+                                   {"params": other, "weight_decay": 0.0}], lr=t.lr)
+    ckpt = out / CHECKPOINT
+    start = 0
+    if checkpoint.exists(ckpt):
+        check_resumable(checkpoint.read_config(ckpt, DetectorConfig), config, ckpt, ["train.steps", "train.log_every"])
+        start = checkpoint.load(ckpt, model, optimizer).step
+        log(f"resuming {ckpt} at step {start}")
+    images = to_input(data["images"], mc.input_size)  # (N, 3, S, S): resized once
+    boxes, visible = torch.from_numpy(data["boxes"]).float(), torch.from_numpy(data["visible"])
+    end = t.steps if stop_after is None else min(t.steps, stop_after)
+    metrics = MetricsWriter(out, resume_step=start if start else None)
+    last: dict[str, float] = {}
+    sums: dict[str, float] = {}
+    count, tick, step = 0, time.perf_counter(), start
+    model.train()
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task("train the detector", total=t.steps, completed=start, status="")
+            while step < end:
+                gen = torch.Generator().manual_seed(t.seed * 1_000_003 + step)  # batch s depends on s alone: resumable
+                idx = torch.randint(len(images), (t.batch_size,), generator=gen)
+                x, b, v = augment(images[idx], boxes[idx], visible[idx], t, gen)
+                terms = losses(model(x), targets(b, v, mc.output_size, t.heatmap_sigma), v, t.scale_size)
+                lr = learning_rate(step, config)
+                for group in optimizer.param_groups:
+                    group["lr"] = lr
+                optimizer.zero_grad(set_to_none=True)
+                terms["total"].backward()
+                optimizer.step()
+                step += 1
+                for k, val in terms.items():
+                    sums[f"train/loss/{k}"] = sums.get(f"train/loss/{k}", 0.0) + float(val.detach())
+                count += 1
+                if step % t.log_every == 0 or step == t.steps:
+                    now = time.perf_counter()
+                    last = {k: val / count for k, val in sums.items()}
+                    last["train/lr"] = lr
+                    last["train/images_per_s"] = count * t.batch_size / max(now - tick, 1e-9)
+                    metrics.write(step, last)
+                    bar.update(task, completed=step, status=f"loss {last['train/loss/total']:.3f}")
+                    sums, count, tick = {}, 0, now
+                else:
+                    bar.update(task, completed=step)
+                if step % t.checkpoint_every == 0 or step == t.steps:
+                    checkpoint.save(ckpt, config=config, model=model, optimizer=optimizer, step=step, extra={"names": names})
+    finally:
+        metrics.close()
+    return TrainResult(step=step, metrics=last, out=out, model=model.eval(), precision={"requested": "float32",
+                       "resolved": "float32", "device": "cpu", "reason": "a small network: float32 on every CPU"})
+
+
+def load(directory: str | Path) -> tuple[BoxNet, DetectorConfig]:
+    """A trained detector network (its object names in ``.names``) and its config, from a training output folder or
+    its ``checkpoint/``; in eval mode. A folder of another model or damaged weights is refused naming the file."""
+    directory = checkpoint_dir(directory)
+    if not Path(directory).is_dir():
+        raise DetectionError(f"{directory}: no such detector folder; train one with `swim detector train --out DIR` "
+                             "(swim run trains it as its `detector` stage)")
+    config = checkpoint.read_config(directory, DetectorConfig)
+    assert isinstance(config, DetectorConfig)
+    names = checkpoint.read_state(directory)["extra"].get("names")
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise DetectionError(f"{Path(directory) / checkpoint.STATE}: holds no object names; not a swim detector "
+                             "checkpoint (train one with `swim detector train`)")
+    model = BoxNet(config.model, names)
+    checkpoint.load_weights(directory, model)
+    return model.eval(), config
