@@ -47,3 +47,35 @@ def one_torch_thread():
     """Tiny models: a second intra-op thread only adds synchronisation (very slow on a loaded machine)."""
     with torch_threads(1):
         yield
+
+
+@pytest.fixture(scope="session")
+def debug_detector_dir(tmp_path_factory):
+    """The folder of a tiny learned detector (the debug preset's renders of the cabinet and drawer scenes, 20
+    steps): what the acting stages see through by default (region.source = learned). Its boxes are poor; tests of
+    the plumbing need only that they come from pixels."""
+    from swim.detection.config import DetectorConfig
+    from swim.eval.detector import make_detector
+
+    out = tmp_path_factory.mktemp("detector")
+    with torch_threads(1):
+        make_detector(DetectorConfig.preset("debug"), ("cabinet", "drawer"), out, log=lambda s: None)
+    return out
+
+
+@pytest.fixture(scope="session")
+def debug_detector(debug_detector_dir):
+    """The tiny learned detector of :func:`debug_detector_dir`, loaded."""
+    from swim.detection.learned import LearnedDetector
+
+    return LearnedDetector.load(debug_detector_dir)
+
+
+@pytest.fixture
+def observe_boxes(debug_detector):
+    """``observe_boxes(env, obs)``: ``obs`` of the SwimEnv ``env`` with the debug detector's boxes of the task's
+    objects in its camera frame, as swim.hardware.detecting adds them on a robot."""
+    def add(env, obs):
+        frame = env.world.camera_rgb(debug_detector.input_size)
+        return {**obs, "detection": debug_detector.detect(frame, env.task.objects).boxes}
+    return add

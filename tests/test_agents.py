@@ -27,14 +27,15 @@ def tiny_g():
     return AffordanceModel(cfg.model).eval(), cfg
 
 
-def test_affordance_policy_structure():
+def test_affordance_policy_structure(observe_boxes):
     from swim.sim.env import SwimEnv
 
     policy = AffordancePolicy(tiny_g())
-    env = SwimEnv("cabinet", detector=policy.needs_detector)  # G looks at the detector's box by default
+    assert policy.needs_detector  # G looks at the learned detector's box by default
+    env = SwimEnv("cabinet")
     try:
         for seed in range(3):
-            obs, _ = env.reset(seed=seed)
+            obs = observe_boxes(env, env.reset(seed=seed)[0])
             acts = policy.plan(env, obs, np.random.default_rng(seed))
             modes = acts[:, 0]
             n0 = int((modes == 0).sum())
@@ -60,7 +61,7 @@ class _KillAt:
 
     def __init__(self, inner, at):
         self.inner, self.at, self.calls = inner, at, 0
-        self.needs_detector = inner.needs_detector
+        self.needs_detector, self.region = inner.needs_detector, inner.region
 
     def plan(self, env, obs, rng):
         if self.calls == self.at:
@@ -69,27 +70,30 @@ class _KillAt:
         return self.inner.plan(env, obs, rng)
 
 
-def test_collection_resumes_after_kill(tmp_path):
+def test_collection_resumes_after_kill(tmp_path, debug_detector):
     g = tiny_g()
     with pytest.raises(_Killed):
-        collect_episodes("drawer", _KillAt(AffordancePolicy(g), 2), 3, tmp_path / "a", seed=5)
+        collect_episodes("drawer", _KillAt(AffordancePolicy(g), 2), 3, tmp_path / "a", seed=5, detector=debug_detector)
     assert len(EpisodeDataset(tmp_path / "a")) == 2  # finished episodes kept
-    s = collect_episodes("drawer", AffordancePolicy(g), 3, tmp_path / "a", seed=5)
+    s = collect_episodes("drawer", AffordancePolicy(g), 3, tmp_path / "a", seed=5, detector=debug_detector)
     assert s["episodes"] == 3 and s["new"] == 1 and s["successes"] == sum(e.success for e in EpisodeDataset(tmp_path / "a"))
     assert s["contact_rate"] == np.mean([e.info["contact"] for e in EpisodeDataset(tmp_path / "a")])
-    collect_episodes("drawer", AffordancePolicy(g), 3, tmp_path / "b", seed=5)
+    collect_episodes("drawer", AffordancePolicy(g), 3, tmp_path / "b", seed=5, detector=debug_detector)
     for x, y in zip(EpisodeDataset(tmp_path / "a"), EpisodeDataset(tmp_path / "b")):
         assert x.seed == y.seed and np.array_equal(x.actions, y.actions) and np.array_equal(x.rgb, y.rgb)
     with pytest.raises(ValueError, match="another run"):
-        collect_episodes("cabinet", AffordancePolicy(g), 4, tmp_path / "a", seed=5)
+        collect_episodes("cabinet", AffordancePolicy(g), 4, tmp_path / "a", seed=5, detector=debug_detector)
 
 
-def test_collect_cli_affordance_policy(tmp_path):
+def test_collect_cli_affordance_policy(tmp_path, debug_detector_dir):
     model, cfg = tiny_g()
     checkpoint.save(tmp_path / "G", config=cfg, model=model)
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": "egl"}
     cmd = [sys.executable, "-m", "swim", "collect", "--task", "can", "--policy", "affordance", "--affordance", str(tmp_path / "G"),
            "--episodes", "2", "--out", str(tmp_path / "ep"), "--json"]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode != 0 and "needs --detector DIR" in out.stderr  # the default region boxes from pixels
+    cmd += ["--detector", str(debug_detector_dir)]
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert json.loads(out.stdout)["episodes"] == 2

@@ -52,14 +52,14 @@ def _agent(setup, **over):
                        affordance=load(setup / "G")).keep_pictures()
 
 
-def test_swim_plan_composition(setup):
+def test_swim_plan_composition(setup, observe_boxes):
     from swim.sim.env import SwimEnv
 
     agent = _agent(setup)
     cfg = agent.config
-    env = SwimEnv("cabinet", detector=agent.needs_detector)
+    env = SwimEnv("cabinet")
     try:
-        obs, _ = env.reset(seed=7)
+        obs = observe_boxes(env, env.reset(seed=7)[0])
         p = agent.plan(obs, env.goal_image(), env.robot_spec, seed=7)
         again = agent.plan(obs, env.goal_image(), env.robot_spec, seed=7)
         with pytest.raises(DeployError, match="goal image of size 32x32 but the camera gives 64x64"):
@@ -80,9 +80,9 @@ def test_swim_plan_composition(setup):
     assert p.source in ("gmm", "affordance") and p.seconds > 0
 
 
-def test_trials_open_and_closed_loop(setup):
+def test_trials_open_and_closed_loop(setup, debug_detector):
     agent = _agent(setup)
-    res = run_trials(agent, "cabinet", 2, seed=11)
+    res = run_trials(agent, "cabinet", 2, seed=11, detector=debug_detector)
     s = res.summary()
     assert s["trials"] == 2 and s["seeds"] == [11, 12] and 0 <= s["success_rate"] <= 1 and len(res.plan_seconds) == 2
     assert s["precision"]["requested"] == "float32" and s["precision"]["resolved"] == "float32"  # debug pins float32
@@ -94,7 +94,7 @@ def test_trials_open_and_closed_loop(setup):
         with_trials = build_agent("swim", rd, agent.config.with_overrides({"gmm_data": data}), world_model=str(setup / "W"))
         assert len(with_trials.actions) == len(agent.actions) + extra and len(with_trials.grasps[0]) == len(agent.actions)
         assert all(np.array_equal(a, b) for a, b in zip(with_trials.grasps[0], agent.grasps[0]))
-    closed = run_trials(_agent(setup, closed_loop="true"), "cabinet", 1, seed=11, closed_loop=True)
+    closed = run_trials(_agent(setup, closed_loop="true"), "cabinet", 1, seed=11, closed_loop=True, detector=debug_detector)
     assert len(closed.plan_seconds) == agent.config.plan_length  # one plan per executed step
     assert closed.summary()["closed_loop"] and not s["closed_loop"]
     # labelled as the agent's trial, as the open-loop ones: a continual round leaves it out of the GMM's data
@@ -105,13 +105,13 @@ def test_trials_open_and_closed_loop(setup):
                                                                              "image_size"}
 
 
-def test_closed_loop_replans_every_k_steps(setup):
+def test_closed_loop_replans_every_k_steps(setup, debug_detector):
     from swim.agents.deploy import closed_loop_episode
-    from swim.hardware.sim import SimRobot
+    from swim.agents.perception import robot_for
 
     agent = _agent(setup, closed_loop="true", replan_every="3")
     L = agent.config.plan_length
-    with SimRobot("cabinet", detector=agent.needs_detector) as robot:
+    with robot_for("cabinet", 64, agent.config.region, debug_detector) as robot:
         ep, plans = closed_loop_episode(robot, agent, 11)
     # plans at steps 0, 3 and 6 of 8, each over the steps left; the trial executed each plan's first three actions
     assert [len(p.actions) for p in plans] == [L, L - 3, L - 6] and ep.actions.shape == (L, A.DIM)
@@ -122,13 +122,13 @@ def test_closed_loop_replans_every_k_steps(setup):
         AgentConfig.preset("debug").with_overrides({"replan_every": str(L + 1)})
 
 
-def test_closed_loop_regrasps_at_once_after_a_grasp_that_holds_nothing(setup):
+def test_closed_loop_regrasps_at_once_after_a_grasp_that_holds_nothing(setup, debug_detector):
     from swim.agents.deploy import closed_loop_episode
-    from swim.hardware.sim import SimRobot
+    from swim.agents.perception import robot_for
 
     agent = _agent(setup, closed_loop="true", replan_every="3", regrasp="true", regrasp_radius="0.02")
     L = agent.config.plan_length
-    with SimRobot("cabinet", detector=agent.needs_detector) as robot:
+    with robot_for("cabinet", 64, agent.config.region, debug_detector) as robot:
         ep, plans = closed_loop_episode(robot, agent, 12)
     starts = [L - len(p.actions) for p in plans]
     grasps = [t for t in range(L) if ep.actions[t, A.MODE_COLUMN] == 0 and "ok" not in ep.step_outcomes[:t]]
@@ -139,7 +139,9 @@ def test_closed_loop_regrasps_at_once_after_a_grasp_that_holds_nothing(setup):
         assert t + 1 in starts or t + 1 == L
         if t + 1 < L:  # G's proposals from their grasp: all 3-4 of their mode-0 actions (the tails from step t+1 lack one)
             g = plans[starts.index(t + 1)].proposals[m:]
-            assert set((g[:, :, A.MODE_COLUMN] == 0).sum(1).tolist()) <= {3, 4} and ep.actions[t + 1, A.MODE_COLUMN] == 0
+            n = g.shape[1]  # the steps left: a late plan holds only the first of a proposal's mode-0 actions
+            assert set((g[:, :, A.MODE_COLUMN] == 0).sum(1).tolist()) <= {min(3, n), min(4, n)}
+            assert ep.actions[t + 1, A.MODE_COLUMN] == 0
             # none of its proposals grasps within 2 cm of the grasps that missed
             p = plans[starts.index(t + 1)].proposals[:, 0]
             gone = [ep.actions[k] for k in failed if k <= t]
@@ -177,15 +179,15 @@ def test_a_grasp_is_needed_when_one_was_tried_and_nothing_is_held():
         needs_grasp({"rgb": None}, [grasp])
 
 
-def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_cpu):
+def test_auto_plan_equals_the_float32_plan_where_auto_picks_float32(setup, fake_cpu, observe_boxes):
     from swim.sim.env import SwimEnv
 
     fake_cpu(native=True, float32_s=1.0, bfloat16_s=2.0)  # the probe says bf16 is slower here
     auto, f32 = _agent(setup, **{"planning.precision": "auto"}), _agent(setup, **{"planning.precision": "float32"})
     assert auto.precision["requested"] == "auto" and auto.precision["resolved"] == "float32"
-    env = SwimEnv("cabinet", detector=auto.needs_detector)
+    env = SwimEnv("cabinet")
     try:
-        obs, _ = env.reset(seed=7)
+        obs = observe_boxes(env, env.reset(seed=7)[0])
         a, b = (agent.plan(obs, env.goal_image(), env.robot_spec, seed=7) for agent in (auto, f32))
     finally:
         env.close()
@@ -213,10 +215,11 @@ def test_deploy_errors(setup, tmp_path):
         RunContext(cfg, tmp_path / "run")
 
 
-def test_deploy_cli_end_to_end(setup, tmp_path):
+def test_deploy_cli_end_to_end(setup, tmp_path, debug_detector_dir):
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MUJOCO_GL": "egl"}
     base = [sys.executable, "-m", "swim", "deploy", "--task", "cabinet", "--world-model", str(setup / "W"),
-            "--affordance", str(setup / "G"), "--episodes", str(setup / "rd"), "--trials", "2", "--preset", "debug"]
+            "--affordance", str(setup / "G"), "--episodes", str(setup / "rd"), "--trials", "2", "--preset", "debug",
+            "--detector", str(debug_detector_dir)]
     out = subprocess.run(base + ["--json", "--out", str(tmp_path / "trials"), "--seed", "1", "--practice", "1"],
                          capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -249,15 +252,15 @@ def test_summary_counts_success_by_plan_source():
     assert s["success_by_source"] == {"affordance": {"trials": 2, "successes": 1}, "gmm": {"trials": 2, "successes": 2}}
 
 
-def test_trials_through_the_robot_interface_equal_the_simulators_episodes(setup):
+def test_trials_through_the_robot_interface_equal_the_simulators_episodes(setup, debug_detector):
     """run_trials drives swim.hardware's SimRobot; its episodes are the agent's as a policy on the simulator, bit for bit."""
     from swim.agents.deploy import AgentPolicy
     from swim.hardware.episode import record_episode
-    from swim.hardware.sim import SimRobot
+    from swim.agents.perception import robot_for
 
-    got = run_trials(_agent(setup), "cabinet", 2, seed=21).episodes
+    got = run_trials(_agent(setup), "cabinet", 2, seed=21, detector=debug_detector).episodes
     agent = _agent(setup)
-    with SimRobot("cabinet", detector=agent.needs_detector) as robot:
+    with robot_for("cabinet", 64, agent.config.region, debug_detector) as robot:
         want = [record_episode(robot, AgentPolicy(agent), 21 + i) for i in range(2)]
     for a, b in zip(got, want):
         assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth) and np.array_equal(a.actions, b.actions)
@@ -279,7 +282,7 @@ def test_deploy_on_the_fake_robot_with_replayed_frames(setup, tmp_path, capsys):
             "--episodes", str(setup / "rd"), "--preset", "debug", "--robot", "fake", "--camera", "replay",
             "--frames", str(tmp_path / "frames"), "--goal", str(goal), "--json"]
     capsys.readouterr()
-    assert main(base + ["--dry-run"]) == 2 and "add --set region.source=goal" in capsys.readouterr().err
+    assert main(base + ["--dry-run"]) == 2 and "needs --detector DIR" in capsys.readouterr().err
     base += ["--set", "region.source=goal"]
     assert main(base + ["--dry-run", str(tmp_path / "plan.png")]) == 0
     s = json.loads(capsys.readouterr().out)
@@ -292,3 +295,60 @@ def test_deploy_on_the_fake_robot_with_replayed_frames(setup, tmp_path, capsys):
     assert main(["deploy", "--task", "cabinet", "--episodes", str(setup / "rd"), "--robot", "fake", "--camera", "replay",
                  "--frames", str(tmp_path / "frames")]) == 2
     assert "needs --goal IMAGE" in capsys.readouterr().err
+
+
+class _StateRead(AttributeError):
+    pass
+
+
+class _Blind:
+    """What a policy may read of the simulator (``robot_spec``, the world's seed, the goal image it is given);
+    anything else raises."""
+
+    def __init__(self, env):
+        self._env = env
+
+    @property
+    def robot_spec(self):
+        return self._env.robot_spec
+
+    @property
+    def seed(self):
+        return self._env.world.seed
+
+    def goal_image(self):
+        return self._env.goal_image()
+
+    def __getattr__(self, name):
+        raise _StateRead(f"a policy read env.{name}: simulator state")
+
+
+def test_acting_stages_read_no_simulator_truth(setup, tmp_path, monkeypatch, debug_detector):
+    """Collection and deployment with the default region (the learned detector) give the same episodes when the
+    segmentation pass is gone and the policy gets nothing of the simulator but the action spec and the goal image;
+    the simulator-truth ablation cannot run so."""
+    from swim.affordance import load
+    from swim.agents.policy import AffordancePolicy
+    from swim.agents.region import RegionConfig
+    from swim.data.episodes import EpisodeDataset
+    from swim.hardware.sim import SimRobot
+    from swim.sim.rgbd import RGBDRenderer
+
+    def act(out):
+        collect_episodes("drawer", AffordancePolicy(load(setup / "G")), 2, out, seed=5, detector=debug_detector)
+        trials = run_trials(_agent(setup, closed_loop="true", replan_every="3"), "cabinet", 1, seed=31, detector=debug_detector)
+        return list(EpisodeDataset(out)) + trials.episodes
+
+    seen = act(tmp_path / "seen")
+    assert RegionConfig().source == "learned" and not RegionConfig().privileged
+
+    def no_segmentation(*args, **kwargs):
+        raise AssertionError("the segmentation pass was used")
+
+    monkeypatch.setattr(RGBDRenderer, "segment", no_segmentation)
+    monkeypatch.setattr(SimRobot, "policy_env", lambda self: _Blind(self.env))
+    blind = act(tmp_path / "blind")
+    for a, b in zip(seen, blind, strict=True):
+        assert np.array_equal(a.actions, b.actions) and np.array_equal(a.rgb, b.rgb) and a.success == b.success
+    with pytest.raises(AssertionError, match="segmentation pass"):  # the privileged ablation reads it
+        collect_episodes("drawer", AffordancePolicy(load(setup / "G"), region="truth"), 1, tmp_path / "truth", seed=5)

@@ -1,4 +1,5 @@
-"""The detector stand-in and G's regions: boxes of visible objects, goal-difference regions, square crops."""
+"""The simulator-truth stand-in (privileged, an ablation) and G's regions: boxes of visible parts, goal-difference
+regions, square crops."""
 
 import os
 
@@ -14,7 +15,7 @@ from swim.sim.env import SwimEnv  # noqa: E402
 
 @pytest.mark.parametrize("task", ["knife", "drawer", "veggies"])
 def test_detection_boxes_the_visible_target(task):
-    env = SwimEnv(task, image_size=64, detector=True)
+    env = SwimEnv(task, image_size=64, truth_boxes=True)
     try:
         obs, info = env.reset(seed=100001)
         again, _ = env.reset(seed=100001)
@@ -33,10 +34,10 @@ def test_detection_boxes_the_visible_target(task):
     inside = (cols + 0.5) / 64 >= u0 - 0.1, (cols + 0.5) / 64 <= u1 + 0.1
     assert np.mean(inside[0] & inside[1]) > 0.3  # the (noisy) box covers the target's pixels
     if task == "veggies":  # the goal picks the detection of the vegetable it shows lifted
-        env = SwimEnv(task, image_size=64, detector=True)
+        env = SwimEnv(task, image_size=64, truth_boxes=True)
         try:
             obs, info = env.reset(seed=100001)
-            box = task_region(obs, env.goal_image(), RegionConfig(source="detector"))
+            box = task_region(obs, env.goal_image(), RegionConfig(source="truth"))
             lifted = env.task.target_name(env.world)  # the vegetable the goal (the oracle) lifts
         finally:
             env.close()
@@ -59,7 +60,7 @@ def test_goal_region_and_square_crops():
     box = task_region({"rgb": rgb}, goal, RegionConfig(source="goal"))
     assert box[2] - box[0] == pytest.approx(box[3] - box[1]) and box[0] <= 20 / 32 and box[2] >= 26 / 32
     assert task_region({"rgb": rgb}, goal, RegionConfig(source="none")) is None
-    with pytest.raises(RegionError, match="detector=True"):
-        task_region({"rgb": rgb}, goal, RegionConfig(source="detector"))
+    with pytest.raises(RegionError, match="truth_boxes=True"):
+        task_region({"rgb": rgb}, goal, RegionConfig(source="truth"))
     with pytest.raises(RegionError, match="goal image"):
         task_region({"rgb": rgb}, None, RegionConfig(source="goal"))

@@ -161,9 +161,11 @@ def test_swim_run_debug_end_to_end(tmp_path):
                                      "bc_features"}
     assert all(p["resolved"] == "float32" for p in res["precision"].values())
     assert res["precision"]["affordance_training"]["requested"] == "float32"
-    # the detector stand-in that gives G its crop is named, in the summary too
-    assert res["stand_ins"]["region"]["source"] == "detector" and res["stand_ins"]["region"]["privileged"] is True
-    assert "detector stand-in" in res["summary"]
+    # G's crop comes from the learned detector, which sees pixels only: named, in the summary too, with its quality
+    assert res["stand_ins"]["region"]["source"] == "learned" and res["stand_ins"]["region"]["privileged"] is False
+    assert "from the camera's pixels" in res["summary"]
+    assert 0.0 <= res["detector"]["hit_rate"] <= 1.0 and res["detector"]["objects"] > 0
+    assert set(res["detector"]["per_task"]) == {"cabinet", "drawer"}
     assert res["settings"]["versions"]["torch"] == torch.__version__ and res["settings"]["versions"]["mujoco"]
     # the CPU and threads every figure of the run depends on
     assert res["machine"]["torch_threads"] >= 1 and res["machine"]["cpu"] and set(res["machine"]["flags"]) >= {"avx2", "amx_bf16"}

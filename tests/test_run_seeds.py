@@ -96,7 +96,7 @@ def test_two_seeds_end_to_end(tmp_path):
     assert res["tasks"]["drawer"]["per_seed"] == [r["tasks"]["drawer"]["success_rate"] for r in per_seed]
     assert [r["seeds"]["training"]["pretrain"] for r in per_seed] == [0, 1]
     assert page.is_file() and (tmp_path / "report" / "success_per_seed.png").is_file()
-    assert res["stand_ins"] == per_seed[0]["stand_ins"] and "detector stand-in" in res["summary"]
+    assert res["stand_ins"] == per_seed[0]["stand_ins"] and "from the camera's pixels" in res["summary"]
     # a rerun resumes every stage of both seeds
     logs = []
     run_seeds(cfg, [0, 1], tmp_path, log=logs.append)

@@ -28,13 +28,13 @@ def _in_box(acts, box, pixel):
 
 
 def _cabinet_proposals(source, n):
-    """``n`` proposals of length 10 from ``source`` on cabinet world 3, in the detector's box: (seqs, box, obs, spec)."""
+    """``n`` proposals of length 10 from ``source`` on cabinet world 3, in the stand-in's box: (seqs, box, obs, spec)."""
     from swim.sim.env import SwimEnv
 
-    env = SwimEnv("cabinet", detector=True)
+    env = SwimEnv("cabinet", truth_boxes=True)
     try:
         obs, _ = env.reset(seed=3)
-        box = task_region(obs, None, RegionConfig())
+        box = task_region(obs, None, RegionConfig(source="truth"))
         seqs = affordance_proposals(source, obs, env.robot_spec, n, 10, seed=3, box=box).numpy()
     finally:
         env.close()

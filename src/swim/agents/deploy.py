@@ -27,7 +27,7 @@ from swim.data.episodes import Episode, EpisodeDataset, episode_paths
 from swim.errors import UserError
 from swim.hardware.episode import EpisodeRecorder, record_episode, task_label
 from swim.hardware.robot import Robot
-from swim.hardware.sim import SimRobot
+from swim.agents.perception import robot_for
 from swim.stats import success_summary
 from swim.worldmodel.train import load
 
@@ -112,10 +112,12 @@ class TrialResults:
 
 def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, image_size: int = 64,
                closed_loop: bool | None = None, goal: np.ndarray | None = None,
-               on_trial: Callable[[int, Episode], None] | None = None, robot: Robot | None = None) -> TrialResults:
+               on_trial: Callable[[int, Episode], None] | None = None, robot: Robot | None = None,
+               detector: Any = None) -> TrialResults:
     """``trials`` trials of ``agent`` in ``task`` (seeds ``seed .. seed + trials - 1``) on ``robot`` (default: the
     simulated world of ``task``, :class:`swim.hardware.sim.SimRobot`); ``goal`` (H, W, 3) uint8 replaces each trial
-    world's own goal image (a real robot needs one). The robot is connected for the trials and stopped on any error.
+    world's own goal image (a real robot needs one). ``detector`` boxes the task's object for G's region in the
+    simulated world (:func:`~swim.agents.perception.robot_for`; a given ``robot`` brings its own). The robot is connected for the trials and stopped on any error.
     ``closed_loop`` None: as the agent's config says, for the agents that replan (filtered BC executes one sample);
     True asks it of any agent."""
     if trials < 1:
@@ -127,7 +129,7 @@ def run_trials(agent: Any, task: str, trials: int, *, seed: int = DEPLOY_SEED, i
                           "(without --closed-loop / agent.closed_loop)")
     res = TrialResults(task=task, agent=agent.name, precision=getattr(agent, "precision", None), closed_loop=closed_loop)
     if robot is None:
-        robot = SimRobot(task, image_size=image_size, detector=getattr(agent, "needs_detector", False))
+        robot = robot_for(task, image_size, agent.config.region if getattr(agent, "needs_detector", False) else None, detector)
     with robot:
         for i in range(trials):
             if closed_loop:

@@ -23,7 +23,7 @@ from swim.agents.sources import CartesianSource, CropSource, Source, propose_fro
 from swim.data.episodes import EpisodeDataset, EpisodeWriter
 from swim.errors import UserError
 from swim.hardware.episode import record_episode
-from swim.hardware.sim import SimRobot
+from swim.agents.perception import robot_for
 from swim.nn.precision import canonical
 from swim.sim.rollout import N_AFFORDANCE, N_CARTESIAN, register_policy
 
@@ -44,19 +44,20 @@ class AffordancePolicy:
             self.source = affordance
         self.delta_std = float(delta_std)
         self.precision = canonical(precision, "AffordancePolicy precision")
-        # a string is a region source (``swim collect --policy-arg region=detector``)
+        # a string is a region source (``swim collect --policy-arg region=goal``)
         self.region = RegionConfig(source=region) if isinstance(region, str) else region if region is not None else RegionConfig()
 
     @property
     def needs_detector(self) -> bool:
-        return self.region.source == "detector"
+        """Whether the observations must carry boxes (``detection``) for the region."""
+        return self.region.uses_boxes
 
     def plan(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> np.ndarray:
         spec = env.robot_spec
         n0 = int(rng.integers(N_AFFORDANCE[0], N_AFFORDANCE[1] + 1))
         n1 = int(rng.integers(N_CARTESIAN[0], N_CARTESIAN[1] + 1))
         # the goal image only says where to look: the goal region, or which of several detections is the task's
-        several = self.region.source == "detector" and len(np.asarray(obs.get("detection", np.zeros((1, 4)))).reshape(-1, 4)) > 1
+        several = self.region.uses_boxes and len(np.asarray(obs.get("detection", np.zeros((1, 4)))).reshape(-1, 4)) > 1
         goal = env.goal_image() if self.region.source == "goal" or several else None
         box = task_region(obs, goal, self.region)
         first = propose_from(self.source, obs, spec, 1, rng, waypoints=n0 - 1, box=box, precision=self.precision)[0]
@@ -91,11 +92,13 @@ register_policy("pix", CropPolicy)
 register_policy("cartesian", CartesianPolicy)
 
 
-def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, seed: int = 0, image_size: int = 64) -> dict:
+def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, seed: int = 0, image_size: int = 64,
+                     detector: Any = None) -> dict:
     """Record ``episodes`` episodes of ``policy`` in ``task`` into ``out`` (episode i: seed ``seed + i``).
 
     Each episode is written atomically as it finishes; a rerun after a kill keeps them and continues at the
-    next index, giving the episodes an uninterrupted run gives. Returns ``new`` (episodes recorded now) and
+    next index, giving the episodes an uninterrupted run gives. ``detector`` (:mod:`swim.detection`) boxes the task's
+    object from the camera's pixels where the policy's region asks for one (:func:`~swim.agents.perception.robot_for`). Returns ``new`` (episodes recorded now) and
     the outcomes of all of them (:meth:`~swim.data.episodes.EpisodeDataset.outcomes`)."""
     writer = EpisodeWriter(out)
     done = len(writer)
@@ -105,7 +108,8 @@ def collect_episodes(task: str, policy: Any, episodes: int, out: str | Path, *, 
             raise UserError(f"{out}: holds episodes of another run (task {meta.get('task')!r}, policy {meta.get('policy')!r}, "
                              f"last seed {meta.get('seed')}); use another folder")
     if done < episodes:
-        with SimRobot(task, image_size=image_size, detector=getattr(policy, "needs_detector", False)) as robot:
+        with robot_for(task, image_size, getattr(policy, "region", None) if getattr(policy, "needs_detector", False) else None,
+                       detector) as robot:
             for i in range(done, episodes):
                 writer.append(record_episode(robot, policy, seed + i))
     return {"new": max(0, episodes - done), **EpisodeDataset(out).outcomes()}

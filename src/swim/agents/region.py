@@ -2,13 +2,18 @@
 
 The paper (after VRB) runs G on a crop around the object a detector finds. Sources of the region:
 
+* ``learned`` (the default) and ``open_vocab``: a detector's boxes of the task's whole objects, found from the
+  camera's pixels alone (:mod:`swim.detection`: the detector learned from labelled simulator renders, or OWLv2 /
+  Grounding DINO from local weights on a real robot), ``obs["detection"]`` (K, 4), put there by
+  :func:`swim.hardware.detecting.with_detector`;
+* ``truth``: the **privileged** stand-in's boxes of the very part the task moves, read from the simulator's
+  segmentation (:func:`swim.sim.truth.detect`, ``SwimEnv(truth_boxes=True)``): an ablation, named as such in results;
 * ``goal``: where the goal image differs from the current image (no simulator state: what a robot given
   a goal image can compute itself);
-* ``detector``: a detector's boxes, ``obs["detection"]`` (K, 4), the one where the goal image differs most
-  when a goal is given (the task's object among several: which vegetable the goal shows lifted), else the
-  first; in the simulator a privileged stand-in (:mod:`swim.sim.detector`, ``SwimEnv(detector=True)``),
-  named as such in results;
 * ``none``: the whole image (G without a detector).
+
+Of several boxes (K > 1: the two vegetables) G looks at the one where the goal image differs most when a goal is
+given (which vegetable the goal shows lifted), else the first.
 
 The box is grown to a square crop with context around it (G was trained on whole kitchen scenes, not on
 tight object boxes) and kept inside the image.
@@ -25,7 +30,9 @@ from swim.config import Config
 from swim.errors import SwimError
 
 Box = tuple[float, float, float, float]
-SOURCES = ("goal", "detector", "none")
+SOURCES = ("learned", "open_vocab", "truth", "goal", "none")
+#: the sources whose boxes come from a detector that sees pixels (and needs one: :mod:`swim.agents.perception`)
+DETECTORS = ("learned", "open_vocab")
 
 
 class RegionError(SwimError, ValueError):
@@ -36,7 +43,7 @@ class RegionError(SwimError, ValueError):
 class RegionConfig(Config):
     """How G's crop is chosen."""
 
-    source: Literal["goal", "detector", "none"] = "detector"
+    source: Literal["learned", "open_vocab", "truth", "goal", "none"] = "learned"
     context: float = 1.5  # crop side = context x the region's longer side
     min_size: float = 0.3  # smallest crop side (fraction of the image side)
     threshold: int = 24  # goal: a pixel differs when a colour channel differs by more than this (of 255)
@@ -44,6 +51,8 @@ class RegionConfig(Config):
     PRESETS = {"debug": {}, "quick": {}, "paper": {}}
 
     def validate(self) -> None:
+        self.check(self.source != "detector", "source", "'detector' was the simulator-truth stand-in and is now called "
+                   "'truth' (privileged, an ablation); the default 'learned' is a detector that sees pixels only")
         self.check(self.source in SOURCES, "source", f"choose one of {', '.join(SOURCES)}")
         self.check(self.context >= 1.0, "context", "must be >= 1 (the crop holds the whole region)")
         self.check(0.0 < self.min_size <= 1.0, "min_size", "must lie in (0, 1]")
@@ -51,13 +60,22 @@ class RegionConfig(Config):
 
     @property
     def privileged(self) -> bool:
-        """Whether the region reads simulator state (the detector stand-in)."""
-        return self.source == "detector"
+        """Whether the region reads simulator state (the simulator-truth stand-in)."""
+        return self.source == "truth"
+
+    @property
+    def uses_boxes(self) -> bool:
+        """Whether the region reads ``obs["detection"]`` (a detector's, or the stand-in's)."""
+        return self.source in DETECTORS + ("truth",)
 
     def describe(self) -> dict[str, object]:
         """What results record about G's crop: the source, whether it is privileged, and in words."""
-        words = {"detector": "detector stand-in: boxes from the simulator's segmentation of the target (privileged, "
-                             "in place of a real object detector)",
+        words = {"learned": "a detector learned from labelled simulator renders boxes the task's whole object from "
+                            "the camera's pixels (no simulator state)",
+                 "open_vocab": "an open-vocabulary detector (OWLv2 / Grounding DINO) boxes the task's whole object "
+                               "from the camera's pixels (no simulator state)",
+                 "truth": "simulator truth: boxes of the part the task moves, from the simulator's segmentation "
+                          "(privileged, an ablation)",
                  "goal": "where the goal image differs from the view (no simulator state)",
                  "none": "the whole image (no detector)"}[self.source]
         return {"source": self.source, "privileged": self.privileged, "what": words}
@@ -95,10 +113,11 @@ def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: Reg
     """G's crop for the view ``obs`` (``rgb``, and ``detection`` for the detector) towards ``goal``; None = whole image."""
     if config.source == "none":
         return None
-    if config.source == "detector":
+    if config.uses_boxes:
         if "detection" not in obs:
-            raise RegionError("region.source = detector but the observation has no 'detection' box; in the simulator "
-                              "use SwimEnv(task, detector=True), or choose region.source = goal")
+            raise RegionError(f"region.source = {config.source} but the observation has no 'detection' box; run the "
+                              "robot through swim.agents.perception.robot_for (a detector's boxes, or SwimEnv(task, "
+                              "truth_boxes=True) for the stand-in), or choose region.source = goal")
         boxes = np.asarray(obs["detection"], np.float64).reshape(-1, 4)
         box = tuple(float(x) for x in boxes[_most_changed(boxes, obs["rgb"], goal, config.threshold)])
     else:

@@ -230,8 +230,8 @@ class SwimAgent:
 
     @property
     def needs_detector(self) -> bool:
-        """Whether the observations must carry a detector's box (``SwimEnv(detector=True)``)."""
-        return self.affordance is not None and self.config.region.source == "detector"
+        """Whether the observations must carry boxes (``detection``) for G's region."""
+        return self.affordance is not None and self.config.region.uses_boxes
 
     _keep_pictures = False
 

@@ -22,6 +22,10 @@ def add_robot_args(p: argparse.ArgumentParser, dry_run: bool = True) -> None:
     g.add_argument("--frames", help="--camera replay: a folder of RGB-D frames (`swim robot frames`) or a RealSense .bag")
     g.add_argument("--robot-config", help="robot.json of the cell (`swim robot config`); extrinsics.json beside it is read")
     g.add_argument("--extrinsics", help="camera calibration file (`swim calibrate --out`), overriding the config's")
+    g.add_argument("--detector", help="the detector that boxes the task's object for G's crop: a folder of `swim detector "
+                   "train` (region.source = learned, the default) or OWLv2 / Grounding DINO weights (region.source = open_vocab)")
+    g.add_argument("--objects", help="comma-separated names of the objects the detector is asked for (default: the "
+                   "simulated task's, e.g. 'drawer unit'); on a real robot, what a person would call them")
     if dry_run:
         g.add_argument("--dry-run", nargs="?", const="dry_run.png", metavar="PNG",
                        help="plan from the first observation, draw the plan on the camera image (PNG), move nothing")
@@ -38,8 +42,11 @@ def ask_success(obs: dict[str, np.ndarray]) -> bool | None:
     return input("did the robot reach the goal? [y/N] ").strip().lower() in ("y", "yes")
 
 
-def robot_from_args(args: argparse.Namespace, task: str, *, detector: bool = False, judge: Callable[[dict], bool | None] | None = None) -> Any:
-    """The robot the flags name (not connected)."""
+def robot_from_args(args: argparse.Namespace, task: str, *, region: Any = None,
+                    judge: Callable[[dict], bool | None] | None = None) -> Any:
+    """The robot the flags name (not connected), its observations carrying the boxes ``region`` reads
+    (:class:`swim.agents.region.RegionConfig`; None: none): ``--detector``'s from the camera's frames, or in the
+    simulator the privileged stand-in's (``truth``)."""
     from swim.hardware.backends import load_robot_config, make_robot
     from swim.hardware.calibration import load_extrinsics
 
@@ -49,8 +56,33 @@ def robot_from_args(args: argparse.Namespace, task: str, *, detector: bool = Fal
             raise UserError("--robot-config describes a real or fake robot; add --robot fake|franka|stretch")
         config, config_dir = load_robot_config(args.robot_config)
     extrinsics = load_extrinsics(args.extrinsics) if args.extrinsics else None
-    return make_robot(args.robot, task=task, camera=args.camera, frames=args.frames, config=config, config_dir=config_dir,
-                      extrinsics=extrinsics, image_size=args.image_size, detector=detector, judge=judge)
+    truth = region is not None and region.source == "truth"
+    if truth and args.robot != "sim":
+        raise UserError(f"region.source = truth reads the simulator's segmentation; --robot {args.robot} has none: use "
+                        "--set region.source=open_vocab --detector WEIGHTS (docs/real-robot.md), or region.source=goal")
+    robot = make_robot(args.robot, task=task, camera=args.camera, frames=args.frames, config=config, config_dir=config_dir,
+                       extrinsics=extrinsics, image_size=args.image_size, truth_boxes=truth, judge=judge)
+    if region is None or not region.uses_boxes or truth:
+        return robot
+    from swim.agents.perception import load_detector
+    from swim.hardware.detecting import with_detector
+
+    if not args.detector:
+        raise UserError(f"region.source = {region.source} needs --detector DIR: a detector trained with `swim detector "
+                        "train --out DIR` (or a run's stages/detector), or OWLv2 weights with --set region.source=open_vocab")
+    return with_detector(robot, load_detector(region.source, args.detector), object_names(args, task))
+
+
+def object_names(args: argparse.Namespace, task: str) -> tuple[str, ...]:
+    """The names the detector is asked for: ``--objects``, else the simulated task's (:attr:`Task.objects`)."""
+    from swim.sim.tasks.base import TASKS, task_names
+
+    if args.objects:
+        return tuple(n.strip() for n in args.objects.split(",") if n.strip())
+    task_names()
+    if task not in TASKS:
+        raise UserError(f"--task {task!r} is no simulated task: say what the detector should find with --objects NAME")
+    return TASKS[task].objects
 
 
 def wait_for_scene(robot: Any, episode: int) -> None:

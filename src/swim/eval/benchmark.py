@@ -5,7 +5,9 @@ one function of :mod:`swim.eval.run_stages` per kind, named by :mod:`swim.eval.s
 
 1. ``humanvideo``: synthetic egocentric human videos (EPIC-KITCHENS layout, :mod:`swim.humanvideo`);
 2. ``clips``: affordance clips extracted from them (:mod:`swim.extraction`);
-3. ``affordance``: G trained on the clips; 4. ``pretrain``: W pre-trained on the clips (mode 0);
+3. ``affordance``: G trained on the clips; 4. ``pretrain``: W pre-trained on the clips (mode 0); ``detector``: the
+   detector that boxes each task's whole object from pixels for G's crop, trained on labelled renders of worlds no
+   other stage uses, with its held-out box quality (:mod:`swim.eval.detector`);
 5. ``collect-<task>``: reward-free robot episodes in each of the six tasks, executing G (``collect-pix-<task>``:
    the same worlds with pixels uniform in the crop, for the pix agents);
 6. round 0 (:func:`run_round`), for each agent of ``agents`` (``--table1`` runs all of :mod:`swim.agents.kinds`):
@@ -41,7 +43,7 @@ from swim.eval.report import write_report
 from swim.eval.results import run_pictures, run_results
 from swim.eval.run_config import RunConfig, robots_of
 from swim.eval.run_stages import (collect, deploy, extract_clips, finetune, human_video, label, pretrain, task_head,
-                                  train_affordance)
+                                  train_affordance, train_detector)
 from swim.eval.run_state import Round, RunContext, RunState
 
 #: the agent that the continual rounds improve
@@ -67,9 +69,9 @@ def run_stages(ctx: RunContext) -> RunState:
     videos = human_video(ctx).path
     clips = extract_clips(ctx, videos).path
     state = RunState(human_video=videos, clips=clips, affordance=train_affordance(ctx, clips).path,
-                     pretrain=pretrain(ctx, clips).path)
+                     pretrain=pretrain(ctx, clips).path, detector=train_detector(ctx).path)
     for actions in dict.fromkeys(["affordance"] + [KINDS[a].actions for a in ctx.config.agents]):
-        state.collections[actions] = collect(ctx, state.affordance, actions)
+        state.collections[actions] = collect(ctx, state.affordance, state.detector, actions)
     for k in range(ctx.config.continual_rounds + 1):
         state.rounds.append(run_round(ctx, state, k))
     return state
@@ -101,9 +103,11 @@ def run_round(ctx: RunContext, state: RunState, k: int) -> Round:
             if model is not None and c.task_head(kind, key_of[t]):
                 roots = rnd.rd[kind.actions][t]
                 model = task_head(ctx, kind, key_of[t], t, k, model, roots, [label(ctx, r).path for r in roots]).path
-            rnd.trials.setdefault(kind.name, {})[t] = deploy(ctx, kind, t, k, model, rnd.rd[kind.actions][t], state.affordance)
+            rnd.trials.setdefault(kind.name, {})[t] = deploy(ctx, kind, t, k, model, rnd.rd[kind.actions][t], state.affordance,
+                                                             state.detector)
             if kind == CONTINUAL and k < c.continual_rounds:  # the next round's data, from worlds never evaluated in
-                rnd.practice[t] = deploy(ctx, kind, t, k, model, rnd.rd[kind.actions][t], state.affordance, practice=True)
+                rnd.practice[t] = deploy(ctx, kind, t, k, model, rnd.rd[kind.actions][t], state.affordance, state.detector,
+                                         practice=True)
     return rnd
 
 

@@ -38,6 +38,7 @@ from swim.agents.kinds import KINDS
 from swim.agents.swim_agent import SwimAgent
 from swim.agents.view import WorldModelView
 from swim.config import Config
+from swim.detection.learned import LearnedDetector
 from swim.errors import UserError
 from swim.eval import stage_names as names
 from swim.eval.run_config import RunConfig, robots_of
@@ -132,10 +133,14 @@ def collection_funnel(episodes: Sequence[Any], replay: Replayer) -> dict[str, An
 
 
 def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: int, config: FunnelConfig,
-                 backend: Any = None) -> dict[str, Any]:
+                 backend: Any = None, detector: Any = None) -> dict[str, Any]:
     """The funnel of one deployment world ``seed``; ``agents``: variant name -> SWIM agent (first = default);
-    ``backend``: the reward labels' feature space (:mod:`swim.features`), for the ``real`` AUCs."""
+    ``backend``: the reward labels' feature space (:mod:`swim.features`), for the ``real`` AUCs; ``detector``: what
+    boxes the task's object from the camera's frame for G's region (None: the env's own boxes, or none)."""
     obs, _ = env.reset(seed=seed)
+    if detector is not None:  # as swim.hardware.detecting does it for the trials
+        frame = env.world.camera_rgb(int(detector.input_size) or obs["rgb"].shape[0])
+        obs = {**obs, "detection": detector.detect(frame, env.task.objects).boxes}
     goal = env.goal_image()
     spec = env.robot_spec
     first = next(iter(agents.values()))
@@ -244,14 +249,16 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
         agents[name] = SwimAgent(view, episodes, agent_cfg, affordance=g, name=f"swim-{name}")
     backend = make_backend(cfg.features, cfg.r3m_weights or None, input_size=cfg.feature_input_size)
     replay = Replayer(task, cfg.image_size)
-    env = SwimEnv(task, image_size=cfg.image_size, detector=any(a.needs_detector for a in agents.values()))
+    region = cfg.agent.region
+    env = SwimEnv(task, image_size=cfg.image_size, truth_boxes=region.source == "truth")
+    detector = LearnedDetector.load(stages / names.DETECTOR) if region.source == "learned" else None
     try:
         collection = collection_funnel(episodes, replay)
         log(f"[funnel] {run.name} {task}: collection success {collection['success']:.2f}, contact {collection['contact']:.2f}")
         trials = []
         for i in range(config.trials):
             seed = trial_seed(cfg.seed) + i
-            trials.append(trial_funnel(agents, replay, env, seed, config, backend))
+            trials.append(trial_funnel(agents, replay, env, seed, config, backend, detector))
             t = trials[-1]
             log(f"[funnel] {task} trial {i} (seed {seed}): any {t['any']}, random G {t['affordance']['success']}, "
                 f"random GMM {t['gmm']['success']}, plan {t['variants']['default']['plan'] if 'default' in t['variants'] else '-'}")

@@ -44,12 +44,19 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
         "precision": _precisions(ctx, state),
         "machine": describe_machine(),
         "stand_ins": {"region": c.agent.region.describe()},
+        "detector": _detector_quality(state),
         "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": "100000 + 1000 * seed + i (every round's evaluation)",
                   "practice": f"100000 + 1000 * seed + (round + 1) * {c.trials} + i",
                   "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
                                "finetune": c.finetune.seed}},
         "timings": {**ctx.cache.timings, "total_this_invocation": seconds},
     }
+
+
+def _detector_quality(state: RunState) -> dict[str, Any]:
+    """The learned detector's held-out box quality (hit rate at IoU >= 0.5, centre error), from its stage."""
+    summary = json.loads((state.detector / "stage.json").read_text()).get("summary", {})
+    return summary.get("heldout", {})
 
 
 def run_pictures(ctx: RunContext, state: RunState) -> dict[str, tuple[Path, str]]:

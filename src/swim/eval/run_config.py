@@ -11,6 +11,7 @@ from swim.affordance.config import AffordanceConfig
 from swim.agents.kinds import AGENTS, AgentKind
 from swim.agents.swim_agent import AgentConfig
 from swim.config import Config
+from swim.detection.config import DetectorConfig
 from swim.extraction.extract import ExtractionConfig
 from swim.humanvideo.config import HumanVideoConfig
 from swim.sim.tasks.base import TASKS, task_names
@@ -28,6 +29,9 @@ class RunConfig(Config):
     humanvideo: HumanVideoConfig = HumanVideoConfig()
     extraction: ExtractionConfig = ExtractionConfig()
     affordance: AffordanceConfig = AffordanceConfig()
+    #: the detector that boxes the task's object for G's crop (agent.region.source = learned): trained on labelled
+    #: renders of worlds no collection, practice or trial uses
+    detector: DetectorConfig = DetectorConfig()
     pretrain: WorldModelJobConfig = WorldModelJobConfig()
     finetune: TrainConfig = TrainConfig(batch_size=24, iterations=200)  # a single-task W: 200 iterations, batch 24
     #: a joint W (one per robot, trained on all its tasks' episodes) trains ``finetune.iterations`` x this: the paper's

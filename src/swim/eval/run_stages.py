@@ -20,6 +20,7 @@ from swim.agents.rewards import compute_labels, load_labels, reward_fn
 from swim.agents.sources import source_for
 from swim.data.episodes import EpisodeDataset, EpisodeWriter
 from swim.eval import stage_names as names
+from swim.eval.detector import make_detector
 from swim.eval.run_config import collection_seed
 from swim.eval.run_state import Done, RunContext
 from swim.eval.stages import StageError
@@ -66,6 +67,16 @@ def _train_affordance(ctx: RunContext, clips: Path, folder: Path) -> dict[str, A
     return {**r.metrics, "precision": r.precision}
 
 
+def train_detector(ctx: RunContext) -> Done:
+    """The detector learned from labelled renders of worlds no other stage uses, with its held-out box quality."""
+    c = ctx.config
+    return ctx.stage(names.DETECTOR, {"cfg": c.detector, "tasks": c.tasks}, partial(_train_detector, ctx))
+
+
+def _train_detector(ctx: RunContext, folder: Path) -> dict[str, Any]:
+    return make_detector(ctx.config.detector, ctx.config.tasks, folder, log=ctx.log)
+
+
 def pretrain(ctx: RunContext, clips: Path) -> Done:
     """W pre-trained on the clips (mode 0)."""
     return ctx.stage(names.PRETRAIN, {"cfg": ctx.config.pretrain}, partial(_pretrain, ctx, clips))
@@ -77,27 +88,33 @@ def _pretrain(ctx: RunContext, clips: Path, folder: Path) -> dict[str, Any]:
     return {"step": r.step, **r.metrics, "precision": r.precision}
 
 
-def collect(ctx: RunContext, affordance: Path, actions: str = "affordance") -> dict[str, Done]:
+def collect(ctx: RunContext, affordance: Path, detector: Path, actions: str = "affordance") -> dict[str, Done]:
     """Each task's reward-free episodes with G's proposals (``actions`` "affordance"; G in ``affordance``) or, for the
     ``pix`` agents, with pixels uniform in the crop (``cartesian``: Cartesian deltas after a grasp at its centre), in
-    the same worlds: one stage per task."""
+    the same worlds, G's region from the detector in ``detector``: one stage per task."""
     c = ctx.config
     out = {}
     for task in c.tasks:
         key = {"episodes": c.episodes_per_task, "image_size": c.image_size, "seed0": collection_seed(task, c.seed),
-               "region": c.agent.region}
+               "region": c.agent.region, **_detector_key(ctx, detector)}
         if actions != "affordance":
             key.update(policy=actions, sample=c.affordance.sample)
-        out[task] = ctx.stage(names.collection(task, actions), key, partial(_collect, ctx, task, actions, affordance))
+        out[task] = ctx.stage(names.collection(task, actions), key, partial(_collect, ctx, task, actions, affordance, detector))
     return out
 
 
-def _collect(ctx: RunContext, task: str, actions: str, affordance: Path, folder: Path) -> dict[str, Any]:
+def _detector_key(ctx: RunContext, detector: Path) -> dict[str, str]:
+    """What a stage that acts adds to its key for the detector it sees through (nothing where the region uses none)."""
+    return {"detector": ctx.rel(detector)} if ctx.config.agent.region.source == "learned" else {}
+
+
+def _collect(ctx: RunContext, task: str, actions: str, affordance: Path, detector: Path, folder: Path) -> dict[str, Any]:
     c = ctx.config
     # the collection policies are registered by their action space's name (swim.agents.policy)
     source = {"affordance": ctx.affordance(affordance)} if actions == "affordance" else {"sample": c.affordance.sample}
     policy = make_policy(actions, region=c.agent.region, **source)
-    s = collect_episodes(task, policy, c.episodes_per_task, folder, seed=collection_seed(task, c.seed), image_size=c.image_size)
+    s = collect_episodes(task, policy, c.episodes_per_task, folder, seed=collection_seed(task, c.seed), image_size=c.image_size,
+                         detector=ctx.detector(detector))
     return {k: v for k, v in s.items() if k != "new"}  # "new" counts one invocation's episodes: a resumed
     # stage would report fewer, and results.json would differ from an uninterrupted run's
 
@@ -151,20 +168,20 @@ def _task_head(ctx: RunContext, model: Path, roots: list[Path], labels: list[Pat
 
 
 def deploy(ctx: RunContext, kind: AgentKind, task: str, round_: int, model: Path | None, rd: list[Path],
-           affordance: Path, practice: bool = False) -> Done:
+           affordance: Path, detector: Path, practice: bool = False) -> Done:
     """The trials of agent ``kind`` in ``task`` in round ``round_``, planning through the W in ``model`` (None: a BC
-    agent) over the episodes in ``rd``, with G from ``affordance``: its evaluation (every round in the same worlds) or,
+    agent) over the episodes in ``rd``, with G from ``affordance`` looking where the detector in ``detector`` boxes the task's object: its evaluation (every round in the same worlds) or,
     with ``practice``, its practice trials in the round's own fresh worlds (:func:`~swim.agents.deploy.trial_seed`)."""
     c = ctx.config
     seed0 = trial_seed(c.seed, round_ if practice else None, c.trials)
     key = {"kind": kind.name, "task": task, "model": ctx.rel(model), "rd": [ctx.rel(r) for r in rd], "trials": c.trials,
-           "agent": c.agent, "seed0": seed0}
+           "agent": c.agent, "seed0": seed0, **_detector_key(ctx, detector)}
     name = (names.practice if practice else names.deploy)(kind.name, task, round_)
-    return ctx.stage(name, key, partial(_deploy, ctx, kind, task, seed0, model, rd, affordance))
+    return ctx.stage(name, key, partial(_deploy, ctx, kind, task, seed0, model, rd, affordance, detector))
 
 
 def _deploy(ctx: RunContext, kind: AgentKind, task: str, seed0: int, model: Path | None, rd: list[Path],
-            affordance: Path, folder: Path) -> dict[str, Any]:
+            affordance: Path, detector: Path, folder: Path) -> dict[str, Any]:
     c = ctx.config
     episodes = list(EpisodeDataset(*rd))
     shutil.rmtree(folder / "episodes", ignore_errors=True)  # trials of an interrupted attempt are redone
@@ -174,7 +191,8 @@ def _deploy(ctx: RunContext, kind: AgentKind, task: str, seed0: int, model: Path
     if kind.uses_world_model:
         agent = agent.keep_pictures()
     writer = EpisodeWriter(folder / "episodes")
-    res = run_trials(agent, task, c.trials, seed=seed0, image_size=c.image_size, on_trial=lambda i, ep: writer.append(ep))
+    res = run_trials(agent, task, c.trials, seed=seed0, image_size=c.image_size, on_trial=lambda i, ep: writer.append(ep),
+                     detector=ctx.detector(detector))
     s = res.summary()
     s["prepare_seconds"] = agent.prepare_seconds
     p = res.first_plan

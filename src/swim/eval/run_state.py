@@ -11,7 +11,8 @@ from typing import Any, Callable, Mapping
 from swim.affordance import AffordanceConfig, AffordanceModel, load
 from swim.agents.rewards import GoalCache
 from swim.eval.run_config import RunConfig
-from swim.eval.stages import StageCache
+from swim.detection.learned import LearnedDetector
+from swim.eval.stages import StageCache, StageError
 from swim.features import FeatureBackend, FeatureError, make_backend
 from swim.features.r3m import missing_weights_message
 
@@ -44,6 +45,7 @@ class RunState:
     clips: Path  # the affordance clips extracted from the human video
     affordance: Path  # G
     pretrain: Path  # W pre-trained on the clips
+    detector: Path  # the learned detector (its renders, weights and held-out quality)
     collections: dict[str, dict[str, Done]] = field(default_factory=dict)  # reward-free episodes per action space, task
     rounds: list[Round] = field(default_factory=list)
 
@@ -63,6 +65,7 @@ class RunContext:
         self._backend: FeatureBackend | None = None
         self._goals: GoalCache | None = None
         self._affordance: dict[Path, tuple[AffordanceModel, AffordanceConfig]] = {}
+        self._detector: dict[Path, Any] = {}
 
     def stage(self, name: str, key: Mapping[str, Any], fn: Callable[[Path], Mapping[str, Any] | None]) -> Done:
         """Run stage ``name`` (``fn(folder)``) unless it finished with this ``key`` (the run's seed added)."""
@@ -94,6 +97,19 @@ class RunContext:
         if self._goals is None:
             self._goals = GoalCache()
         return self._goals
+
+    def detector(self, path: Path) -> Any:
+        """The detector G's region asks for (``agent.region.source``): the learned one in its stage folder ``path``,
+        loaded once; None where the region uses none (the stand-in, the goal difference, the whole image)."""
+        source = self.config.agent.region.source
+        if source == "open_vocab":
+            raise StageError("swim run trains and uses the learned detector; agent.region.source = open_vocab is for a "
+                             "real robot (swim collect / swim deploy --detector DIR)")
+        if source != "learned":
+            return None
+        if path not in self._detector:
+            self._detector[path] = LearnedDetector.load(path)
+        return self._detector[path]
 
     def affordance(self, path: Path) -> tuple[AffordanceModel, AffordanceConfig]:
         """G, loaded from its stage folder ``path`` once."""

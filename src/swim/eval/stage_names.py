@@ -13,6 +13,7 @@ HUMANVIDEO = "humanvideo"  # synthetic egocentric human videos
 CLIPS = "clips"  # the affordance clips extracted from them
 AFFORDANCE = "affordance"  # G
 PRETRAIN = "pretrain"  # W pre-trained on the clips
+DETECTOR = "detector"  # the detector learned from labelled simulator renders
 
 
 def _round(round_: int) -> str:

@@ -27,7 +27,7 @@ import numpy as np
 from swim import actions as A
 from swim.camera import Extrinsics, Intrinsics
 from swim.config import Config
-from swim.hardware.camera import Camera, fit_frame
+from swim.hardware.camera import Camera, fit_frame, fit_image
 from swim.hardware.geometry import matrix_to_rpy, rpy_to_matrix
 from swim.hardware.robot import HardwareError, Robot, StepResult
 from swim.hardware.safety import Driver, SafeArm, SafetyError, SafetyLimits
@@ -219,6 +219,7 @@ class ArmRobot(Robot):
     def observe(self) -> dict[str, np.ndarray]:
         self.require_connected()
         rgb, depth = self.camera.read()
+        self._frame = fit_image(rgb, min(rgb.shape[:2]))  # the square the models see, at the camera's resolution
         rgb, depth, intr = fit_frame(rgb, depth, self.camera.intrinsics(), self.image_size)
         depth = np.where(np.isfinite(depth), depth, 0.0).astype(np.float32)
         if self._extrinsics is None:
@@ -258,6 +259,12 @@ class ArmRobot(Robot):
 
     def stop(self) -> None:
         self.arm.stop()
+
+    def detector_frame(self, size: int) -> np.ndarray:
+        """The last observation's colour frame at the camera's resolution (``size`` is the simulator's business)."""
+        if getattr(self, "_frame", None) is None:
+            self.observe()
+        return self._frame
 
     def preview(self, actions: np.ndarray) -> list[str]:
         """The outcome of each action (T, 9) on a kinematic twin of this arm (same limits, camera view and joint

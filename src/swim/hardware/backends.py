@@ -90,7 +90,7 @@ def make_camera(kind: str, *, frames: str | Path | None = None, serial: str = ""
 
 def make_robot(kind: str, *, task: str | None = None, camera: str | None = None, frames: str | Path | None = None,
                config: RobotConfig | None = None, config_dir: Path | None = None, extrinsics: Extrinsics | None = None,
-               image_size: int = 64, detector: bool = False,
+               image_size: int = 64, truth_boxes: bool = False,
                judge: Callable[[dict[str, np.ndarray]], bool | None] | None = None) -> Robot:
     """A robot by name, not yet connected. ``sim``: ``task``'s world (``camera`` must be ``sim`` or None). Others:
     ``config`` (default :meth:`RobotConfig.for_robot`) with ``camera``/``frames`` overriding its own; ``extrinsics``
@@ -104,7 +104,7 @@ def make_robot(kind: str, *, task: str | None = None, camera: str | None = None,
             raise UserError("--robot sim needs --task (see `swim tasks`)")
         from swim.hardware.sim import SimRobot
 
-        return SimRobot(task, image_size=image_size, detector=detector)
+        return SimRobot(task, image_size=image_size, truth_boxes=truth_boxes)
     if camera == "sim":
         raise UserError(f"--robot {kind} cannot use --camera sim (the simulator's own camera); use replay or realsense")
     cfg = config if config is not None else RobotConfig.for_robot(kind, image_size=image_size)

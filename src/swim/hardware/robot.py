@@ -162,6 +162,11 @@ class Robot(ABC):
         simulator gives its env (privileged state for the oracle, the goal image)."""
         return self
 
+    def detector_frame(self, size: int) -> np.ndarray:
+        """(S, S, 3) uint8: the camera's current colour frame at its own resolution, cropped to the square the models
+        see, for a detector (:mod:`swim.hardware.detecting`); a simulator renders it at ``size``. Default: ``rgb``."""
+        return self.observe()["rgb"]
+
     def goal_image(self) -> np.ndarray:
         """A real robot has no goal image of its own."""
         raise HardwareError(f"robot {self.backend} has no goal image of its own: pass one (`--goal IMAGE`)")

@@ -18,13 +18,14 @@ from swim.sim.tasks.base import get_task
 
 
 class SimRobot(Robot):
-    """One task's simulated world (``image_size`` square frames; ``detector``: add the detector stand-in's boxes)."""
+    """One task's simulated world (``image_size`` square frames; ``truth_boxes``: add the privileged stand-in's boxes
+    of the part the task moves, :func:`swim.sim.truth.detect`, an ablation)."""
 
     backend = "sim"
 
-    def __init__(self, task: str, image_size: int = 64, detector: bool = False) -> None:
+    def __init__(self, task: str, image_size: int = 64, truth_boxes: bool = False) -> None:
         self.task = get_task(task)
-        self.image_size, self.detector = int(image_size), bool(detector)
+        self.image_size, self.truth_boxes = int(image_size), bool(truth_boxes)
         robot = self.task.make_robot()  # not bound to a model: cheap, for the name and spec
         self.name, self.action_spec = robot.name, robot.action_spec
         self.env: Any = None
@@ -35,8 +36,9 @@ class SimRobot(Robot):
     @property
     def features(self) -> dict[str, Feature]:
         out = dict(super().features)
-        if self.detector:
-            out["detection"] = Feature((len(self.task.targets()), 4), "float64", "detector stand-in boxes (u0, v0, u1, v1)")
+        if self.truth_boxes:
+            out["detection"] = Feature((len(self.task.targets()), 4), "float64",
+                                       "privileged stand-in boxes of the parts the task moves (u0, v0, u1, v1)")
         return out
 
     @property
@@ -47,7 +49,7 @@ class SimRobot(Robot):
         from swim.sim.env import SwimEnv
 
         if self.env is None:
-            self.env = SwimEnv(self.task, image_size=self.image_size, detector=self.detector)
+            self.env = SwimEnv(self.task, image_size=self.image_size, truth_boxes=self.truth_boxes)
 
     def disconnect(self) -> None:
         if self.env is not None:
@@ -106,3 +108,7 @@ class SimRobot(Robot):
     def goal_image(self) -> np.ndarray:
         self.require_connected()
         return self.env.goal_image()
+
+    def detector_frame(self, size: int) -> np.ndarray:
+        self.require_connected()
+        return self.env.world.camera_rgb(size)

@@ -2,8 +2,9 @@
 
 Observations (a dict): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres along the optical
 axis, ``intrinsics`` (6,) float64 [fx, fy, cx, cy, W, H], ``extrinsics`` (4, 4) float64 ``T_base_cam``;
-with ``detector=True`` also ``detection`` (K, 4): the boxes of the task's K visible objects in the first
-frame from the detector stand-in (:mod:`swim.sim.detector`, privileged simulator state).
+with ``truth_boxes=True`` also ``detection`` (K, 4): the boxes of the K visible parts the task moves in the first
+frame, from the privileged stand-in (:func:`swim.sim.truth.detect`, simulator state: an ablation; a detector that
+sees pixels is run on the robot's frames instead, :mod:`swim.hardware.detecting`).
 Actions: one 9-d hybrid action (:mod:`swim.actions`), executed by :class:`~swim.sim.executor.Executor`.
 Rewards are 0: swim's tasks are specified by goal images (:meth:`SwimEnv.goal_image`), success is
 reported in ``info["success"]``. Episodes never terminate early (the data collection and planning
@@ -30,9 +31,9 @@ class SwimEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, task: str | Task, image_size: int = 64, max_steps: int = 14, render_mode: str | None = None,
-                 detector: bool = False) -> None:
+                 truth_boxes: bool = False) -> None:
         self.task = get_task(task) if isinstance(task, str) else task
-        self.detector = bool(detector)
+        self.truth_boxes = bool(truth_boxes)
         self._detection: np.ndarray | None = None
         self.world = World(self.task, image_size)
         self.executor = Executor(self.world)
@@ -47,7 +48,7 @@ class SwimEnv(gym.Env):
                 "extrinsics": gym.spaces.Box(-np.inf, np.inf, (4, 4), np.float64),
             }
         )
-        if self.detector:
+        if self.truth_boxes:
             self.observation_space["detection"] = gym.spaces.Box(0.0, 1.0, (len(self.task.targets()), 4), np.float64)
         self.action_space = gym.spaces.Box(-np.inf, np.inf, (A.DIM,), np.float32)
         self.steps = 0
@@ -66,8 +67,8 @@ class SwimEnv(gym.Env):
         self.world.reset(int(seed))
         self.steps = 0
         self.last_result = None
-        if self.detector:
-            from swim.sim.detector import detect
+        if self.truth_boxes:
+            from swim.sim.truth import detect
 
             self._detection = np.asarray(detect(self.world, np.random.default_rng([int(seed), 0xDE7EC7])), np.float64)
         self._obs = self._observe()

@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     if args.policy == "affordance" and "affordance" not in policy_args:
         raise UserError("--policy affordance needs --affordance DIR: the trained G (`swim affordance train --out DIR`)")
     policy = make_policy(args.policy, **policy_args)
-    robot = robot_from_args(args, args.task, detector=getattr(policy, "needs_detector", False))
+    robot = robot_from_args(args, args.task, region=policy.region if getattr(policy, "needs_detector", False) else None)
     if args.dry_run:
         with robot:
             s = dry_run(robot, lambda obs: (plan_actions(robot, policy, args.seed, obs), None), args.seed, args.dry_run)

@@ -78,11 +78,8 @@ def _deploy(args: argparse.Namespace) -> int:
         from swim.affordance import load
 
         g = load(args.affordance)
-    if args.robot != "sim" and g is not None and config.region.source == "detector":
-        raise UserError(f"--robot {args.robot} has no detector (the simulator's is privileged state): "
-                         "add --set region.source=goal (G looks where the goal image differs) or region.source=none")
     agent = build_agent(args.agent, episodes, config, world_model=args.world_model, affordance=g, features=features)
-    robot = robot_from_args(args, args.task, detector=getattr(agent, "needs_detector", False),
+    robot = robot_from_args(args, args.task, region=config.region if getattr(agent, "needs_detector", False) else None,
                             judge=None if args.robot == "sim" else ask_success)
     if args.practice is not None and args.practice < 0:
         raise UserError(f"--practice {args.practice}: rounds count from 0 (the first evaluation's round)")
