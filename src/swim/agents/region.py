@@ -122,7 +122,7 @@ def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: Reg
         box = tuple(float(x) for x in boxes[_most_changed(boxes, obs["rgb"], goal, config.threshold)])
     else:
         if goal is None:
-            raise RegionError("region.source = goal needs the goal image; give one, or choose region.source = detector or none")
+            raise RegionError("region.source = goal needs the goal image; give one, or choose region.source = learned or none")
         box = goal_region(obs["rgb"], goal, config.threshold)
         if box is None:  # the goal looks like the current view: nothing to localise
             return None
