@@ -10,7 +10,6 @@ averaged by DDP); only rank 0 writes.
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -25,7 +24,7 @@ from swim.data.lock import claim
 from swim.progress import progress_bar
 from swim.training import checkpoint, distributed
 from swim.training.contract import CHECKPOINT, TrainResult, check_resumable, checkpoint_dir
-from swim.training.metrics import MetricsWriter
+from swim.training.metrics import MetricsWriter, WindowMeans
 from swim.training.rng import seed_everything
 
 
@@ -97,9 +96,7 @@ def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: i
     )
     metrics = MetricsWriter(out, resume_step=start if start else None, enabled=info.is_main)
     last: dict[str, float] = {}
-    sums: dict[str, float] = {}
-    count = 0
-    tick = time.perf_counter()
+    window = WindowMeans("train/clips_per_s", t.batch_size)
     step = start
     model.train()
     try:
@@ -118,18 +115,11 @@ def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: i
                 grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
                 optimizer.step()
                 step += 1
-                for k, v in terms.items():
-                    sums[f"train/loss/{k}"] = sums.get(f"train/loss/{k}", 0.0) + float(v.detach())
-                sums["train/grad_norm"] = sums.get("train/grad_norm", 0.0) + float(grad_norm)
-                count += 1
+                window.add({**{f"train/loss/{k}": v.detach() for k, v in terms.items()}, "train/grad_norm": grad_norm})
                 if step % t.log_every == 0 or step == t.steps:
-                    now = time.perf_counter()
-                    last = {k: v / count for k, v in sums.items()}
-                    last["train/lr"] = lr
-                    last["train/clips_per_s"] = count * t.batch_size / max(now - tick, 1e-9)
+                    last = window.means(**{"train/lr": lr})
                     metrics.write(step, last)
                     bar.update(task, completed=step, status=f"loss {last['train/loss/total']:.4f}")
-                    sums, count, tick = {}, 0, now
                 else:
                     bar.update(task, completed=step)
                 if info.is_main and (step % t.checkpoint_every == 0 or step == t.steps):

@@ -8,7 +8,6 @@ is small (about 0.1 GFLOP an image at 128 px): it trains in float32 on any CPU.
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 from typing import Callable
 
@@ -24,7 +23,7 @@ from swim.detection.model import BoxNet
 from swim.progress import progress_bar
 from swim.training import checkpoint
 from swim.training.contract import CHECKPOINT, TrainResult, check_resumable, checkpoint_dir
-from swim.training.metrics import MetricsWriter
+from swim.training.metrics import MetricsWriter, WindowMeans
 from swim.training.rng import seed_everything
 
 
@@ -69,8 +68,7 @@ def _train(config: DetectorConfig, data: dict[str, np.ndarray], out: Path, stop_
     end = t.steps if stop_after is None else min(t.steps, stop_after)
     metrics = MetricsWriter(out, resume_step=start if start else None)
     last: dict[str, float] = {}
-    sums: dict[str, float] = {}
-    count, tick, step = 0, time.perf_counter(), start
+    window, step = WindowMeans("train/images_per_s", t.batch_size), start
     model.train()
     try:
         with progress_bar() as bar:
@@ -87,17 +85,11 @@ def _train(config: DetectorConfig, data: dict[str, np.ndarray], out: Path, stop_
                 terms["total"].backward()
                 optimizer.step()
                 step += 1
-                for k, val in terms.items():
-                    sums[f"train/loss/{k}"] = sums.get(f"train/loss/{k}", 0.0) + float(val.detach())
-                count += 1
+                window.add({f"train/loss/{k}": val.detach() for k, val in terms.items()})
                 if step % t.log_every == 0 or step == t.steps:
-                    now = time.perf_counter()
-                    last = {k: val / count for k, val in sums.items()}
-                    last["train/lr"] = lr
-                    last["train/images_per_s"] = count * t.batch_size / max(now - tick, 1e-9)
+                    last = window.means(**{"train/lr": lr})
                     metrics.write(step, last)
                     bar.update(task, completed=step, status=f"loss {last['train/loss/total']:.3f}")
-                    sums, count, tick = {}, 0, now
                 else:
                     bar.update(task, completed=step)
                 if step % t.checkpoint_every == 0 or step == t.steps:

@@ -4,11 +4,35 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 from typing import Mapping
 
 from swim.atomic import atomic_write_text
 from swim.errors import NonFiniteError
+
+
+class WindowMeans:
+    """Means of named scalars over a logging window: :meth:`add` once a step, :meth:`means` at a logging step (then the
+    window starts anew), with ``<rate_key>`` the samples per second over the window (``per_step`` samples a step)."""
+
+    def __init__(self, rate_key: str, per_step: int) -> None:
+        self.rate_key, self.per_step = rate_key, int(per_step)
+        self.sums: dict[str, float] = {}
+        self.count, self.tick = 0, time.perf_counter()
+
+    def add(self, values: Mapping[str, float]) -> None:
+        for k, v in values.items():
+            self.sums[k] = self.sums.get(k, 0.0) + float(v)
+        self.count += 1
+
+    def means(self, **extra: float) -> dict[str, float]:
+        now = time.perf_counter()
+        out = {k: v / self.count for k, v in self.sums.items()}
+        out.update(extra)
+        out[self.rate_key] = self.count * self.per_step / max(now - self.tick, 1e-9)
+        self.sums, self.count, self.tick = {}, 0, now
+        return out
 
 
 class MetricsWriter:
