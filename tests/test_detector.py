@@ -64,3 +64,16 @@ def test_goal_region_and_square_crops():
         task_region({"rgb": rgb}, goal, RegionConfig(source="truth"))
     with pytest.raises(RegionError, match="goal image"):
         task_region({"rgb": rgb}, None, RegionConfig(source="goal"))
+
+
+def test_the_goal_part_of_a_detected_box_centres_the_crop_where_the_goal_differs():
+    rgb = np.zeros((64, 64, 3), np.uint8)
+    goal = rgb.copy()
+    goal[10:14, 30:40] = 200  # the goal moved the top of the object (the drawer's front of a drawer unit)
+    obs = {"rgb": rgb, "detection": np.array([[0.25, 0.125, 0.75, 0.875]])}  # the whole object's box
+    whole = task_region(obs, goal, RegionConfig(source="truth"))
+    part = task_region(obs, goal, RegionConfig(source="truth", part="goal"))
+    assert (whole[1] + whole[3]) / 2 == pytest.approx(0.5)  # centred on the object
+    assert (part[1] + part[3]) / 2 < 0.35 and part[0] <= 30 / 64 and part[2] >= 40 / 64  # on the part that changes
+    with pytest.raises(RegionError, match="region.part = goal needs the goal image"):
+        task_region(obs, None, RegionConfig(source="truth", part="goal"))

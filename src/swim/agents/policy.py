@@ -58,7 +58,7 @@ class AffordancePolicy:
         n1 = int(rng.integers(N_CARTESIAN[0], N_CARTESIAN[1] + 1))
         # the goal image only says where to look: the goal region, or which of several detections is the task's
         several = self.region.uses_boxes and len(np.asarray(obs.get("detection", np.zeros((1, 4)))).reshape(-1, 4)) > 1
-        goal = env.goal_image() if self.region.source == "goal" or several else None
+        goal = env.goal_image() if self.region.source == "goal" or several or self.region.part == "goal" else None
         box = task_region(obs, goal, self.region)
         first = propose_from(self.source, obs, spec, 1, rng, waypoints=n0 - 1, box=box, precision=self.precision)[0]
         rest = A.sample_cartesian(rng, n1, self.delta_std, spec)

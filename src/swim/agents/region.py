@@ -47,6 +47,10 @@ class RegionConfig(Config):
     context: float = 1.5  # crop side = context x the region's longer side
     min_size: float = 0.3  # smallest crop side (fraction of the image side)
     threshold: int = 24  # goal: a pixel differs when a colour channel differs by more than this (of 255)
+    #: where in a detector's box the crop is centred: ``object``, on the whole box (the paper's crop around the
+    #: detected object); ``goal``, on the part of it where the goal image differs most from the view (of 3 x 3
+    #: overlapping tiles, each half the box's width and height): which part of the object the goal shows moved
+    part: Literal["object", "goal"] = "object"
 
     PRESETS = {"debug": {}, "quick": {}, "paper": {}}
 
@@ -57,6 +61,7 @@ class RegionConfig(Config):
         self.check(self.context >= 1.0, "context", "must be >= 1 (the crop holds the whole region)")
         self.check(0.0 < self.min_size <= 1.0, "min_size", "must lie in (0, 1]")
         self.check(0 <= self.threshold < 255, "threshold", "must lie in 0..254")
+        self.check(self.part in ("object", "goal"), "part", "choose object or goal")
 
     @property
     def privileged(self) -> bool:
@@ -120,6 +125,11 @@ def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: Reg
                               "truth_boxes=True) for the stand-in), or choose region.source = goal")
         boxes = np.asarray(obs["detection"], np.float64).reshape(-1, 4)
         box = tuple(float(x) for x in boxes[_most_changed(boxes, obs["rgb"], goal, config.threshold)])
+        if config.part == "goal":
+            if goal is None:
+                raise RegionError("region.part = goal needs the goal image; give one, or choose region.part = object")
+            tiles = _tiles(box)
+            box = tuple(float(x) for x in tiles[_most_changed(tiles, obs["rgb"], goal, config.threshold)])
     else:
         if goal is None:
             raise RegionError("region.source = goal needs the goal image; give one, or choose region.source = learned or none")
@@ -127,6 +137,13 @@ def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: Reg
         if box is None:  # the goal looks like the current view: nothing to localise
             return None
     return square_crop(box, config.context, config.min_size)  # type: ignore[arg-type]
+
+
+def _tiles(box: Box) -> np.ndarray:
+    """(9, 4) the 3 x 3 overlapping tiles of ``box``, each half its width and height, a quarter apart."""
+    u0, v0, u1, v1 = box
+    w, h = (u1 - u0) / 2, (v1 - v0) / 2
+    return np.array([(u0 + i * w / 2, v0 + j * h / 2, u0 + i * w / 2 + w, v0 + j * h / 2 + h) for j in range(3) for i in range(3)])
 
 
 def _most_changed(boxes: np.ndarray, rgb: np.ndarray, goal: np.ndarray | None, threshold: int) -> int:
