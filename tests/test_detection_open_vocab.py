@@ -286,3 +286,28 @@ def test_grounding_dino_one_box_per_name_as_transformers_places_it(grounding_din
     # tokens [CLS] drawer unit . can . [SEP]: "drawer unit" scores by its best of tokens 1-2, "can" by token 4
     probs = torch.sigmoid(out.logits[0].double()).numpy()
     np.testing.assert_allclose(scores, np.stack([probs[:, 1:3].max(axis=1), probs[:, 4]], axis=1))
+
+
+def test_open_vocab_collection_on_the_fake_robot_with_replayed_frames(owlv2_folder, tmp_path, capsys):
+    """`swim collect --robot fake --camera replay` with G's crop from OWLv2 (region open_vocab): the detector sees the
+    replayed frame, its box is G's crop, the episodes are recorded; without --detector the command says what to add."""
+    from swim.affordance import AffordanceConfig, AffordanceModel
+    from swim.cli.main import main
+    from swim.data.episodes import EpisodeDataset
+    from swim.training import checkpoint
+
+    assert main(["robot", "frames", "--task", "drawer", "--seed", "3", "--out", str(tmp_path / "frames")]) == 0
+    cfg = AffordanceConfig.preset("debug")
+    checkpoint.save(tmp_path / "G", config=cfg, model=AffordanceModel(cfg.model))
+    base = ["collect", "--robot", "fake", "--camera", "replay", "--frames", str(tmp_path / "frames"), "--task", "drawer",
+            "--policy", "affordance", "--affordance", str(tmp_path / "G"), "--policy-arg", "region=open_vocab", "--json"]
+    capsys.readouterr()
+    assert main(base + ["--episodes", "1", "--out", str(tmp_path / "none")]) == 2
+    assert "needs --detector DIR" in capsys.readouterr().err
+    base += ["--detector", str(owlv2_folder)]
+    assert main(base + ["--dry-run", str(tmp_path / "plan.png")]) == 0
+    assert (tmp_path / "plan.png").stat().st_size > 1000
+    capsys.readouterr()
+    assert main(base + ["--episodes", "2", "--out", str(tmp_path / "rd")]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 2
+    assert [e.info["hardware"] for e in EpisodeDataset(tmp_path / "rd")] == ["fake", "fake"]

@@ -36,8 +36,11 @@ def test_auc_and_spearman():
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    """A finished one-task debug run's folder: config, G (untrained), R_D (3 random episodes), W (2 steps)."""
+def run(tmp_path_factory, debug_detector_dir):
+    """A finished one-task debug run's folder: config, G (untrained), R_D (3 random episodes), W (2 steps), the
+    debug detector."""
+    import shutil
+
     from swim.affordance import AffordanceModel
     from swim.agents.policy import collect_episodes
     from swim.eval.run_config import RunConfig
@@ -55,7 +58,8 @@ def run(tmp_path_factory):
     checkpoint.save(st / "affordance", config=cfg.affordance, model=AffordanceModel(cfg.affordance.model))
     job = cfg.finetune_job().with_overrides({"train.iterations": "1", "train.batches_per_iteration": "2"})
     train(job, EpisodeSequences([str(st / "collect-cabinet")], job.model.image_size, job.train.seq_len), st / "finetune-franka")
-    for name in ("collect-cabinet", "affordance", "finetune-franka"):
+    shutil.copytree(debug_detector_dir, st / "detector")
+    for name in ("collect-cabinet", "affordance", "finetune-franka", "detector"):
         (st / name / "stage.json").write_text(json.dumps({"key": {}, "summary": {}, "seconds": 0}))
     return root, cfg
 
@@ -63,6 +67,7 @@ def run(tmp_path_factory):
 def test_funnel_agrees_with_deployment(run, one_torch_thread):
     from swim.affordance import load
     from swim.agents.deploy import DEPLOY_SEED, build_agent, run_trials, task_episodes
+    from swim.detection.learned import LearnedDetector
 
     root, cfg = run
     f = task_funnel(root, "cabinet", FunnelConfig(trials=2, top=3, random=4), log=lambda m: None)
@@ -79,7 +84,7 @@ def test_funnel_agrees_with_deployment(run, one_torch_thread):
     episodes = task_episodes([str(root / "stages" / "collect-cabinet")], "cabinet")
     agent = build_agent("swim", episodes, cfg.agent, world_model=str(root / "stages" / "finetune-franka"),
                         affordance=load(root / "stages" / "affordance"))
-    res = run_trials(agent, "cabinet", 2, seed=DEPLOY_SEED + 1000 * cfg.seed)
+    res = run_trials(agent, "cabinet", 2, seed=DEPLOY_SEED + 1000 * cfg.seed, detector=LearnedDetector.load(root / "stages" / "detector"))
     assert [e.success for e in res.episodes] == [t["variants"]["default"]["plan"] for t in f["trials"]]
     replay = Replayer("cabinet", cfg.image_size)
     try:

@@ -17,7 +17,7 @@ from swim.agents.kinds import KINDS  # noqa: E402
 from swim.eval import stage_names as names  # noqa: E402
 from swim.eval.benchmark import round_agents, round_data  # noqa: E402
 from swim.eval.run_config import RunConfig, robots_of  # noqa: E402
-from swim.eval.run_stages import collect, train_affordance  # noqa: E402
+from swim.eval.run_stages import collect, train_affordance, train_detector  # noqa: E402
 from swim.eval.run_state import Done, Round, RunContext, RunState  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,7 +89,7 @@ def test_stage_names_are_those_of_existing_run_folders():
 
 def test_each_round_plans_on_the_collection_and_every_earlier_round_of_swim_practice():
     stages = Path("stages")
-    state = RunState(stages / "humanvideo", stages / "clips", stages / "affordance", stages / "pretrain",
+    state = RunState(stages / "humanvideo", stages / "clips", stages / "affordance", stages / "pretrain", stages / "detector",
                      collections={a: {"can": Done(stages / names.collection("can", a), {})} for a in ("affordance", "pix")})
     for k in range(2):  # rounds 0 and 1 ran: SWIM's and a baseline's evaluation trials, SWIM's practice
         state.rounds.append(Round(k, round_data(state, k), trials={
@@ -119,8 +119,9 @@ def test_stage_cache_resumes_after_failure(tmp_path):
     logs = []
     ctx = RunContext(cfg, tmp_path, log=logs.append, fail_at="collect-drawer")
     g = ctx.stage(names.AFFORDANCE, {"cfg": cfg.affordance.to_dict()}, untrained_g).path  # the key train_affordance uses
+    det = train_detector(ctx).path
     with pytest.raises(RuntimeError, match="injected failure in stage collect-drawer"):
-        collect(ctx, g)
+        collect(ctx, g, det)
     assert len(EpisodeDataset(tmp_path / "stages" / "collect-drawer")) == 2  # the work done is on disk
     assert ctx.cache.done("collect-drawer") is None  # ... but the stage is not marked finished
 
@@ -129,13 +130,13 @@ def test_stage_cache_resumes_after_failure(tmp_path):
     again = RunContext(cfg, tmp_path, log=logs.append)
     assert train_affordance(again, tmp_path / "stages" / names.CLIPS).path == g  # finished: not rerun (it would train G)
     assert any("affordance: cached" in m for m in logs)
-    summary = collect(again, g)["drawer"].summary
+    summary = collect(again, g, det)["drawer"].summary
     assert summary["episodes"] == 2 and "new" not in summary  # the stage's result, not one invocation's count
     assert {p: p.stat().st_mtime_ns for p in written} == written  # resumed: nothing recollected
     assert again.cache.done("collect-drawer") is not None
     bigger = RunContext(cfg.with_overrides({"episodes_per_task": "3"}), tmp_path, log=logs.append)
     with pytest.raises(Exception, match="other settings"):
-        collect(bigger, g)
+        collect(bigger, g, det)
 
 
 @pytest.mark.slow

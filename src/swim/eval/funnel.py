@@ -237,7 +237,8 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     swim = KINDS["swim"]
     collection = names.collection(task, "affordance")
     model = names.planner(swim, robot, task, cfg.task_head(swim, robot))
-    for need in (names.AFFORDANCE, model, collection):
+    needs = (names.AFFORDANCE, model, collection) + ((names.DETECTOR,) if cfg.agent.region.source == "learned" else ())
+    for need in needs:
         if not (stages / need / "stage.json").is_file():
             raise FileNotFoundError(f"{stages / need}: stage not finished; run `swim run` on {run} to the end first")
     episodes = task_episodes([str(stages / collection)], task)
