@@ -52,7 +52,9 @@ class RegionConfig(Config):
     #: overlapping tiles, each half the box's width and height): which part of the object the goal shows moved
     part: Literal["object", "goal"] = "object"
 
-    PRESETS = {"debug": {}, "quick": {}, "paper": {}}
+    #: debug, quick and medium centre the crop on the goal's part of the object: quick, seeds 0-2 (Zen 3), SWIM 0.65 ->
+    #: 0.70, the drawer 0.00 -> 0.65, the cabinet 0.57 -> 0.36 (docs/run.md); paper keeps the paper's whole-object crop
+    PRESETS = {"debug": {"part": "goal"}, "quick": {"part": "goal"}, "paper": {}}
 
     def validate(self) -> None:
         self.check(self.source != "detector", "source", "'detector' was the simulator-truth stand-in and is now called "
