@@ -102,8 +102,8 @@ def load_weights(path: str | Path, model: torch.nn.Module, *, strict: bool = Tru
     try:
         missing, unexpected = load_model(unwrap(model), str(weights), strict=False)
     except Exception as exc:  # a damaged file or a tensor of another shape: either way the file does not fit
-        raise CheckpointError(f"{weights}: cannot load the weights ({reason(exc)}); the file is damaged, truncated "
-                              "or from a model of another config") from exc
+        raise CheckpointError(f"{weights}: cannot load the weights ({shape_mismatch(weights, model) or reason(exc)}); "
+                              "the file is damaged, truncated or from a model of another config") from exc
     if strict and (missing or unexpected):
         raise CheckpointError(
             f"{weights}: weights do not fit the model (missing {sorted(missing)[:5]}, unexpected {sorted(unexpected)[:5]}); "
@@ -111,9 +111,28 @@ def load_weights(path: str | Path, model: torch.nn.Module, *, strict: bool = Tru
         )
 
 
+def shape_mismatch(weights: str | Path, model: torch.nn.Module) -> str:
+    """Which tensors of the safetensors file ``weights`` have another shape than ``model``'s, as a clause naming the
+    first (``""`` when none does or the file cannot say): what torch's load error leaves past its first line."""
+    try:
+        want = {k: tuple(v.shape) for k, v in unwrap(model).state_dict().items()}
+        with safe_open(str(weights), framework="pt") as fh:
+            found = {k: tuple(fh.get_slice(k).get_shape()) for k in fh.keys()}
+    except Exception:  # a damaged file: its own error says more
+        return ""
+    bad = sorted(k for k in found.keys() & want.keys() if found[k] != want[k])
+    if not bad:
+        return ""
+    k = bad[0]
+    return (f"{len(bad)} tensor(s) of another shape, e.g. {k!r}: {list(found[k])} in the file, {list(want[k])} in "
+            "the model its config builds")
+
+
 def read_state(path: str | Path) -> dict[str, Any]:
     """The training state ``state.pt`` of a checkpoint (step, optimiser, RNG, extra), checked for its keys."""
     file = Path(path) / STATE
+    if not file.exists():
+        raise CheckpointError(f"{path}: no {STATE}; the checkpoint is incomplete")
     try:
         state = torch.load(file, weights_only=True, map_location="cpu")
     except Exception as exc:  # torch raises RuntimeError, UnpicklingError, EOFError, ... for a damaged file

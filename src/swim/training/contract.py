@@ -37,9 +37,10 @@ class TrainResult:
 
 
 def checkpoint_dir(directory: str | Path) -> Path:
-    """The checkpoint folder of ``directory``: itself when it holds one, else its ``checkpoint/``."""
+    """The checkpoint folder of ``directory``: itself when it holds one, else its ``checkpoint/`` when there is one
+    (complete or not: a load then names the file its ``checkpoint/`` lacks, not ``directory``), else itself."""
     path = Path(directory)
-    return path / CHECKPOINT if not checkpoint.exists(path) and checkpoint.exists(path / CHECKPOINT) else path
+    return path / CHECKPOINT if not checkpoint.exists(path) and (path / CHECKPOINT).is_dir() else path
 
 
 def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
