@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from swim.data.lock import claim
+from swim.config import ConfigError
 from swim.detection.base import DetectionError
 from swim.detection.config import DetectorConfig
 from swim.detection.data import augment, read_split, targets, to_input
@@ -100,19 +101,51 @@ def _train(config: DetectorConfig, data: dict[str, np.ndarray], out: Path, stop_
                        "resolved": "float32", "device": "cpu", "reason": "a small network: float32 on every CPU"})
 
 
+RETRAIN = "train the detector again (`swim detector train --out DIR`, or swim run's `detector` stage)"
+#: the fix when a learned detector's folder (``--detector``, region.source = learned) is given another folder
+GIVE_A_DETECTOR = ("give the folder `swim detector train --out DIR` wrote (or a run's stages/detector); OWLv2 / "
+                   "Grounding DINO weights need --open-vocab (region.source = open_vocab)")
+
+
 def load(directory: str | Path) -> tuple[BoxNet, DetectorConfig]:
     """A trained detector network (its object names in ``.names``) and its config, from a training output folder or
-    its ``checkpoint/``; in eval mode. A folder of another model or damaged weights is refused naming the file."""
+    its ``checkpoint/``; in eval mode. A missing or incomplete folder, damaged files, a checkpoint of another model
+    (G, W) and weights that do not fit the config are refused in one line naming the file and the fix."""
     directory = checkpoint_dir(directory)
-    if not Path(directory).is_dir():
+    if not directory.is_dir():
+        if directory.exists():
+            raise DetectionError(f"{directory}: is a file, not a detector folder; {GIVE_A_DETECTOR}")
         raise DetectionError(f"{directory}: no such detector folder; train one with `swim detector train --out DIR` "
                              "(swim run trains it as its `detector` stage)")
-    config = checkpoint.read_config(directory, DetectorConfig)
+    try:
+        config = checkpoint.read_config(directory, DetectorConfig)
+    except ConfigError as exc:
+        state = directory / checkpoint.STATE
+        try:
+            other = f"no {checkpoint.STATE}" if not state.exists() else \
+                f"{checkpoint.STATE} holds no object 'names'" if _names(directory) is None else ""
+        except checkpoint.CheckpointError:
+            other = ""  # state.pt is damaged too: the config's error comes first
+        if other:
+            raise DetectionError(f"{directory}: not a learned detector ({checkpoint.CONFIG} is not a DetectorConfig, "
+                                 f"{other}: the folder of another model); {GIVE_A_DETECTOR}") from exc
+        raise ConfigError(f"{exc}; the detector's config is damaged or from another version of swim: {RETRAIN}") from exc
     assert isinstance(config, DetectorConfig)
-    names = checkpoint.read_state(directory)["extra"].get("names")
-    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-        raise DetectionError(f"{Path(directory) / checkpoint.STATE}: holds no object names; not a swim detector "
-                             "checkpoint (train one with `swim detector train`)")
-    model = BoxNet(config.model, names)
-    checkpoint.load_weights(directory, model)
+    try:
+        names = _names(directory)
+        if names is None:
+            raise DetectionError(f"{directory / checkpoint.STATE}: holds no object 'names'; not a learned detector's "
+                                 f"checkpoint: {GIVE_A_DETECTOR}")
+        model = BoxNet(config.model, names)
+        checkpoint.load_weights(directory, model)
+    except checkpoint.CheckpointError as exc:  # state.pt or model.safetensors missing, damaged, of another shape
+        raise checkpoint.CheckpointError(f"{exc}; {RETRAIN}") from exc
     return model.eval(), config
+
+
+def _names(directory: Path) -> list[str] | None:
+    """The object names a detector checkpoint keeps in its state.pt; None when it holds none (a checkpoint of G or
+    W). A missing or damaged state.pt raises read_state's CheckpointError naming it."""
+    names = checkpoint.read_state(directory)["extra"].get("names")
+    ok = isinstance(names, list) and names and all(isinstance(n, str) and n.strip() for n in names)
+    return list(names) if ok else None
