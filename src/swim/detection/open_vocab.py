@@ -26,6 +26,7 @@ import torch
 
 from swim.detection.base import DetectionError, Detections, check_image, check_names
 from swim.errors import reason
+from swim.training import checkpoint
 
 INSTALL_HINT = "pip install 'swim[detect]'"
 OWLV2 = "owlv2"
@@ -70,6 +71,11 @@ def read_model_type(folder: str | Path) -> str:
         what = "is a file, not a folder" if path.exists() else "does not exist"
         raise DetectionError(f"open-vocabulary detector weights {path}: {what}; give the folder that save_pretrained "
                              f"wrote (config.json, model.safetensors, the processor's files): {FETCH_HINT}")
+    if checkpoint.exists(path) or checkpoint.exists(path / "checkpoint"):
+        raise DetectionError(f"open-vocabulary detector weights {path}: a swim checkpoint ({checkpoint.CONFIG}, "
+                             f"{checkpoint.WEIGHTS}, {checkpoint.STATE}), not a folder save_pretrained wrote; a learned "
+                             "detector's folder goes without --open-vocab (region.source = learned), else "
+                             f"{FETCH_HINT}")
     config = path / "config.json"
     if not config.is_file():
         raise DetectionError(f"open-vocabulary detector weights {path}: no config.json; this is not a folder that "
@@ -79,6 +85,9 @@ def read_model_type(folder: str | Path) -> str:
     except (OSError, ValueError, AttributeError) as exc:
         raise DetectionError(f"open-vocabulary detector weights {config}: cannot be read ({reason(exc)}); "
                              f"{FETCH_HINT}") from exc
+    if model_type is None:
+        raise DetectionError(f"open-vocabulary detector weights {config}: no 'model_type'; not the config of a "
+                             f"transformers model (save_pretrained writes it): {FETCH_HINT}")
     if model_type not in MODEL_TYPES:
         raise DetectionError(f"open-vocabulary detector weights {path}: model_type {model_type!r} in config.json; "
                              f"this backend runs {', '.join(MODEL_TYPES)} (e.g. google/owlv2-base-patch16-ensemble): "
