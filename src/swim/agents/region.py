@@ -123,7 +123,7 @@ def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: Reg
             raise RegionError(f"region.source = {config.source} but the observation has no 'detection' box; run the "
                               "robot through swim.agents.perception.robot_for (a detector's boxes, or SwimEnv(task, "
                               "truth_boxes=True) for the stand-in), or choose region.source = goal")
-        boxes = np.asarray(obs["detection"], np.float64).reshape(-1, 4)
+        boxes = detection_boxes(obs["detection"], config.source)
         box = tuple(float(x) for x in boxes[_most_changed(boxes, obs["rgb"], goal, config.threshold)])
         if config.part == "goal":
             if goal is None:
@@ -137,6 +137,32 @@ def task_region(obs: dict[str, np.ndarray], goal: np.ndarray | None, config: Reg
         if box is None:  # the goal looks like the current view: nothing to localise
             return None
     return square_crop(box, config.context, config.min_size)  # type: ignore[arg-type]
+
+
+def detection_boxes(detection: object, source: str) -> np.ndarray:
+    """``obs["detection"]`` as (K >= 1, 4) normalised boxes with 0 <= u0 <= u1 <= 1 and 0 <= v0 <= v1 <= 1, or a
+    :class:`RegionError` naming region ``source`` and the fix: a crop is never made of NaN, of pixel coordinates or of
+    a box turned inside out."""
+    where = f"obs['detection'] (region.source = {source})"
+    fix = ("the robot's detector gives one box (u0, v0, u1, v1) normalised to the image per object, 0 <= u0 < u1 <= 1 "
+           "and 0 <= v0 < v1 <= 1: wrap the robot with swim.hardware.detecting.with_detector, which checks the "
+           "detector's answer, or fix the detector (docs/detection.md)") if source in DETECTORS else \
+        "the simulator-truth stand-in (swim.sim.truth.detect) gave it: a bug in swim, please report it"
+    try:
+        boxes = np.asarray(detection, np.float64)
+    except (TypeError, ValueError) as exc:
+        raise RegionError(f"{where}: not an array of numbers ({type(detection).__name__}); {fix}") from exc
+    boxes = boxes[None] if boxes.shape == (4,) else boxes  # one box
+    if boxes.ndim != 2 or boxes.shape[1] != 4 or len(boxes) == 0:
+        raise RegionError(f"{where}: shape {boxes.shape}; expected (K >= 1, 4), a box per object; {fix}")
+    shown = np.round(boxes, 3).tolist()
+    if not np.isfinite(boxes).all():
+        raise RegionError(f"{where}: NaN or infinite in {shown}; {fix}")
+    if ((boxes < 0) | (boxes > 1)).any():
+        raise RegionError(f"{where}: a box outside the image's 0..1 in {shown} (pixel coordinates?); {fix}")
+    if ((boxes[:, 2] < boxes[:, 0]) | (boxes[:, 3] < boxes[:, 1])).any():
+        raise RegionError(f"{where}: a box with u1 < u0 or v1 < v0 in {shown}; {fix}")
+    return boxes
 
 
 def _tiles(box: Box) -> np.ndarray:

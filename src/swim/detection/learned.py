@@ -35,13 +35,19 @@ class LearnedDetector:
     def detect(self, rgb: np.ndarray, names: Sequence[str]) -> Detections:
         return self.detect_batch(check_image(rgb)[None], names)[0]
 
-    def detect_batch(self, images: np.ndarray, names: Sequence[str]) -> list[Detections]:
-        """One :class:`Detections` per image of ``images`` (B, H, W, 3) uint8."""
+    def check_names(self, names: Sequence[str]) -> tuple[str, ...]:
+        """``names`` as a tuple, refused unless each is one the detector was trained on (a robot asks this when it is
+        wrapped, before an episode starts: :func:`swim.hardware.detecting.with_detector`)."""
         names = check_names(names)
         unknown = [n for n in names if n not in self.names]
         if unknown:
             raise DetectionError(f"the learned detector does not know {unknown}: it was trained on {list(self.names)}; "
                                  "ask for one of those, or use an open-vocabulary detector (region.source = open_vocab)")
+        return names
+
+    def detect_batch(self, images: np.ndarray, names: Sequence[str]) -> list[Detections]:
+        """One :class:`Detections` per image of ``images`` (B, H, W, 3) uint8."""
+        names = self.check_names(names)
         classes = torch.tensor([self.names.index(n) for n in names])
         with torch.inference_mode():
             boxes, scores = decode(self.model(to_input(images, self.input_size)), classes)

@@ -4,7 +4,9 @@
 the detector (:class:`swim.detection.Detector`) looks at the camera's frame at its full resolution
 (:meth:`Robot.detector_frame`; the simulator renders it at the detector's ``input_size``) and is asked for the
 task's object names; every observation of the episode then carries ``detection`` (K, 4), the K names' boxes, as
-G's region reads them (:mod:`swim.agents.region`). Nothing but the frame reaches the detector.
+G's region reads them (:mod:`swim.agents.region`). Nothing but the frame reaches the detector. Its answer is
+checked there (:func:`swim.detection.base.checked_detections`): NaN, a box of another shape, outside the image or
+empty, or the boxes of other names are refused naming the detector, before any crop is made of them.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from swim.detection.base import check_names, checked_detections
 from swim.hardware.robot import Feature, Robot
 
 
@@ -21,7 +24,10 @@ class DetectingRobot:
     """``robot`` with ``detection`` in its observations; every other attribute is the robot's own."""
 
     def __init__(self, robot: Robot, detector: Any, names: Sequence[str]) -> None:
-        self._robot, self.detector, self.names = robot, detector, tuple(names)
+        # a detector that knows a fixed set of names (the learned one) refuses others now, before any output exists
+        known = getattr(detector, "check_names", None)
+        self._robot, self.detector = robot, detector
+        self.names = tuple(known(names)) if callable(known) else check_names(names)
         self._boxes: np.ndarray | None = None
         self.last_detections: Any = None  # the episode's Detections (boxes, scores, names)
 
@@ -43,7 +49,8 @@ class DetectingRobot:
     def reset(self, seed: int) -> dict[str, np.ndarray]:
         obs = self._robot.reset(seed)
         size = int(getattr(self.detector, "input_size", 0)) or obs["rgb"].shape[0]
-        self.last_detections = self.detector.detect(self._robot.detector_frame(size), self.names)
+        found = self.detector.detect(self._robot.detector_frame(size), self.names)
+        self.last_detections = checked_detections(found, self.names, self.detector)  # a plug-in's too
         self._boxes = self.last_detections.boxes
         return self._with(obs)
 
