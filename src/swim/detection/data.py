@@ -57,7 +57,10 @@ def read_split(folder: str | Path, split: str, task: str = "*") -> dict[str, np.
 
 def to_input(images: np.ndarray | Tensor, size: int) -> Tensor:
     """uint8 (B, H, W, 3) -> float (B, 3, size, size) in 0..1 (antialiased bilinear resize)."""
-    x = torch.as_tensor(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float() / 255.0
+    arr = np.ascontiguousarray(images)
+    if not arr.flags.writeable:  # PIL's read-only pixels: torch warns on stderr for those
+        arr = arr.copy()
+    x = torch.as_tensor(arr).permute(0, 3, 1, 2).float() / 255.0
     if x.shape[-2:] != (size, size):
         x = F.interpolate(x, size=(size, size), mode="bilinear", antialias=True, align_corners=False)
     return x
