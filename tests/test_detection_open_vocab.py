@@ -196,6 +196,17 @@ def test_missing_folder_or_weights_or_another_model(tmp_path, owlv2_folder):
             OpenVocabDetector.from_folder(tmp_path / "nowhere")
 
 
+def test_truncated_weights_are_refused_naming_the_folder(owlv2_folder, tmp_path):
+    import shutil
+
+    folder = shutil.copytree(owlv2_folder, tmp_path / "owl")
+    weights = folder / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[: weights.stat().st_size // 2])
+    with pytest.raises(DetectionError, match=r"owl: the owlv2 model cannot be loaded \(.*\); save a checkpoint") as info:
+        OpenVocabDetector.from_folder(folder)
+    assert "\n" not in str(info.value)
+
+
 def test_without_transformers_the_error_names_the_extra(owlv2_folder, monkeypatch):
     monkeypatch.setitem(sys.modules, "transformers", None)
     with pytest.raises(DetectionError, match=r"pip install 'swim\[detect\]'"):
