@@ -1,11 +1,14 @@
 """Bad inputs tried as a new user would, through the CLI: what each gives (exit code, first line of stderr) and
 whether the command's output path was left as it was.
 
-    PYTHONPATH=src MUJOCO_GL=egl python benchmarks/bad_inputs.py [--json OUT.json]
+    PYTHONPATH=src MUJOCO_GL=egl python benchmarks/bad_inputs.py [--json OUT.json] [--group detector]
 
 Prints a markdown table (docs/reliability.md quotes it). Every input is made here, small: synthetic episodes and
-clips (``swim.synthetic.squares``), untrained debug checkpoints, a toy EPIC root (``swim.synthetic.epic``) and
-LeRobot v2.1 datasets written as LeRobot writes them (the helpers of ``tests/test_lerobot_import.py``).
+clips (``swim.synthetic.squares``), untrained debug checkpoints (the detector's too), a toy EPIC root
+(``swim.synthetic.epic``) and LeRobot v2.1 datasets written as LeRobot writes them (the helpers of
+``tests/test_lerobot_import.py``). ``--group`` runs one group of cases (``detector``: the learned and
+open-vocabulary detectors' folders, ``swim detector detect`` and ``swim collect --detector``, about 10 s; its rows
+are numbered from 1, they come last in the whole table).
 Exit code 2 with one line is the expected answer; 1 (a traceback) would be a bug.
 """
 
@@ -54,6 +57,9 @@ def _rewrite(path: Path, change: Callable[[dict, dict], None]) -> None:
     write_record(path, arrays, meta)
 
 
+DETECTOR_NAMES = ["drawer unit", "knife"]  # the untrained detector's objects
+
+
 class Bench:
     """Fixtures made once; ``case`` copies what it damages into a fresh folder."""
 
@@ -74,6 +80,12 @@ class Bench:
         ckpt.save(tmp / "wm" / "checkpoint", config=job, model=WorldModel(job.model))
         g = AffordanceConfig.preset("debug")
         ckpt.save(tmp / "g" / "checkpoint", config=g, model=AffordanceModel(g.model))
+        from swim.detection.config import DetectorConfig
+        from swim.detection.model import BoxNet
+
+        d = DetectorConfig.preset("debug")
+        ckpt.save(tmp / "det" / "checkpoint", config=d, model=BoxNet(d.model, DETECTOR_NAMES),
+                  extra={"names": DETECTOR_NAMES})
         from PIL import Image
 
         Image.fromarray(np.zeros((64, 64, 3), np.uint8)).save(tmp / "goal.png")
@@ -270,13 +282,80 @@ def cases(b: Bench) -> None:
     b.case("run: a damaged stage.json in the run folder", ["run", "--preset", "debug", "--out", str(run)])
 
 
+def detector_cases(b: Bench) -> None:
+    """The detectors' inputs: learned-detector folders (missing, damaged, incomplete, another model's), folders given
+    as OWLv2 weights, images and names of ``swim detector detect``, and ``swim collect --detector``."""
+    t = b.tmp
+    (t / "a_file").write_text("")  # as cases() makes them: this group also runs alone
+    (t / "bad.png").write_bytes((t / "goal.png").read_bytes()[:40])
+    box_dir = t / "boxes"  # the folder of detect's --out PNG: created only by a detection that succeeds
+    det = ["detector", "detect", "--image", str(t / "goal.png"), "--objects", "knife", "--out", str(box_dir / "b.png"),
+           "--detector"]
+
+    def det_with(name: str, change: Callable[[Path], None]) -> Path:
+        d = b.fresh(t / "det")
+        change(d / "checkpoint" / name)
+        return d
+
+    def set_widths(p: Path) -> None:
+        cfg = json.loads(p.read_text())
+        cfg["model"]["widths"] = [8, 8, 16, 32]
+        p.write_text(json.dumps(cfg))
+
+    b.case("detector detect: --detector folder missing", det + [str(t / "nope")], box_dir)
+    b.case("detector detect: --detector is a file", det + [str(t / "a_file")], box_dir)
+    b.case("detector detect: truncated model.safetensors", det + [str(det_with("model.safetensors", _truncate))], box_dir)
+    b.case("detector detect: checkpoint without model.safetensors",
+           det + [str(det_with("model.safetensors", Path.unlink))], box_dir)
+    b.case("detector detect: checkpoint without config.json", det + [str(det_with("config.json", Path.unlink))], box_dir)
+    b.case("detector detect: broken config.json",
+           det + [str(det_with("config.json", lambda p: p.write_text("{not json")))], box_dir)
+    b.case("detector detect: truncated state.pt", det + [str(det_with("state.pt", _truncate))], box_dir)
+    b.case("detector detect: config of another network than the weights", det + [str(det_with("config.json", set_widths))],
+           box_dir)
+    b.case("detector detect: G's checkpoint as --detector", det + [str(t / "g")], box_dir)
+    b.case("detector detect: W's checkpoint as --detector", det + [str(t / "wm")], box_dir)
+    owl = t / "owl"  # transformers weights given without --open-vocab
+    owl.mkdir()
+    (owl / "config.json").write_text(json.dumps({"model_type": "owlv2"}))
+    (owl / "model.safetensors").write_bytes(b"")
+    b.case("detector detect: OWLv2 weights without --open-vocab", det + [str(owl)], box_dir)
+    ov = ["detector", "detect", "--open-vocab", "--image", str(t / "goal.png"), "--objects", "knife", "--out",
+          str(box_dir / "b.png"), "--detector"]
+    b.case("detector detect --open-vocab: weights folder missing", ov + [str(t / "nope")], box_dir)
+    b.case("detector detect --open-vocab: a learned detector's folder", ov + [str(t / "det")], box_dir)
+    (t / "not_hf").mkdir()
+    (t / "not_hf" / "config.json").write_text(json.dumps({"architectures": ["X"]}))
+    b.case("detector detect --open-vocab: config.json without model_type", ov + [str(t / "not_hf")], box_dir)
+    (owl / "model.safetensors").unlink()
+    (owl / "pytorch_model.bin").write_bytes(b"pickle")
+    b.case("detector detect --open-vocab: pickled weights only", ov + [str(owl)], box_dir)
+    good = det[:det.index("--image")] + ["--detector", str(t / "det"), "--out", str(box_dir / "b.png")]
+    b.case("detector detect: truncated --image", good + ["--image", str(t / "bad.png"), "--objects", "knife"], box_dir)
+    b.case("detector detect: --objects the detector does not know", good + ["--image", str(t / "goal.png"), "--objects",
+           "knife,mug"], box_dir)
+    b.case("detector detect: empty name in --objects", good + ["--image", str(t / "goal.png"), "--objects", "knife,"],
+           box_dir)
+
+    col = ["collect", "--task", "drawer", "--policy", "affordance", "--affordance", str(t / "g"), "--episodes", "1",
+           "--image-size", "64", "--out", str(t / "col")]
+    b.case("collect: G's checkpoint as --detector", col + ["--detector", str(t / "g")], t / "col")
+    b.case("collect: --objects the detector does not know", col + ["--detector", str(t / "det"), "--objects", "mug"],
+           t / "col")
+
+
+GROUPS = {"all": (cases, detector_cases), "detector": (detector_cases,)}
+
+
 def main_() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, help="also write the rows as JSON")
+    parser.add_argument("--group", choices=sorted(GROUPS), default="all", help="run only these cases (default all)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="swim-bad-inputs-") as tmp:
         bench = Bench(Path(tmp))
-        cases(bench)
+        for group in GROUPS[args.group]:
+            group(bench)
         rows = bench.rows
     tmp_prefix = tmp
     print("| # | bad input | exit | stderr lines | output left as it was | message |")
