@@ -114,6 +114,34 @@ def test_a_robot_with_a_detector_sees_its_boxes_of_the_tasks_objects(debug_detec
         robot_for("drawer", 64, RegionConfig(), None)
 
 
+def test_detect_draws_the_crops_that_collection_uses(tmp_path, debug_detector, debug_detector_dir, capsys):
+    """`swim detector detect --crops`: G's crop of each region.part, the same the robot's episode starts with."""
+    import json
+
+    from PIL import Image
+
+    from swim.agents.perception import robot_for
+    from swim.agents.region import RegionConfig, task_region
+    from swim.cli.main import main
+    from swim.sim.env import render_goal
+    from swim.sim.tasks.base import get_task
+
+    out = tmp_path / "crops.png"
+    assert main(["detector", "detect", "--detector", str(debug_detector_dir), "--task", "drawer", "--seed", "90001",
+                 "--crops", "--json", "--out", str(out)]) == 0
+    crops = json.loads(capsys.readouterr().out)["crops"]
+    goal = render_goal(get_task("drawer"), 90001, 64)["rgb"]
+    with robot_for("drawer", 64, RegionConfig(), debug_detector) as robot:
+        obs = robot.reset(seed=90001)
+        for part in ("object", "goal"):
+            assert np.allclose(crops[f"part = {part}"], task_region(obs, goal, RegionConfig(part=part)), atol=1e-4)
+    assert crops["part = object"] != crops["part = goal"]
+    side = debug_detector.input_size * max(1, 384 // debug_detector.input_size)
+    assert Image.open(out).size == (2 * side, side)  # the view and the goal image
+    assert main(["detector", "detect", "--detector", str(debug_detector_dir), "--image", str(out), "--objects",
+                 "knife", "--crops"]) == 2  # crops need a task's goal image
+
+
 @pytest.mark.slow
 def test_the_quick_detector_boxes_held_out_worlds(tmp_path):
     """The quick preset's detector (about 2 minutes on 2 cores): hit rate >= 0.9 at IoU 0.5 on held-out worlds."""
