@@ -164,7 +164,8 @@ def test_swim_run_debug_end_to_end(tmp_path):
     assert res["precision"]["affordance_training"]["requested"] == "float32"
     # G's crop comes from the learned detector, which sees pixels only: named, in the summary too, with its quality
     assert res["stand_ins"]["region"]["source"] == "learned" and res["stand_ins"]["region"]["privileged"] is False
-    assert "from the camera's pixels" in res["summary"]
+    assert res["stand_ins"]["region"]["part"] == "goal"  # debug centres it on the part the goal shows moved
+    assert "from the camera's pixels" in res["summary"] and "where the goal image differs most" in res["summary"]
     assert 0.0 <= res["detector"]["hit_rate"] <= 1.0 and res["detector"]["objects"] > 0
     assert set(res["detector"]["per_task"]) == {"cabinet", "drawer"}
     assert res["settings"]["versions"]["torch"] == torch.__version__ and res["settings"]["versions"]["mujoco"]

@@ -74,7 +74,7 @@ class RegionConfig(Config):
         return self.source in DETECTORS + ("truth",)
 
     def describe(self) -> dict[str, object]:
-        """What results record about G's crop: the source, whether it is privileged, and in words."""
+        """What results record about G's crop: the source, the part of its box, whether it is privileged, in words."""
         words = {"learned": "a detector learned from labelled simulator renders boxes the task's whole object from "
                             "the camera's pixels (no simulator state)",
                  "open_vocab": "an open-vocabulary detector (OWLv2 / Grounding DINO) boxes the task's whole object "
@@ -83,7 +83,9 @@ class RegionConfig(Config):
                           "(privileged, an ablation)",
                  "goal": "where the goal image differs from the view (no simulator state)",
                  "none": "the whole image (no detector)"}[self.source]
-        return {"source": self.source, "privileged": self.privileged, "what": words}
+        if self.uses_boxes and self.part == "goal":
+            words += ", the crop centred on the part of the box where the goal image differs most"
+        return {"source": self.source, "part": self.part, "privileged": self.privileged, "what": words}
 
 
 def goal_difference(rgb: np.ndarray, goal: np.ndarray, threshold: int) -> np.ndarray:
