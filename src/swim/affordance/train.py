@@ -9,7 +9,6 @@ averaged by DDP); only rank 0 writes.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Callable
 
@@ -24,18 +23,9 @@ from swim.data.lock import claim
 from swim.progress import progress_bar
 from swim.training import checkpoint, distributed
 from swim.training.contract import CHECKPOINT, TrainResult, check_resumable, checkpoint_dir
-from swim.training.metrics import MetricsWriter, WindowMeans
+from swim.training.metrics import MetricsWriter, WindowMeans, log_progress
 from swim.training.rng import seed_everything
-
-
-def learning_rate(step: int, config: AffordanceConfig) -> float:
-    """Linear warm-up over 5% of the steps, then cosine decay to 10% of ``train.lr``."""
-    t = config.train
-    warm = max(1, t.steps // 20)
-    if step < warm:
-        return t.lr * (step + 1) / warm
-    frac = (step - warm) / max(1, t.steps - warm)
-    return t.lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, frac))))
+from swim.training.schedule import warmup_cosine
 
 
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -104,7 +94,7 @@ def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: i
             task = bar.add_task("train G", total=t.steps, completed=start, status="")
             for batch in loader:
                 batch = _to(batch, info.device)
-                lr = learning_rate(step, config)
+                lr = warmup_cosine(step, t.steps, t.lr, 0.1)
                 for group in optimizer.param_groups:
                     group["lr"] = lr
                 with P.autocast(precision["resolved"], info.device):
@@ -116,12 +106,7 @@ def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: i
                 optimizer.step()
                 step += 1
                 window.add({**{f"train/loss/{k}": v.detach() for k, v in terms.items()}, "train/grad_norm": grad_norm})
-                if step % t.log_every == 0 or step == t.steps:
-                    last = window.means(**{"train/lr": lr})
-                    metrics.write(step, last)
-                    bar.update(task, completed=step, status=f"loss {last['train/loss/total']:.4f}")
-                else:
-                    bar.update(task, completed=step)
+                last = log_progress(step, t.steps, t.log_every, window, metrics, bar, task, lr, digits=4) or last
                 if info.is_main and (step % t.checkpoint_every == 0 or step == t.steps):
                     checkpoint.save(ckpt, config=config, model=model, optimizer=optimizer, step=step)
                 distributed.barrier(info)

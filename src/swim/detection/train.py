@@ -7,7 +7,6 @@ is small (about 0.1 GFLOP an image at 128 px): it trains in float32 on any CPU.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Callable
 
@@ -24,18 +23,9 @@ from swim.detection.model import BoxNet
 from swim.progress import progress_bar
 from swim.training import checkpoint
 from swim.training.contract import CHECKPOINT, TrainResult, check_resumable, checkpoint_dir
-from swim.training.metrics import MetricsWriter, WindowMeans
+from swim.training.metrics import MetricsWriter, WindowMeans, log_progress
 from swim.training.rng import seed_everything
-
-
-def learning_rate(step: int, config: DetectorConfig) -> float:
-    """Linear warm-up over 5% of the steps, then cosine decay to 5% of ``train.lr``."""
-    t = config.train
-    warm = max(1, t.steps // 20)
-    if step < warm:
-        return t.lr * (step + 1) / warm
-    frac = (step - warm) / max(1, t.steps - warm)
-    return t.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(1.0, frac))))
+from swim.training.schedule import warmup_cosine
 
 
 def train(config: DetectorConfig, renders: str | Path, out: str | Path, *, stop_after: int | None = None,
@@ -79,7 +69,7 @@ def _train(config: DetectorConfig, data: dict[str, np.ndarray], out: Path, stop_
                 idx = torch.randint(len(images), (t.batch_size,), generator=gen)
                 x, b, v = augment(images[idx], boxes[idx], visible[idx], t, gen)
                 terms = losses(model(x), targets(b, v, mc.output_size, t.heatmap_sigma), v, t.scale_size)
-                lr = learning_rate(step, config)
+                lr = warmup_cosine(step, t.steps, t.lr, 0.05)
                 for group in optimizer.param_groups:
                     group["lr"] = lr
                 optimizer.zero_grad(set_to_none=True)
@@ -87,12 +77,7 @@ def _train(config: DetectorConfig, data: dict[str, np.ndarray], out: Path, stop_
                 optimizer.step()
                 step += 1
                 window.add({f"train/loss/{k}": val.detach() for k, val in terms.items()})
-                if step % t.log_every == 0 or step == t.steps:
-                    last = window.means(**{"train/lr": lr})
-                    metrics.write(step, last)
-                    bar.update(task, completed=step, status=f"loss {last['train/loss/total']:.3f}")
-                else:
-                    bar.update(task, completed=step)
+                last = log_progress(step, t.steps, t.log_every, window, metrics, bar, task, lr) or last
                 if step % t.checkpoint_every == 0 or step == t.steps:
                     checkpoint.save(ckpt, config=config, model=model, optimizer=optimizer, step=step, extra={"names": names})
     finally:

@@ -6,7 +6,7 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
 from swim.atomic import atomic_write_text
 from swim.errors import NonFiniteError
@@ -77,6 +77,19 @@ class MetricsWriter:
         if self._tb is not None:
             self._tb.close()
             self._tb = None
+
+
+def log_progress(step: int, steps: int, every: int, window: WindowMeans, metrics: MetricsWriter, bar: Any,
+                 task: Any, lr: float, digits: int = 3) -> dict[str, float] | None:
+    """Every ``every`` steps and at the last one: ``window``'s means (with ``train/lr``) written to ``metrics`` and
+    shown as the progress ``bar``'s status, and returned; between, the bar advances and None is returned."""
+    if step % every == 0 or step == steps:
+        means = window.means(**{"train/lr": lr})
+        metrics.write(step, means)
+        bar.update(task, completed=step, status=f"loss {means['train/loss/total']:.{digits}f}")
+        return means
+    bar.update(task, completed=step)
+    return None
 
 
 def _step(line: str) -> float:
