@@ -69,7 +69,8 @@ def run_stages(ctx: RunContext) -> RunState:
     videos = human_video(ctx).path
     clips = extract_clips(ctx, videos).path
     state = RunState(human_video=videos, clips=clips, affordance=train_affordance(ctx, clips).path,
-                     pretrain=pretrain(ctx, clips).path, detector=train_detector(ctx).path)
+                     pretrain=pretrain(ctx, clips).path,
+                     detector=train_detector(ctx).path if ctx.config.agent.region.source == "learned" else None)
     for actions in dict.fromkeys(["affordance"] + [KINDS[a].actions for a in ctx.config.agents]):
         state.collections[actions] = collect(ctx, state.affordance, state.detector, actions)
     for k in range(ctx.config.continual_rounds + 1):

@@ -54,7 +54,10 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
 
 
 def _detector_quality(state: RunState) -> dict[str, Any]:
-    """The learned detector's held-out box quality (hit rate at IoU >= 0.5, centre error), from its stage."""
+    """The learned detector's held-out box quality (hit rate at IoU >= 0.5, centre error), from its stage; empty
+    where the run trained none (G's region reads no detector)."""
+    if state.detector is None:
+        return {}
     summary = json.loads((state.detector / "stage.json").read_text()).get("summary", {})
     return summary.get("heldout", {})
 

@@ -88,7 +88,7 @@ def _pretrain(ctx: RunContext, clips: Path, folder: Path) -> dict[str, Any]:
     return {"step": r.step, **r.metrics, "precision": r.precision}
 
 
-def collect(ctx: RunContext, affordance: Path, detector: Path, actions: str = "affordance") -> dict[str, Done]:
+def collect(ctx: RunContext, affordance: Path, detector: Path | None, actions: str = "affordance") -> dict[str, Done]:
     """Each task's reward-free episodes with G's proposals (``actions`` "affordance"; G in ``affordance``) or, for the
     ``pix`` agents, with pixels uniform in the crop (``cartesian``: Cartesian deltas after a grasp at its centre), in
     the same worlds, G's region from the detector in ``detector``: one stage per task."""
@@ -103,12 +103,12 @@ def collect(ctx: RunContext, affordance: Path, detector: Path, actions: str = "a
     return out
 
 
-def _detector_key(ctx: RunContext, detector: Path) -> dict[str, str]:
+def _detector_key(ctx: RunContext, detector: Path | None) -> dict[str, str]:
     """What a stage that acts adds to its key for the detector it sees through (nothing where the region uses none)."""
-    return {"detector": ctx.rel(detector)} if ctx.config.agent.region.source == "learned" else {}
+    return {"detector": ctx.rel(detector)} if detector is not None else {}
 
 
-def _collect(ctx: RunContext, task: str, actions: str, affordance: Path, detector: Path, folder: Path) -> dict[str, Any]:
+def _collect(ctx: RunContext, task: str, actions: str, affordance: Path, detector: Path | None, folder: Path) -> dict[str, Any]:
     c = ctx.config
     # the collection policies are registered by their action space's name (swim.agents.policy)
     source = {"affordance": ctx.affordance(affordance)} if actions == "affordance" else {"sample": c.affordance.sample}
@@ -168,7 +168,7 @@ def _task_head(ctx: RunContext, model: Path, roots: list[Path], labels: list[Pat
 
 
 def deploy(ctx: RunContext, kind: AgentKind, task: str, round_: int, model: Path | None, rd: list[Path],
-           affordance: Path, detector: Path, practice: bool = False) -> Done:
+           affordance: Path, detector: Path | None, practice: bool = False) -> Done:
     """The trials of agent ``kind`` in ``task`` in round ``round_``, planning through the W in ``model`` (None: a BC
     agent) over the episodes in ``rd``, with G from ``affordance`` looking where the detector in ``detector`` boxes the task's object: its evaluation (every round in the same worlds) or,
     with ``practice``, its practice trials in the round's own fresh worlds (:func:`~swim.agents.deploy.trial_seed`)."""
@@ -181,7 +181,7 @@ def deploy(ctx: RunContext, kind: AgentKind, task: str, round_: int, model: Path
 
 
 def _deploy(ctx: RunContext, kind: AgentKind, task: str, seed0: int, model: Path | None, rd: list[Path],
-            affordance: Path, detector: Path, folder: Path) -> dict[str, Any]:
+            affordance: Path, detector: Path | None, folder: Path) -> dict[str, Any]:
     c = ctx.config
     episodes = list(EpisodeDataset(*rd))
     shutil.rmtree(folder / "episodes", ignore_errors=True)  # trials of an interrupted attempt are redone

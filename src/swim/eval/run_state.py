@@ -45,7 +45,7 @@ class RunState:
     clips: Path  # the affordance clips extracted from the human video
     affordance: Path  # G
     pretrain: Path  # W pre-trained on the clips
-    detector: Path  # the learned detector (its renders, weights and held-out quality)
+    detector: Path | None  # the learned detector (its renders, weights, held-out quality); None: the region uses none
     collections: dict[str, dict[str, Done]] = field(default_factory=dict)  # reward-free episodes per action space, task
     rounds: list[Round] = field(default_factory=list)
 
@@ -98,14 +98,14 @@ class RunContext:
             self._goals = GoalCache()
         return self._goals
 
-    def detector(self, path: Path) -> Any:
+    def detector(self, path: Path | None) -> Any:
         """The detector G's region asks for (``agent.region.source``): the learned one in its stage folder ``path``,
         loaded once; None where the region uses none (the stand-in, the goal difference, the whole image)."""
         source = self.config.agent.region.source
         if source == "open_vocab":
             raise StageError("swim run trains and uses the learned detector; agent.region.source = open_vocab is for a "
                              "real robot (swim collect / swim deploy --detector DIR)")
-        if source != "learned":
+        if source != "learned" or path is None:
             return None
         if path not in self._detector:
             self._detector[path] = LearnedDetector.load(path)
