@@ -43,6 +43,7 @@ from swim.errors import UserError
 from swim.eval import stage_names as names
 from swim.eval.run_config import RunConfig, robots_of
 from swim.features import make_backend
+from swim.hardware.detecting import detect_in
 from swim.planning import GoalObjective
 from swim.sim.env import SwimEnv
 from swim.sim.executor import Executor
@@ -138,9 +139,8 @@ def trial_funnel(agents: Mapping[str, Any], replay: Replayer, env: Any, seed: in
     ``backend``: the reward labels' feature space (:mod:`swim.features`), for the ``real`` AUCs; ``detector``: what
     boxes the task's object from the camera's frame for G's region (None: the env's own boxes, or none)."""
     obs, _ = env.reset(seed=seed)
-    if detector is not None:  # as swim.hardware.detecting does it for the trials
-        frame = env.world.camera_rgb(int(detector.input_size) or obs["rgb"].shape[0])
-        obs = {**obs, "detection": detector.detect(frame, env.task.objects).boxes}
+    if detector is not None:  # as the trials' robot sees it
+        obs = {**obs, "detection": detect_in(detector, env.world.camera_rgb, obs["rgb"].shape[0], env.task.objects).boxes}
     goal = env.goal_image()
     spec = env.robot_spec
     first = next(iter(agents.values()))

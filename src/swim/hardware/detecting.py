@@ -12,11 +12,11 @@ empty, or the boxes of other names are refused naming the detector, before any c
 from __future__ import annotations
 
 from types import TracebackType
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from swim.detection.base import check_names, checked_detections
+from swim.detection.base import Detections, check_names, checked_detections
 from swim.hardware.robot import Feature, Robot
 
 
@@ -48,9 +48,7 @@ class DetectingRobot:
 
     def reset(self, seed: int) -> dict[str, np.ndarray]:
         obs = self._robot.reset(seed)
-        size = int(getattr(self.detector, "input_size", 0)) or obs["rgb"].shape[0]
-        found = self.detector.detect(self._robot.detector_frame(size), self.names)
-        self.last_detections = checked_detections(found, self.names, self.detector)  # a plug-in's too
+        self.last_detections = detect_in(self.detector, self._robot.detector_frame, obs["rgb"].shape[0], self.names)
         self._boxes = self.last_detections.boxes
         return self._with(obs)
 
@@ -61,6 +59,13 @@ class DetectingRobot:
         if self._boxes is None:
             raise RuntimeError("DetectingRobot.observe called before reset(seed)")
         return {**obs, "detection": self._boxes.copy()}
+
+
+def detect_in(detector: Any, frame: Callable[[int], np.ndarray], image_size: int, names: Sequence[str]) -> Detections:
+    """``detector``'s checked answer for ``names`` on ``frame(size)``, the camera's frame at the detector's
+    ``input_size`` (its own resolution for a detector that takes any: ``image_size``, the models' frame side)."""
+    found = detector.detect(frame(int(getattr(detector, "input_size", 0)) or image_size), names)
+    return checked_detections(found, names, detector)  # a plug-in's too
 
 
 def with_detector(robot: Robot, detector: Any, names: Sequence[str]) -> Robot:
