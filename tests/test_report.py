@@ -7,6 +7,7 @@ import tempfile
 import pytest
 
 from swim.eval.report import write_report
+from swim.eval.summary import terminal_summary
 from swim.stats import sign_test, success_summary, wilson_interval
 
 
@@ -51,6 +52,26 @@ def test_report_files(tmp_path):
     one = {**_results(), "continual": _results()["continual"][:1]}  # a run without continual rounds (quick)
     assert "continual.png" not in write_report(tmp_path / "rep3", one).read_text()
     assert not (tmp_path / "rep3" / "continual.png").exists()
+
+
+def test_terminal_summary_tabulates_every_agent_and_flags_privileged_crops():
+    res = {**_results(), "baselines": {"bc_affordance": {t: {**success_summary([False, False, True, False])} for t in ("cabinet", "knife")}},
+           "stand_ins": {"region": {"what": "the simulator's segmentation", "privileged": True}}}
+    res["continual"][1]["paired"] = {"cabinet": {"gained": 2, "lost": 1}, "knife": {"gained": 1, "lost": 0}}
+    text = terminal_summary(res, "r/index.html")
+    lines = text.splitlines()
+    header = next(line for line in lines if line.startswith("task"))
+    assert header.split() == ["task", "swim", "bc_affordance"]
+    cabinet = next(line for line in lines if line.startswith("cabinet"))
+    lo, hi = res["tasks"]["cabinet"]["ci95"]
+    assert f"0.75 ({lo:.2f}-{hi:.2f})" in cabinet and "0.25" in cabinet
+    assert next(line for line in lines if line.startswith("mean")).split() == ["mean", "0.75", "0.25"]
+    assert "round 1 0.75 (+3 -1)" in text and "PRIVILEGED" in text and lines[-1] == "report: r/index.html"
+    # pooled over seeds: the per-seed means and the sign test's p
+    res["mean_per_seed"] = {"swim": [0.5, 1.0], "bc_affordance": [0.25, 0.25]}
+    res["continual"][1]["paired"] = {"gained": 3, "lost": 1, "sign_test_p": 0.625}
+    text = terminal_summary(res, "r/index.html")
+    assert "0.75 (seeds 0.50, 1.00)" in text and "(+3 -1, p = 0.62)" in text
 
 
 def _chromium() -> str | None:

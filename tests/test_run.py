@@ -180,5 +180,9 @@ def test_swim_run_debug_end_to_end(tmp_path):
                               (report / "index.html").as_uri()], capture_output=True, text=True, timeout=120).stdout
         n = len(list(report.glob("*.png")))
         assert f'data-images-loaded="{n}/{n}"' in dom
+    # the terminal shows the success per task and the report's path once
+    rate = res["tasks"]["cabinet"]["success_rate"]
+    assert any(line.startswith("cabinet") and f"{rate:.2f}" in line for line in out.stdout.splitlines()), out.stdout[-2000:]
+    assert out.stdout.count("report: ") == 1 and out.stdout.rstrip().endswith(str(report / "index.html"))
     rerun = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert rerun.returncode == 0 and "running" not in rerun.stdout  # every stage cached

@@ -45,6 +45,7 @@ from swim.eval.run_config import RunConfig, robots_of
 from swim.eval.run_stages import (collect, deploy, extract_clips, finetune, human_video, label, pretrain, task_head,
                                   train_affordance, train_detector)
 from swim.eval.run_state import Round, RunContext, RunState
+from swim.eval.summary import terminal_summary
 
 #: the agent that the continual rounds improve
 CONTINUAL = KINDS["swim"]
@@ -58,8 +59,9 @@ def run(config: RunConfig, out: str | Path, log: Callable[[str], None] = print, 
         config.save(ctx.out / "config.json")
         start = time.perf_counter()
         state = run_stages(ctx)
-        page = write_report(ctx.out / "report", run_results(ctx, state, time.perf_counter() - start), run_pictures(ctx, state))
-    log(f"report: {page}")
+        results = run_results(ctx, state, time.perf_counter() - start)
+        page = write_report(ctx.out / "report", results, run_pictures(ctx, state))
+    log(terminal_summary(results, page))
     return page
 
 

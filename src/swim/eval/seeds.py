@@ -21,6 +21,7 @@ from swim.eval.run_config import RunConfig
 from swim.eval.plotting import pyplot, save_figure
 from swim.eval.report import write_report
 from swim.eval.results import load_results
+from swim.eval.summary import terminal_summary
 from swim.stats import sign_test, wilson_interval
 
 
@@ -139,5 +140,6 @@ def _run_seeds(config: RunConfig, seeds: list[int], out: Path, log: Callable[[st
     caption = ("Each agent's success per task pooled over the seeds' trials (bars) and each seed's own rate (dots); "
                f"every seed's full report is in {', '.join(folder_of(s) + '/report' for s in seeds)}.")
     page = write_report(out / "report", results, {picture.name: (picture, caption)})
-    log(f"report: {page}")
+    log(f"=== seeds {', '.join(map(str, seeds))} pooled")
+    log(terminal_summary(results, page))
     return page

@@ -36,7 +36,7 @@ def _run(args: argparse.Namespace) -> int:
             raise UserError("give either --table1 (every agent) or --set agents=..., not both")
         cfg = cfg.with_overrides({"agents": ",".join(AGENTS)})
     if args.seeds is None:
-        page = run(cfg, args.out)
+        run(cfg, args.out)  # ends by printing the success table and the report's path
     else:
         if any(s.partition("=")[0].strip() == "seed" for s in args.set):
             raise UserError("give the seeds with --seeds only, not also --set seed=...")
@@ -44,6 +44,5 @@ def _run(args: argparse.Namespace) -> int:
             seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
         except ValueError:
             raise UserError(f"--seeds {args.seeds!r}: give integers separated by commas, e.g. --seeds 0,1,2") from None
-        page = run_seeds(cfg, seeds, args.out)
-    print(f"report: {page}")
+        run_seeds(cfg, seeds, args.out)
     return 0
