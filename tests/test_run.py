@@ -184,5 +184,6 @@ def test_swim_run_debug_end_to_end(tmp_path):
     rate = res["tasks"]["cabinet"]["success_rate"]
     assert any(line.startswith("cabinet") and f"{rate:.2f}" in line for line in out.stdout.splitlines()), out.stdout[-2000:]
     assert out.stdout.count("report: ") == 1 and out.stdout.rstrip().endswith(str(report / "index.html"))
+    assert f"agent: {tmp_path / 'run' / 'agent'}" in out.stdout and (tmp_path / "run" / "agent" / "manifest.json").is_file()
     rerun = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert rerun.returncode == 0 and "running" not in rerun.stdout  # every stage cached

@@ -7,6 +7,7 @@ is small (about 0.1 GFLOP an image at 128 px): it trains in float32 on any CPU.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Callable
 
@@ -107,7 +108,7 @@ def load(directory: str | Path) -> tuple[BoxNet, DetectorConfig]:
     except ConfigError as exc:
         state = directory / checkpoint.STATE
         try:
-            other = f"no {checkpoint.STATE}" if not state.exists() else \
+            other = f"no {checkpoint.STATE}" if not state.exists() and not (directory / NAMES).is_file() else \
                 f"{checkpoint.STATE} holds no object 'names'" if _names(directory) is None else ""
         except checkpoint.CheckpointError:
             other = ""  # state.pt is damaged too: the config's error comes first
@@ -128,9 +129,20 @@ def load(directory: str | Path) -> tuple[BoxNet, DetectorConfig]:
     return model.eval(), config
 
 
+#: the object names beside the weights where a folder holds no optimiser state (an agent folder: swim.agent)
+NAMES = "names.json"
+
+
 def _names(directory: Path) -> list[str] | None:
-    """The object names a detector checkpoint keeps in its state.pt; None when it holds none (a checkpoint of G or
-    W). A missing or damaged state.pt raises read_state's CheckpointError naming it."""
-    names = checkpoint.read_state(directory)["extra"].get("names")
+    """The object names a detector checkpoint keeps in its state.pt (or in names.json beside the weights, where the
+    folder has no state.pt); None when it holds none (a checkpoint of G or W). A missing or damaged state.pt raises
+    read_state's CheckpointError naming it."""
+    if (directory / NAMES).is_file() and not (directory / checkpoint.STATE).exists():
+        try:
+            names = json.loads((directory / NAMES).read_text())
+        except ValueError:
+            raise DetectionError(f"{directory / NAMES}: not JSON; the folder is damaged: {GIVE_A_DETECTOR}") from None
+    else:
+        names = checkpoint.read_state(directory)["extra"].get("names")
     ok = isinstance(names, list) and names and all(isinstance(n, str) and n.strip() for n in names)
     return list(names) if ok else None

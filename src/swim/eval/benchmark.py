@@ -39,6 +39,7 @@ from typing import Callable
 
 from swim.agents.kinds import KINDS, AgentKind
 from swim.data.lock import claim
+from swim.eval.export import export_agent
 from swim.eval.report import write_report
 from swim.eval.results import run_pictures, run_results
 from swim.eval.run_config import RunConfig, robots_of
@@ -51,6 +52,10 @@ from swim.eval.summary import terminal_summary
 CONTINUAL = KINDS["swim"]
 
 
+#: the folder of a run that holds SWIM's agent of the last round (:mod:`swim.agent`), ready for ``swim deploy --agent-dir``
+AGENT_FOLDER = "agent"
+
+
 def run(config: RunConfig, out: str | Path, log: Callable[[str], None] = print, fail_at: str | None = None) -> Path:
     """Run (or resume) every stage of ``config`` in ``out``, held against a second run there; returns the report's
     page. ``fail_at`` (tests): raise inside that stage, after its work, before it is marked done."""
@@ -61,7 +66,8 @@ def run(config: RunConfig, out: str | Path, log: Callable[[str], None] = print, 
         state = run_stages(ctx)
         results = run_results(ctx, state, time.perf_counter() - start)
         page = write_report(ctx.out / "report", results, run_pictures(ctx, state))
-    log(terminal_summary(results, page))
+        agent = export_agent(ctx.out, ctx.out / AGENT_FOLDER, replace=True) if "swim" in config.agents else None
+    log(terminal_summary(results, page, agent))
     return page
 
 

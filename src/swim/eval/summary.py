@@ -29,10 +29,10 @@ def _paired(paired: Mapping[str, Any] | None) -> str:
     return f" (+{paired['gained']} -{paired['lost']}{p})"
 
 
-def terminal_summary(results: Mapping[str, Any], page: str | Path) -> str:
+def terminal_summary(results: Mapping[str, Any], page: str | Path, agent: str | Path | None = None) -> str:
     """A fixed-width table of ``results`` (``results.json`` of one run or of ``--seeds``): one row per task, one
     column per agent (round 0's success with its Wilson 95% interval), a mean row (per seed too where there are
-    several), SWIM after each continual round, the source of G's crop and the report's path."""
+    several), SWIM after each continual round, the source of G's crop, the report's path and the agent folder's."""
     baselines = results.get("baselines", {})
     agents = {"swim": results["tasks"], **{a: baselines[a] for a in AGENTS if a in baselines}}
     tasks = list(results["tasks"])
@@ -60,5 +60,7 @@ def terminal_summary(results: Mapping[str, Any], page: str | Path) -> str:
     region = results.get("stand_ins", {}).get("region")
     if region:
         out.append(f"G's crop: {region['what']}" + (" [PRIVILEGED: simulator truth]" if region.get("privileged") else ""))
+    if agent is not None:
+        out.append(f"agent: {agent} (its last round; deploy it with `swim deploy --agent-dir {agent} --task TASK`)")
     out.append(f"report: {page}")
     return "\n".join(out)

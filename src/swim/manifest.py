@@ -1,0 +1,68 @@
+"""sha256 manifests of written folders: ``manifest.json`` lists each file's size and sha256, so that a reader finds a
+flipped byte that safetensors (which checks its header only) and numpy would load without a word.
+
+A writer calls :func:`write_manifest` last, inside the folder's atomic write; a reader calls :func:`check_manifest`
+before it loads anything. Files beside those listed (a user's notes) are not checked.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+from swim.atomic import atomic_write_text, is_temporary
+from swim.errors import SwimError
+
+MANIFEST = "manifest.json"
+_CHUNK = 1 << 20
+
+
+class ManifestError(SwimError, ValueError):
+    """A folder whose files do not match its manifest: missing, truncated or changed since it was written."""
+
+
+def digest(path: str | Path) -> str:
+    """The sha256 of a file's bytes, as hex."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(_CHUNK), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(folder: str | Path) -> dict[str, dict[str, Any]]:
+    """Record the size and sha256 of every file under ``folder`` (but temporaries and the manifest itself) in
+    ``folder/manifest.json``; returns the entries, by path relative to ``folder``."""
+    folder = Path(folder)
+    files = {p.relative_to(folder).as_posix(): p for p in sorted(folder.rglob("*"))
+             if p.is_file() and p.name != MANIFEST and not any(is_temporary(q) for q in p.relative_to(folder).parts)}
+    entries = {rel: {"size": p.stat().st_size, "sha256": digest(p)} for rel, p in files.items()}
+    atomic_write_text(folder / MANIFEST, json.dumps({"files": entries}, indent=1, sort_keys=True) + "\n")
+    return entries
+
+
+def check_manifest(folder: str | Path) -> dict[str, dict[str, Any]]:
+    """Raise :class:`ManifestError` naming the first file of ``folder`` that is missing or differs from its manifest
+    (size, then sha256); returns the entries."""
+    folder = Path(folder)
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise ManifestError(f"{path}: missing; the folder was not written completely, or not by swim: write it again")
+    try:
+        entries = json.loads(path.read_text())["files"]
+        assert isinstance(entries, dict)
+    except Exception:
+        raise ManifestError(f"{path}: not a swim manifest (JSON with 'files'); the folder is damaged: write it again") from None
+    for rel, want in entries.items():
+        f = folder / rel
+        if not f.is_file():
+            raise ManifestError(f"{f}: missing (listed in {MANIFEST}); copy the whole folder again")
+        if f.stat().st_size != want["size"]:
+            raise ManifestError(f"{f}: {f.stat().st_size} bytes where {MANIFEST} says {want['size']}; it is truncated or "
+                                "changed: copy the folder again")
+        if digest(f) != want["sha256"]:
+            raise ManifestError(f"{f}: its sha256 differs from {MANIFEST}: the file changed after it was written (a "
+                                "flipped byte, an edit); copy the folder again")
+    return entries
