@@ -79,3 +79,16 @@ def observe_boxes(debug_detector):
         frame = env.world.camera_rgb(debug_detector.input_size)
         return {**obs, "detection": debug_detector.detect(frame, env.task.objects).boxes}
     return add
+
+
+@pytest.fixture(scope="session")
+def debug_run(tmp_path_factory):
+    """A finished debug `swim run` of SWIM in the cabinet (two trials, no continual round), with the agent folder it
+    wrote in ``agent/``."""
+    from swim.eval.benchmark import run
+    from swim.eval.run_config import RunConfig
+
+    out = tmp_path_factory.mktemp("run")
+    cfg = RunConfig.preset("debug").with_overrides({"tasks": "cabinet", "agents": "swim", "continual_rounds": "0"})
+    run(cfg, out, log=lambda m: None)
+    return out

@@ -13,9 +13,7 @@ from swim.agent import load  # noqa: E402
 from swim.agent.episodes import read_episodes, write_episodes  # noqa: E402
 from swim.cli.main import main  # noqa: E402
 from swim.data.episodes import EpisodeDataset  # noqa: E402
-from swim.eval.benchmark import run  # noqa: E402
 from swim.eval.export import export_agent as export  # noqa: E402
-from swim.eval.run_config import RunConfig  # noqa: E402
 from swim.manifest import ManifestError, check_manifest, write_manifest  # noqa: E402
 
 
@@ -47,15 +45,6 @@ def test_manifest_finds_a_flipped_byte_a_truncated_and_a_missing_file(tmp_path):
     (tmp_path / "manifest.json").unlink()
     with pytest.raises(ManifestError, match="manifest.json: missing"):
         check_manifest(tmp_path)
-
-
-@pytest.fixture(scope="module")
-def debug_run(tmp_path_factory):
-    """A finished debug run of SWIM in the cabinet (two trials, no continual round) and the agent folder it wrote."""
-    out = tmp_path_factory.mktemp("run")
-    cfg = RunConfig.preset("debug").with_overrides({"tasks": "cabinet", "agents": "swim", "continual_rounds": "0"})
-    run(cfg, out, log=lambda m: None)
-    return out
 
 
 def test_episodes_round_trip_through_safetensors_and_json(debug_run, tmp_path):
