@@ -1,7 +1,7 @@
 #!/bin/bash
 # Which of a continual round's two changes moves SWIM's success: the aggregated R_D (the evaluation's episodes
 # joined to the collected ones) or W's extra fine-tuning on it? Deploys the four combinations of (round-0 or
-# round-1 W) x (collected or aggregated R_D) from a finished `swim run` folder, 25 trials each (docs/run.md).
+# round-1 W) x (collected or aggregated R_D) from a finished `swim run` folder, 25 trials each (docs/run-log.md).
 #
 #   bash benchmarks/continual_ablation.sh RUN ROBOT TASK...     e.g.
 #   bash benchmarks/continual_ablation.sh runs/quick3/seed-0 stretch dishwasher drawer

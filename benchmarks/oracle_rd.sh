@@ -1,7 +1,7 @@
 #!/bin/bash
 # What limits SWIM's success when the data is not the problem: R_D = 25 successful (oracle) episodes per task,
 # W fine-tuned on them from a pre-trained W, then SWIM (GMM + G proposals, CEM through W), SWIM with GMM
-# proposals only, and BC-Affordance, 25 trials each at the quick planning sizes (docs/run.md).
+# proposals only, and BC-Affordance, 25 trials each at the quick planning sizes (docs/run-log.md).
 #
 #   bash benchmarks/oracle_rd.sh PRETRAINED_W G OUT [TASK...]      e.g. with a `swim run` folder R:
 #   bash benchmarks/oracle_rd.sh R/stages/pretrain R/stages/affordance /tmp/oracle cabinet drawer

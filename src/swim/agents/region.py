@@ -53,7 +53,7 @@ class RegionConfig(Config):
     part: Literal["object", "goal"] = "object"
 
     #: debug, quick and medium centre the crop on the goal's part of the object: quick, seeds 0-2 (Zen 3), SWIM 0.65 ->
-    #: 0.70, the drawer 0.00 -> 0.65, the cabinet 0.57 -> 0.36 (docs/run.md); paper keeps the paper's whole-object crop
+    #: 0.70, the drawer 0.00 -> 0.65, the cabinet 0.57 -> 0.36 (docs/run-log.md); paper keeps the paper's whole-object crop
     PRESETS = {"debug": {"part": "goal"}, "quick": {"part": "goal"}, "paper": {}}
 
     def validate(self) -> None:

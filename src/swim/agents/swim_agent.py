@@ -53,7 +53,7 @@ class AgentConfig(Config):
     region: RegionConfig = RegionConfig()  # where G looks (collection and deployment)
     plan_length: int = 10  # actions per plan (the oracles use 9-10; collection 9-14)
     #: replan from the frames so far (W's state filtered through them): the paper plans once; quick and medium
-    #: replan (medium, three seeds: docs/run.md)
+    #: replan (medium, three seeds: docs/run-log.md)
     closed_loop: bool = False
     #: closed loop: executed steps between two plans (1: after every step). Quick and medium replan every 3 (validation
     #: worlds, medium's W's: every 1 step 0.61, 2 0.62, 3 0.64, 4 0.62, 5 0.60; open loop 0.54)
@@ -63,7 +63,7 @@ class AgentConfig(Config):
     gmm_data: Literal["exploration", "all"] = "exploration"
     #: closed loop: when a grasp leaves the gripper empty (the robot's ``holding`` proprioception), replan at once,
     #: the new plan starting with a grasp (without it the plan's waypoints run on with nothing held). On in quick and
-    #: medium (validation worlds, medium's W's: 0.73 -> 0.81; with regrasp_radius 0.02 0.85: docs/run.md)
+    #: medium (validation worlds, medium's W's: 0.73 -> 0.81; with regrasp_radius 0.02 0.85: docs/run-log.md)
     regrasp: bool = False
     #: regrasping: proposals whose grasp lies within this distance (m) of a grasp that held nothing in this trial are
     #: left out (0: none are; 0.02 and 0.05 planned alike)

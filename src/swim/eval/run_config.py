@@ -44,7 +44,7 @@ class RunConfig(Config):
     feature_input_size: int = 224
     #: robots whose joint W plans each task with its reward head refitted to that task's episodes, the rest of W frozen
     #: (:mod:`swim.worldmodel.head`). The Stretch's joint head carries the dishwasher's rule over to the can's lid; the
-    #: Franka's tasks share one scene and plan better with the joint head (validation worlds, docs/run.md)
+    #: Franka's tasks share one scene and plan better with the joint head (validation worlds, docs/run-log.md)
     task_heads: tuple[str, ...] = ("stretch",)
     head: HeadConfig = HeadConfig()
     agent: AgentConfig = AgentConfig()
@@ -84,7 +84,7 @@ class RunConfig(Config):
     #: W (3 x 20 iterations: SWIM 0.52 -> 0.56 over three seeds), two continual rounds of 1 iteration each, each from
     #: the round before's W (medium Table 1, three seeds, the same worlds: round 2 after 1 iteration a round against 4,
     #: 64 trials gained, 27 lost, 0.89 against 0.81; in validation worlds 0.88 against 0.85; 12 a round had been worse
-    #: than 4 too), for success in about 20 minutes a seed on 2 cores (docs/run.md). G keeps quick's 60 steps: a 600-step G made success worse (seed 0: 0.44 against 0.49); 100 episodes a task instead of 40 too
+    #: than 4 too), for success in about 20 minutes a seed on 2 cores (docs/run-log.md). G keeps quick's 60 steps: a 600-step G made success worse (seed 0: 0.44 against 0.49); 100 episodes a task instead of 40 too
     #: (0.59 against 0.65 over three seeds, the same training length)
     DERIVED_PRESETS: ClassVar = {
         "medium": ("quick", {"human_clips": "200", "episodes_per_task": "40", "pretrain.train.iterations": "24",

@@ -73,9 +73,9 @@ class PlanningConfig(Config):
         "debug": {"gmm_proposals": 28, "affordance_proposals": 12, "iterations": 2, "top_trajectories": 4, "precision": "float32",
                   "compile": False, "rotation_floor": 0.5},
         # one CEM iteration and half the GMM's grasps on G's points: with quick- and medium-sized W's, refitting to W's
-        # elites exploits its errors (plan successes over 60 trials: 3 iterations 17, 1 iteration 22, + anchoring 25; docs/run.md).
+        # elites exploits its errors (plan successes over 60 trials: 3 iterations 17, 1 iteration 22, + anchoring 25; docs/run-log.md).
         # Grasp rotations that R_D's gripper rarely held with are swapped (W does not learn that they fail: medium
-        # SWIM-single, three seeds, knife 0.40 -> 0.56; docs/run.md)
+        # SWIM-single, three seeds, knife 0.40 -> 0.56; docs/run-log.md)
         "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 1, "anchor_fraction": 0.5,
                   "top_trajectories": 6, "compile": False, "rotation_floor": 0.5},
         "paper": {},

@@ -2,7 +2,7 @@
 
 A joint W's own head is trained with W on every task of its robot. It carries one task's rule over to another
 that looks alike: the Stretch's joint head learns the dishwasher's "the handle goes down as the door opens" and
-scores pushing the can's lid down as progress (docs/run.md). A planner of one task needs only that task's head, so
+scores pushing the can's lid down as progress (docs/run-log.md). A planner of one task needs only that task's head, so
 :func:`train` fits a fresh head (W's architecture, re-initialised) on W's posterior features of the task's own
 episodes and their goal-distance labels, with the encoder and the dynamics unchanged, and writes a whole W
 checkpoint in W's format (:func:`swim.worldmodel.train.load` reads it; the planner needs no other change).
