@@ -217,8 +217,8 @@ def test_bad_mapping_and_bad_roots_are_clear_errors(tmp_path, capsys):
 
 
 def test_export_then_import_round_trip(tmp_path, capsys):
-    """Episodes recorded on the fake robot (swim.hardware) exported as LeRobot v3.0 come back with the same images
-    and actions through the importer (depth and intrinsics are not part of the export)."""
+    """Episodes recorded on the fake robot (swim.hardware) exported as LeRobot v3.0 come back with the same images,
+    actions, task, camera and depth (to the millimetre) through the importer."""
     from swim.camera import Extrinsics, Intrinsics
     from swim.data.episodes import EpisodeWriter
     from swim.data.lerobot import export_lerobot
@@ -244,5 +244,14 @@ def test_export_then_import_round_trip(tmp_path, capsys):
     assert len(back) == 2
     for a, b in zip(eps, back):
         assert np.array_equal(a.rgb, b.rgb) and np.allclose(a.actions, b.actions) and b.task == "veggies"
+        assert np.array_equal(a.intrinsics.to_array(), b.intrinsics.to_array())
+        assert np.array_equal(a.extrinsics.T_base_cam, b.extrinsics.T_base_cam)
+        assert np.abs(a.depth - b.depth).max() <= 0.0005 and b.info["placeholders"] == {}
+    # the task strings are tasks.parquet's index (stored with pandas' metadata, as LeRobot writes it)
+    import pyarrow.parquet as pq
+
+    tasks = pq.read_table(tmp_path / "lr" / "meta" / "tasks.parquet")
+    assert tasks.column("__index_level_0__").to_pylist() == ["veggies"]
+    assert json.loads(tasks.schema.metadata[b"pandas"])["index_columns"] == ["__index_level_0__"]
     with pytest.raises(DataFormatError, match="exists"):
         export_lerobot(eps, tmp_path / "lr")

@@ -24,9 +24,12 @@ Mapping to our episodes:
   a = [m, theta, (p, d), dy] with one rotation angle, our reading of the authors' 8-d layout, which their
   data card does not spell out; check it against the data and override it). Entries not named are 0;
   rotations are snapped to {0, -pi/4, -pi/2} and the number of snapped entries is recorded;
-* depth is not in LeRobot data: the depth images are a constant placeholder (``depth_placeholder`` metres),
-  and so is the depth of mode-0 actions whose mapped depth is missing or 0; camera intrinsics are a
-  placeholder pinhole with ``fovy_deg``; all three are flagged in each episode's ``info["placeholders"]``;
+* depth comes from a depth-map image feature (``info.is_depth_map``: a 16-bit PNG in millimetres, as swim's
+  export and LeRobot's RealSense recordings write it) and the camera from ``observation.camera.intrinsics`` /
+  ``extrinsics`` where the dataset has them; where it does not, depth is a constant placeholder
+  (``depth_placeholder`` metres, also the depth of mode-0 actions whose mapped depth is missing or 0), the
+  intrinsics a pinhole with ``fovy_deg`` and the extrinsics the identity, each flagged in the episode's
+  ``info["placeholders"]``;
 * ``task`` from the episode's task string (or the config), ``robot`` from the config, ``success`` False
   (exploration data carries none), ``policy`` ``lerobot:<dataset name>``.
 
@@ -152,8 +155,14 @@ class LeRobotDataset:
         self.image_key = self._pick_image_key(image_key, info_path)
         self.image_kind = self.features[self.image_key].get("dtype")
 
+    @property
+    def depth_key(self) -> str | None:
+        """The depth-map ``image`` feature (``info.is_depth_map``), where the dataset has one."""
+        keys = [k for k, f in self.features.items() if f.get("dtype") == "image" and _is_depth(f)]
+        return keys[0] if keys else None
+
     def _pick_image_key(self, key: str, info_path: Path) -> str:
-        images = [k for k, f in self.features.items() if f.get("dtype") in ("image", "video")]
+        images = [k for k, f in self.features.items() if f.get("dtype") in ("image", "video") and not _is_depth(f)]
         if key:
             if key not in images:
                 raise DataFormatError(f"{info_path}: no image or video feature {key!r}; image features: {images}")
@@ -245,6 +254,11 @@ class LeRobotDataset:
         assert ep.video_file is not None
         times = ep.from_timestamp + np.asarray(rows["timestamp"], dtype=np.float64)
         return read_video_frames(ep.video_file, times, tolerance=0.5 / self.fps)
+
+
+def _is_depth(feature: dict[str, Any]) -> bool:
+    info = feature.get("info") or {}
+    return bool(info.get("is_depth_map") or info.get("video.is_depth_map"))
 
 
 def decode_image(value: Any, where: str) -> np.ndarray:
@@ -357,27 +371,43 @@ def check_sources(ds: LeRobotDataset, sources: list[SourceEpisode], cfg: LeRobot
 
 def to_episode(ds: LeRobotDataset, ep: SourceEpisode, cfg: LeRobotImportConfig) -> Episode:
     """One LeRobot episode as a swim :class:`Episode` (placeholders flagged in ``info``)."""
-    rows = ds.read_rows(ep, [ds.image_key if ds.image_kind == "image" else "timestamp", cfg.action_key])
+    camera = [k for k in (ds.depth_key, INTRINSICS_KEY, EXTRINSICS_KEY) if k in ds.features]
+    rows = ds.read_rows(ep, [ds.image_key if ds.image_kind == "image" else "timestamp", cfg.action_key, *camera])
     rgb = ds.frames(ep, rows)
+    depth = (np.stack([decode_depth(v, f"{ep.data_file}: {ds.depth_key}[{i}]") for i, v in enumerate(rows[ds.depth_key])])
+             if ds.depth_key in camera else np.full(rgb.shape[:3], cfg.depth_placeholder, dtype=np.float32))
+    if depth.shape != rgb.shape[:3]:
+        raise DataFormatError(f"{ep.data_file}: depth maps of {depth.shape[1:]} beside images of {rgb.shape[1:3]}")
     if cfg.image_size:
         from PIL import Image
 
-        rgb = np.stack([np.asarray(Image.fromarray(f).resize((cfg.image_size, cfg.image_size), Image.BILINEAR)) for f in rgb])
+        size = (cfg.image_size, cfg.image_size)
+        rgb = np.stack([np.asarray(Image.fromarray(f).resize(size, Image.BILINEAR)) for f in rgb])
+        depth = np.stack([np.asarray(Image.fromarray(d).resize(size, Image.NEAREST)) for d in depth])
     actions, n_snapped = episode_actions(rows, ep, cfg)
     H, W = rgb.shape[1:3]
+    with library_errors(DataFormatError, ep.data_file, f"the columns {INTRINSICS_KEY} / {EXTRINSICS_KEY} are damaged"):
+        intrinsics = (Intrinsics.from_array(np.asarray(rows[INTRINSICS_KEY][0], np.float64)).scaled(W, H)
+                      if INTRINSICS_KEY in camera else Intrinsics.from_fovy(cfg.fovy_deg, W, H))
+        extrinsics = Extrinsics(np.asarray(rows[EXTRINSICS_KEY][0], np.float64).reshape(4, 4)) if EXTRINSICS_KEY in camera \
+            else Extrinsics(np.eye(4))
+    placeholders = {"depth": cfg.depth_placeholder, "intrinsics_fovy_deg": cfg.fovy_deg, "extrinsics": "identity"}
+    for name, key in (("depth", ds.depth_key), ("intrinsics_fovy_deg", INTRINSICS_KEY), ("extrinsics", EXTRINSICS_KEY)):
+        if key in camera:
+            placeholders.pop(name)
     info = {
         "source": {"dataset": ds.name, "root": str(ds.root), "episode_index": ep.index, "format": ds.info.get("codebase_version")},
-        "placeholders": {"depth": cfg.depth_placeholder, "intrinsics_fovy_deg": cfg.fovy_deg, "extrinsics": "identity"},
+        "placeholders": placeholders,
         "action_map": cfg.action_map,
         "action_key": cfg.action_key,
         "rotations_snapped": n_snapped,
     }
     return Episode(
         rgb=rgb.astype(np.uint8),
-        depth=np.full(rgb.shape[:3], cfg.depth_placeholder, dtype=np.float32),
+        depth=depth.astype(np.float32),
         actions=actions,
-        intrinsics=Intrinsics.from_fovy(cfg.fovy_deg, W, H),
-        extrinsics=Extrinsics(np.eye(4)),
+        intrinsics=intrinsics,
+        extrinsics=extrinsics,
         robot=cfg.robot,
         task=cfg.task or ep.task or ds.name,
         seed=ep.index,
@@ -426,17 +456,68 @@ def import_lerobot(root: str | Path, out: str | Path, cfg: LeRobotImportConfig |
 #: the v3.0 paths the export writes (one data file, one episodes-metadata file: enough for the data sets swim makes)
 EXPORT_DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EXPORT_IMAGE_KEY = "observation.images.image"
+#: depth as LeRobot keeps depth maps: a uint16 PNG image feature in millimetres, flagged ``info.is_depth_map``
+DEPTH_KEY = "observation.images.depth"
+DEPTH_SCALE = 1000.0  # stored units per metre
+#: the camera of every frame: fx, fy, cx, cy, width, height (:class:`~swim.camera.Intrinsics`) and T_base_cam row-major
+INTRINSICS_KEY = "observation.camera.intrinsics"
+EXTRINSICS_KEY = "observation.camera.extrinsics"
+
+
+def depth_png(depth: np.ndarray) -> bytes:
+    """(H, W) metres -> a 16-bit PNG in millimetres (LeRobot's depth maps); beyond 65.535 m is clipped."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    mm = np.clip(np.round(np.asarray(depth, np.float64) * DEPTH_SCALE), 0, 65535).astype(np.uint16)
+    Image.fromarray(mm).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def decode_depth(value: Any, where: str) -> np.ndarray:
+    """A LeRobot depth-map ``image`` cell (16-bit PNG, millimetres) -> (H, W) float32 metres."""
+    from PIL import Image
+
+    data = value.get("bytes") if isinstance(value, dict) else value
+    try:
+        with Image.open(io.BytesIO(data)) as img:
+            mm = np.asarray(img, dtype=np.float64)
+    except Exception as exc:  # PIL raises many types for bad data
+        raise DataFormatError(f"{where}: cannot decode the depth map ({exc})") from exc
+    if mm.ndim != 2:
+        raise DataFormatError(f"{where}: a depth map of shape {mm.shape}, expected (H, W) 16-bit")
+    return (mm / DEPTH_SCALE).astype(np.float32)
+
+
+def tasks_table(tasks: list[str]) -> Any:
+    """``meta/tasks.parquet`` as LeRobot writes it with pandas: the task strings are the table's index (stored as
+    ``__index_level_0__`` with pandas' schema metadata), ``task_index`` its one column, so that a reader with pandas
+    (the lerobot library) looks a frame's task up by index and gets its string, not its number."""
+    import pyarrow as pa
+
+    index = "__index_level_0__"
+    meta = {"index_columns": [index],
+            "column_indexes": [{"name": None, "field_name": None, "pandas_type": "unicode", "numpy_type": "object",
+                                "metadata": {"encoding": "UTF-8"}}],
+            "columns": [{"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64",
+                         "metadata": None},
+                        {"name": None, "field_name": index, "pandas_type": "unicode", "numpy_type": "object", "metadata": None}],
+            "creator": {"library": "pyarrow", "version": pa.__version__}, "pandas_version": "2.2.3"}
+    table = pa.table({"task_index": pa.array(range(len(tasks)), pa.int64()), index: pa.array(tasks, pa.string())})
+    return table.replace_schema_metadata({b"pandas": json.dumps(meta).encode()})
 
 
 def export_lerobot(episodes: list[Episode], out: str | Path, fps: float = 10.0, name: str = "") -> Path:
     """Write ``episodes`` as a LeRobot v3.0 dataset in ``out`` (which must not exist yet); returns ``out``.
 
-    Per frame: ``observation.images.image`` (PNG bytes), ``action`` (9,) float32 in swim's layout
-    (:data:`swim.actions.NAMES`; the last frame of an episode, which has no action, gets a zero Cartesian delta),
-    ``timestamp`` (frame / ``fps``), ``frame_index``, ``episode_index``, ``index``, ``task_index``. Depth, camera
-    parameters and step outcomes have no LeRobot feature and stay in the swim episodes. Read back with
-    ``swim data import-lerobot --action-key action --action-map mode=0,roll=1,pitch=2,u=3,v=4,depth=5,dx=6,dy=7,dz=8``.
-    Checked against this module's importer only, not against the lerobot library."""
+    Per frame: ``observation.images.image`` (PNG bytes), ``observation.images.depth`` (16-bit PNG, millimetres,
+    flagged as a depth map), ``observation.camera.intrinsics`` (6,) and ``observation.camera.extrinsics`` (16,)
+    float64, ``action`` (9,) float32 in swim's layout (:data:`swim.actions.NAMES`; the last frame of an episode,
+    which has no action, gets a zero Cartesian delta), ``timestamp`` (frame / ``fps``), ``frame_index``,
+    ``episode_index``, ``index``, ``task_index``; ``meta/tasks.parquet`` keeps the task strings as its index, as
+    LeRobot does. Step outcomes stay in the swim episodes. Read back with ``swim data import-lerobot --action-key
+    action --action-map mode=0,roll=1,pitch=2,u=3,v=4,depth=5,dx=6,dy=7,dz=8``; the lerobot library reads it too
+    (``tests/test_lerobot_library.py``)."""
     import pyarrow as pa
     from PIL import Image
 
@@ -451,7 +532,8 @@ def export_lerobot(episodes: list[Episode], out: str | Path, fps: float = 10.0, 
     if any(e.rgb.shape[1:3] != (H, W) for e in episodes):
         raise DataFormatError("export-lerobot: the episodes' images differ in size; export one size at a time")
     tasks = sorted({e.task for e in episodes})
-    rows: dict[str, list[Any]] = {k: [] for k in (EXPORT_IMAGE_KEY, "action", "timestamp", "frame_index", "episode_index", "index", "task_index")}
+    rows: dict[str, list[Any]] = {k: [] for k in (EXPORT_IMAGE_KEY, DEPTH_KEY, INTRINSICS_KEY, EXTRINSICS_KEY, "action",
+                                                  "timestamp", "frame_index", "episode_index", "index", "task_index")}
     meta: dict[str, list[Any]] = {k: [] for k in ("episode_index", "tasks", "length", "data/chunk_index", "data/file_index",
                                                   "dataset_from_index", "dataset_to_index", "meta/episodes/chunk_index",
                                                   "meta/episodes/file_index")}
@@ -463,6 +545,9 @@ def export_lerobot(episodes: list[Episode], out: str | Path, fps: float = 10.0, 
             buf = io.BytesIO()
             Image.fromarray(ep.rgb[f]).save(buf, format="PNG")
             rows[EXPORT_IMAGE_KEY].append({"bytes": buf.getvalue(), "path": None})
+            rows[DEPTH_KEY].append({"bytes": depth_png(ep.depth[f]), "path": None})
+            rows[INTRINSICS_KEY].append(ep.intrinsics.to_array().tolist())
+            rows[EXTRINSICS_KEY].append(ep.extrinsics.T_base_cam.reshape(16).tolist())
             rows["action"].append(acts[f].tolist())
             rows["timestamp"].append(float(f / fps))
             rows["frame_index"].append(f)
@@ -483,6 +568,10 @@ def export_lerobot(episodes: list[Episode], out: str | Path, fps: float = 10.0, 
         "splits": {"train": f"0:{len(episodes)}"}, "data_path": EXPORT_DATA_PATH, "video_path": None,
         "features": {
             EXPORT_IMAGE_KEY: {"dtype": "image", "shape": [int(H), int(W), 3], "names": ["height", "width", "channels"]},
+            DEPTH_KEY: {"dtype": "image", "shape": [int(H), int(W), 1], "names": ["height", "width", "channels"],
+                        "info": {"is_depth_map": True, "depth_unit": "mm"}},
+            INTRINSICS_KEY: {"dtype": "float64", "shape": [6], "names": ["fx", "fy", "cx", "cy", "width", "height"]},
+            EXTRINSICS_KEY: {"dtype": "float64", "shape": [16], "names": [f"T_base_cam_{i}{j}" for i in range(4) for j in range(4)]},
             "action": {"dtype": "float32", "shape": [A.DIM], "names": list(A.NAMES)},
             "timestamp": {"dtype": "float32", "shape": [1], "names": None},
             "frame_index": scalar, "episode_index": scalar, "index": scalar, "task_index": scalar,
@@ -500,7 +589,7 @@ def export_lerobot(episodes: list[Episode], out: str | Path, fps: float = 10.0, 
         (tmp / "data" / "chunk-000").mkdir(parents=True)
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2))
         (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2))
-        pq.write_table(pa.table({"task_index": list(range(len(tasks))), "task": tasks}), tmp / "meta" / "tasks.parquet")
+        pq.write_table(tasks_table(tasks), tmp / "meta" / "tasks.parquet")
         pq.write_table(pa.table(meta), tmp / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
         pq.write_table(pa.table(rows), tmp / EXPORT_DATA_PATH.format(chunk_index=0, file_index=0))
     return out

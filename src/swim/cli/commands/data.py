@@ -30,8 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_config_args(imp, default_preset="paper")
     imp.set_defaults(func=_import_lerobot)
     exp = sub.add_parser("export-lerobot", help="write robot episodes as a LeRobot v3.0 dataset (images in parquet)",
-                         description="Episodes (simulated, or recorded on a robot) as a LeRobot v3.0 dataset: images, the 9-d "
-                         "hybrid action, timestamps, tasks. Depth and camera parameters stay in the swim episodes.")
+                         description="Episodes (simulated, or recorded on a robot) as a LeRobot v3.0 dataset that the lerobot "
+                         "library reads: RGB, depth (16-bit PNG, mm), the camera's intrinsics and extrinsics, the 9-d "
+                         "hybrid action, timestamps, task names. Step outcomes stay in the swim episodes.")
     exp.add_argument("--episodes", required=True, nargs="+", help="episode directories (swim.episodes)")
     exp.add_argument("--out", required=True, help="dataset directory to create")
     exp.add_argument("--fps", type=float, default=10.0, help="frame rate recorded in the dataset (one frame per action)")
