@@ -104,3 +104,17 @@ def test_export_refuses_what_it_cannot_pack(debug_run, tmp_path, capsys):
     (tmp_path / "cli" / "agent.json").unlink()
     assert main(["agent", "show", str(tmp_path / "cli")]) == 2
     assert "not a swim agent folder" in capsys.readouterr().err
+
+
+def test_swim_verify_checks_a_run_and_names_a_changed_file(debug_run, tmp_path, capsys):
+    import shutil
+
+    assert main(["verify", str(debug_run), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["folders"] > 5 and s["files"] > 20 and s["stages_without_manifest"] == []
+    copy = tmp_path / "affordance"
+    shutil.copytree(debug_run / "stages" / "affordance", copy)
+    _flip(copy / "checkpoint" / "model.safetensors", at=-3)
+    assert main(["verify", str(copy)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "model.safetensors: its sha256 differs" in err

@@ -66,3 +66,25 @@ def test_settings_added_later_match_what_they_meant_before(tmp_path):
     assert cache.run("deploy", {"agent": AgentConfig(gmm_data="all")}, lambda f: None) == {"ok": 1}
     with pytest.raises(StageError, match="other settings"):
         cache.run("deploy", {"agent": AgentConfig()}, lambda f: None)
+
+
+def test_a_finished_stage_whose_file_changed_is_recomputed_in_one_line(tmp_path, capsys):
+    calls, logs = [], []
+
+    def ok(folder):
+        calls.append("ok")
+        (folder / "out.bin").write_bytes(bytes(range(256)))
+        return {"n": 1}
+
+    StageCache(tmp_path, log=lambda m: None).run("a", {"k": 1}, ok)
+    data = bytearray((tmp_path / "a" / "out.bin").read_bytes())
+    data[100] ^= 0xFF
+    (tmp_path / "a" / "out.bin").write_bytes(bytes(data))
+    assert StageCache(tmp_path, log=logs.append).run("a", {"k": 1}, ok) == {"n": 1}
+    assert calls == ["ok", "ok"]
+    line = next(m for m in logs if "recomputing" in m)
+    assert "out.bin" in line and "sha256" in line and "\n" not in line
+    # a stage from before manifests is kept, with one note
+    (tmp_path / "a" / "manifest.json").unlink()
+    assert StageCache(tmp_path, log=lambda m: None).run("a", {"k": 1}, ok) == {"n": 1} and calls == ["ok", "ok"]
+    assert "no manifest.json" in capsys.readouterr().err

@@ -35,6 +35,24 @@ def test_checkpoint_restores_weights_optimiser_and_rng(tmp_path):
     assert checkpoint.read_config(tmp_path / "ck", Tiny) == Tiny()
 
 
+def test_a_flipped_byte_in_the_weights_data_is_refused_naming_the_file(tmp_path, capsys):
+    """safetensors checks its header, not its data: the checkpoint's sha256 manifest finds a byte flipped there."""
+    from swim.manifest import ManifestError
+
+    model = torch.nn.Linear(64, 64)
+    checkpoint.save(tmp_path / "ck", config=Tiny(), model=model)
+    weights = tmp_path / "ck" / checkpoint.WEIGHTS
+    data = bytearray(weights.read_bytes())
+    data[-5] ^= 0x01  # inside the last tensor's data
+    weights.write_bytes(bytes(data))
+    with pytest.raises(ManifestError, match=r"model\.safetensors: its sha256 differs"):
+        checkpoint.load_weights(tmp_path / "ck", torch.nn.Linear(64, 64))
+    # a checkpoint from before manifests still loads, with one note
+    (tmp_path / "ck" / "manifest.json").unlink()
+    checkpoint.load_weights(tmp_path / "ck", torch.nn.Linear(64, 64))
+    assert "no manifest.json" in capsys.readouterr().err
+
+
 def test_incomplete_checkpoint_is_an_error(tmp_path):
     (tmp_path / "ck").mkdir()
     with pytest.raises(checkpoint.CheckpointError, match="not a complete checkpoint"):

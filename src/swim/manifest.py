@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from swim.atomic import atomic_write_text, is_temporary
 from swim.errors import SwimError
 
 MANIFEST = "manifest.json"
+FIX = "copy the folder again, or rerun the command that wrote it"
 _CHUNK = 1 << 20
 
 
@@ -33,11 +35,11 @@ def digest(path: str | Path) -> str:
 
 
 def write_manifest(folder: str | Path) -> dict[str, dict[str, Any]]:
-    """Record the size and sha256 of every file under ``folder`` (but temporaries and the manifest itself) in
+    """Record the size and sha256 of every file under ``folder`` (but temporaries and this manifest itself) in
     ``folder/manifest.json``; returns the entries, by path relative to ``folder``."""
     folder = Path(folder)
     files = {p.relative_to(folder).as_posix(): p for p in sorted(folder.rglob("*"))
-             if p.is_file() and p.name != MANIFEST and not any(is_temporary(q) for q in p.relative_to(folder).parts)}
+             if p.is_file() and p != folder / MANIFEST and not any(is_temporary(q) for q in p.relative_to(folder).parts)}
     entries = {rel: {"size": p.stat().st_size, "sha256": digest(p)} for rel, p in files.items()}
     atomic_write_text(folder / MANIFEST, json.dumps({"files": entries}, indent=1, sort_keys=True) + "\n")
     return entries
@@ -58,11 +60,28 @@ def check_manifest(folder: str | Path) -> dict[str, dict[str, Any]]:
     for rel, want in entries.items():
         f = folder / rel
         if not f.is_file():
-            raise ManifestError(f"{f}: missing (listed in {MANIFEST}); copy the whole folder again")
+            raise ManifestError(f"{f}: missing (listed in {MANIFEST}); {FIX}")
         if f.stat().st_size != want["size"]:
             raise ManifestError(f"{f}: {f.stat().st_size} bytes where {MANIFEST} says {want['size']}; it is truncated or "
-                                "changed: copy the folder again")
+                                f"changed: {FIX}")
         if digest(f) != want["sha256"]:
             raise ManifestError(f"{f}: its sha256 differs from {MANIFEST}: the file changed after it was written (a "
-                                "flipped byte, an edit); copy the folder again")
+                                f"flipped byte, an edit); {FIX}")
     return entries
+
+
+_NOTED: set[Path] = set()
+
+
+def check_if_listed(folder: str | Path) -> bool:
+    """:func:`check_manifest` where ``folder`` has a manifest; where it has none (written before swim recorded them)
+    one note on stderr, once per folder, and False."""
+    folder = Path(folder)
+    if (folder / MANIFEST).is_file():
+        check_manifest(folder)
+        return True
+    if folder.resolve() not in _NOTED:
+        _NOTED.add(folder.resolve())
+        print(f"note: {folder}: no {MANIFEST} (written before swim recorded its files' sha256); its files are not "
+              "checked", file=sys.stderr)
+    return False

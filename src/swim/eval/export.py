@@ -104,6 +104,8 @@ def export_agent(run: str | Path, out: str | Path, *, agent: str = "swim", round
                            "exported": datetime.now(timezone.utc).isoformat(timespec="seconds")}}
         (tmp / SPEC).write_text(json.dumps(spec, indent=2, sort_keys=True) + "\n")
         (tmp / CARD).write_text(model_card(run, agent, k, stages))
+        for part in [tmp / "affordance", *([tmp / "detector"] if detector else []), *(tmp / "world_models").iterdir()]:
+            write_manifest(part)  # each part loads checked on its own too (swim.training.checkpoint)
         write_manifest(tmp)
     return out
 

@@ -20,6 +20,7 @@ from typing import Any, Callable, Mapping
 
 from swim.atomic import atomic_write_text
 from swim.errors import SwimError
+from swim.manifest import ManifestError, check_if_listed, write_manifest
 
 MARKER = "stage.json"
 
@@ -54,6 +55,8 @@ class StageCache:
         defaults = _plain(key, defaults=True)
         key = _plain(key)
         prior = self.done(name)
+        if prior is not None and not self._intact(name):
+            prior = None
         if prior is not None:
             if not _matches(prior["key"], key, defaults):
                 raise StageError(
@@ -69,10 +72,22 @@ class StageCache:
         start = time.perf_counter()
         summary = dict(fn(folder) or {})
         seconds = time.perf_counter() - start
+        write_manifest(folder)  # before the marker: a finished stage always has its manifest
         atomic_write_text(folder / MARKER, json.dumps({"key": key, "summary": summary, "seconds": seconds}, indent=2, sort_keys=True, default=float) + "\n")
         self.timings[name] = seconds
         self.log(f"[stage] {name}: done in {seconds:.1f} s")
         return summary
+
+    def _intact(self, name: str) -> bool:
+        """Whether the finished stage's files still match its manifest; if not, one line says which file, and the
+        stage's folder is removed so that it is recomputed (a stage from before manifests passes, noted once)."""
+        try:
+            check_if_listed(self.path(name))
+            return True
+        except ManifestError as exc:
+            self.log(f"[stage] {name}: recomputing: {exc}")
+            self.invalidate(name)
+            return False
 
     def invalidate(self, name: str) -> None:
         """Forget stage ``name`` (its folder is removed)."""

@@ -18,6 +18,7 @@ from safetensors.torch import load_model, save_model
 from swim.config import Config
 from swim.atomic import atomic_directory
 from swim.errors import SwimError, reason
+from swim.manifest import check_if_listed, write_manifest
 from swim.training.rng import rng_state, set_rng_state
 
 CONFIG = "config.json"
@@ -68,6 +69,7 @@ def save(
         (tmp / CONFIG).write_text(json.dumps(config.to_dict(), indent=2, sort_keys=True) + "\n")
         save_model(unwrap(model), str(tmp / WEIGHTS))
         torch.save(state, tmp / STATE)
+        write_manifest(tmp)
 
 
 def read_config(path: str | Path, cls: type[Config]) -> Config:
@@ -109,6 +111,7 @@ def load_weights(path: str | Path, model: torch.nn.Module, *, strict: bool = Tru
             f"{weights}: weights do not fit the model (missing {sorted(missing)[:5]}, unexpected {sorted(unexpected)[:5]}); "
             "was it trained with another config?"
         )
+    check_if_listed(Path(path))  # after the load, whose errors say more about a damaged header: a flipped byte in the data
 
 
 def shape_mismatch(weights: str | Path, model: torch.nn.Module) -> str:
