@@ -245,10 +245,11 @@ def test_summary_counts_success_by_plan_source():
 
     from swim.agents.deploy import TrialResults
 
-    eps = [SimpleNamespace(success=s, seed=i) for i, s in enumerate([True, False, True, True])]
+    eps = [SimpleNamespace(success=s, seed=i, info={"unstable": {"step": 0}} if i == 1 else {})
+           for i, s in enumerate([True, False, True, True])]
     res = TrialResults("cabinet", "swim", episodes=eps, plan_seconds=[0.1] * 4, sources=["gmm", "affordance", "affordance", "gmm"])
     s = res.summary()
-    assert s["plan_sources"] == {"affordance": 2, "gmm": 2}
+    assert s["plan_sources"] == {"affordance": 2, "gmm": 2} and s["unstable"] == 1
     assert s["success_by_source"] == {"affordance": {"trials": 2, "successes": 1}, "gmm": {"trials": 2, "successes": 2}}
 
 

@@ -71,7 +71,10 @@ def test_terminal_summary_tabulates_every_agent_and_flags_privileged_crops():
     res["mean_per_seed"] = {"swim": [0.5, 1.0], "bc_affordance": [0.25, 0.25]}
     res["continual"][1]["paired"] = {"gained": 3, "lost": 1, "sign_test_p": 0.625}
     text = terminal_summary(res, "r/index.html")
-    assert "0.75 (seeds 0.50, 1.00)" in text and "(+3 -1, p = 0.62)" in text
+    assert "0.75 (seeds 0.50, 1.00)" in text and "(+3 -1, p = 0.62)" in text and "blow-ups" not in text
+    res["tasks"]["knife"]["unstable"], res["collection"] = 1, {"knife": {"unstable": 2}}
+    assert "simulator blow-ups (episodes ended and marked, failures in trials, left out of training): swim 1, collection 2" \
+        in terminal_summary(res, "r/index.html")
 
 
 def _chromium() -> str | None:

@@ -70,12 +70,14 @@ def closed_loop_episode(robot: Robot, agent: Any, seed: int, goal: np.ndarray | 
     obs = rec.start()
     goal = robot.goal_image() if goal is None else goal
     plans, missed = [], []
-    while len(rec.actions) < agent.config.plan_length:
+    while len(rec.actions) < agent.config.plan_length and not rec.over:
         p = agent.plan(obs, goal, robot.robot_spec, seed=seed, history=(rec.rgb, rec.actions), missed=missed)
         plans.append(p)
         for action in p.actions[: agent.config.replan_every]:
             grasp = agent.config.regrasp and int(action[A.MODE_COLUMN]) == A.MODE_AFFORDANCE and not holding(obs)
             obs, _ = rec.step(action)
+            if rec.over:
+                break
             if grasp and not holding(obs):
                 missed.append(action)
                 break  # the grasp left the gripper empty: replan now, from a grasp
@@ -100,7 +102,8 @@ class TrialResults:
     def summary(self) -> dict[str, Any]:
         s = success_summary([e.success for e in self.episodes])
         sec = np.asarray(self.plan_seconds) if self.plan_seconds else np.zeros(1)
-        return {"task": self.task, "agent": self.agent, **s, "plan_seconds_median": float(np.median(sec)),
+        return {"task": self.task, "agent": self.agent, **s, "unstable": sum(bool(e.info.get("unstable")) for e in self.episodes),
+                "plan_seconds_median": float(np.median(sec)),
                 "plan_seconds_max": float(sec.max()), "seeds": [e.seed for e in self.episodes],
                 "closed_loop": self.closed_loop, "plan_sources": {k: self.sources.count(k) for k in sorted(set(self.sources))},
                 # did plans from G's proposals succeed as often as those from R_D's GMM? (trial's first plan)

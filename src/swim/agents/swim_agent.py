@@ -31,7 +31,7 @@ from swim.agents.region import RegionConfig, task_region
 from swim.agents.sources import Source, propose_from
 from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.config import Config
-from swim.data.episodes import Episode
+from swim.data.episodes import Episode, stable
 from swim.errors import SwimError
 from swim.hardware.robot import PROPRIOCEPTION
 from swim.nn.precision import choice
@@ -150,7 +150,7 @@ class SwimAgent:
 
     def __init__(self, view: Any, episodes: Sequence[Episode], config: AgentConfig, affordance: Source | None = None,
                  name: str = "swim") -> None:
-        episodes = list(episodes)
+        episodes = stable(list(episodes))
         # agents' own trials (continual rounds add them to R_D) went where W expected success: as GMM data they bring
         # back W's mistakes (its failed plans rank near the goal in its own features; medium's continual round 0.52
         # against 0.54 without them), and their grasps tried only the rotations the filter let through, so they are
@@ -273,7 +273,7 @@ class BCAffordanceAgent:
     replans = False  # executes one GMM sample: the paper's filtered BC plans once
 
     def __init__(self, backend: Any, episodes: Sequence[Episode], config: AgentConfig, name: str = "bc_affordance") -> None:
-        frames, self.actions, self.views = episode_arrays(episodes)
+        frames, self.actions, self.views = episode_arrays(stable(list(episodes)))
         self.backend, self.config, self.name = backend, config, name
         start = time.perf_counter()
         self.frame_features = [backend.encode(f) for f in frames]

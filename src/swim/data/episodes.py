@@ -126,6 +126,17 @@ class EpisodeWriter:
         return path
 
 
+def is_unstable(meta: dict[str, Any]) -> bool:
+    """Whether an episode's metadata (or ``Episode.info`` wrapped as ``{"info": ...}``) marks a simulator blow-up:
+    the episode ended there and its last frame shows the state MuJoCo reset to (:mod:`swim.sim.executor`)."""
+    return bool((meta.get("info") or {}).get("unstable"))
+
+
+def stable(episodes: list[Episode]) -> list[Episode]:
+    """The episodes that are data: those without a simulator blow-up."""
+    return [e for e in episodes if not e.info.get("unstable")]
+
+
 def episode_paths(root: str | Path) -> list[Path]:
     """Finished episode records in ``root``, in index order (temporary files are ignored)."""
     root = Path(root)
@@ -197,7 +208,8 @@ class EpisodeDataset(RecordDataset[Episode]):
         k = sum(bool(m.get("success")) for m in metas)
         contact = [m.get("info", {}).get("contact") for m in metas]
         return {"episodes": n, "successes": k, "success_rate": k / n if n else 0.0,
-                "contact_rate": sum(map(bool, contact)) / n if n and None not in contact else None}
+                "contact_rate": sum(map(bool, contact)) / n if n and None not in contact else None,
+                "unstable": sum(is_unstable(m) for m in metas)}
 
     def require_nonempty(self) -> "EpisodeDataset":
         if not self.paths:

@@ -38,7 +38,8 @@ def _pool(entries: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     return {"robot": entries[0].get("robot", ""), "trials": trials, "successes": successes, "success_rate": successes / trials,
             "ci95": list(wilson_interval(successes, trials)), "per_seed": rates,
             "seed_std": float(np.std(rates, ddof=1)) if len(rates) > 1 else 0.0,
-            "plan_seconds_median": float(np.median(plan_s)) if plan_s else None}
+            "plan_seconds_median": float(np.median(plan_s)) if plan_s else None,
+            "unstable": int(sum(e.get("unstable", 0) for e in entries))}
 
 
 def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:

@@ -57,6 +57,11 @@ def terminal_summary(results: Mapping[str, Any], page: str | Path, agent: str | 
     if len(continual) > 1:
         out.append("SWIM after each continual round (same worlds; trials gained and lost against round 0): " + ", ".join(
             f"round {r['round']} {r['success_rate']:.2f}" + _paired(r.get("paired")) for r in continual))
+    blown = {name: sum(per_task[t].get("unstable", 0) for t in tasks if t in per_task) for name, per_task in agents.items()}
+    collected = sum(c.get("unstable", 0) for c in results.get("collection", {}).values())
+    if any(blown.values()) or collected:
+        out.append("simulator blow-ups (episodes ended and marked, failures in trials, left out of training): "
+                   + ", ".join(f"{name} {n}" for name, n in blown.items() if n) + (f", collection {collected}" if collected else ""))
     region = results.get("stand_ins", {}).get("region")
     if region:
         out.append(f"G's crop: {region['what']}" + (" [PRIVILEGED: simulator truth]" if region.get("privileged") else ""))

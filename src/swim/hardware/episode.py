@@ -11,6 +11,7 @@ simulated ones.
 
 from __future__ import annotations
 
+from typing import Any
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from swim.camera import Extrinsics, Intrinsics
 from swim.data.episodes import Episode
 from swim.errors import UserError
 from swim.hardware.robot import Robot, StepResult
+from swim.sim.executor import UNSTABLE
 from swim.sim.rollout import Policy, policy_rng
 
 
@@ -32,6 +34,7 @@ class EpisodeRecorder:
         self.actions: list[np.ndarray] = []
         self.outcomes: list[str] = []
         self.obs: dict[str, np.ndarray] | None = None
+        self.unstable: dict[str, Any] | None = None
 
     def start(self) -> dict[str, np.ndarray]:
         """Reset the robot; the first observation (recorded)."""
@@ -54,7 +57,14 @@ class EpisodeRecorder:
         self.actions.append(np.asarray(action, dtype=np.float32))
         self.outcomes.append(result.outcome)
         self._keep(self.obs)
+        if result.outcome == UNSTABLE:
+            self.unstable = {"step": len(self.actions) - 1, "why": result.info.get("unstable", "")}
         return self.obs, result
+
+    @property
+    def over(self) -> bool:
+        """Whether the episode must end: the simulation blew up (its last frame shows the state MuJoCo reset to)."""
+        return self.unstable is not None
 
     def finish(self, policy: str) -> Episode:
         """The recorded :class:`Episode`, with the robot's outcome and info (:meth:`Robot.outcome`)."""
@@ -62,6 +72,8 @@ class EpisodeRecorder:
             raise A.ActionError(f"episode of policy {policy!r}: no action was executed; an episode needs T >= 1 actions")
         success, info = self.robot.outcome()
         info = dict(info)
+        if self.unstable is not None:  # a failure whatever the reset world shows; R_D's readers leave it out
+            success, info["unstable"] = False, self.unstable
         if self.robot.backend != "sim":
             info = {"hardware": self.robot.backend, **info}
         return Episode(
@@ -104,4 +116,6 @@ def record_episode(robot: Robot, policy: Policy, seed: int, task: str | None = N
     obs = rec.start()
     for a in plan_actions(robot, policy, seed, obs):
         rec.step(a)
+        if rec.over:
+            break
     return rec.finish(policy.name)

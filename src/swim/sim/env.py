@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 from swim import actions as A
-from swim.sim.executor import Executor, StepResult
+from swim.sim.executor import UNSTABLE, Executor, StepResult
 from swim.sim.robots.base import SimError
 from swim.sim.tasks.base import Task, get_task
 from swim.sim.world import World
@@ -81,7 +81,8 @@ class SwimEnv(gym.Env):
         self.last_result = result
         self.steps += 1
         self._obs = self._observe()
-        return self._obs, 0.0, False, self.steps >= self.max_steps, self._info(result)
+        # a blow-up ends the episode: MuJoCo reset the state, the world is no longer this episode's
+        return self._obs, 0.0, result.outcome == UNSTABLE, self.steps >= self.max_steps, self._info(result)
 
     def observe(self) -> dict[str, np.ndarray]:
         """The current observation rendered now (after a change made outside :meth:`step`: the robot sent home)."""

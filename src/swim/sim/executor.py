@@ -23,6 +23,8 @@ Outcomes (one string per step, recorded in episodes; never exceptions):
 ``unreachable`` no IK solution within tolerance for a required pose: the robot did not move
 ``blocked``    the robot moved but ended > ``Robot.block_tolerance`` from the target (contact)
 ``grasp_failed`` the gripper reached the point and closed on nothing graspable
+``unstable``   the simulation blew up during the action (MuJoCo's bad position, velocity or acceleration
+               warning, or NaN): MuJoCo reset the state, so the episode ends here and is marked, never data
 ============== ==========================================================================
 """
 
@@ -38,7 +40,8 @@ from swim import actions as A
 from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.sim.world import World
 
-OUTCOMES = ("ok", "unreachable", "blocked", "grasp_failed")
+OUTCOMES = ("ok", "unreachable", "blocked", "grasp_failed", "unstable")
+UNSTABLE = "unstable"
 #: a move while holding something, or to a pre-grasp pose, follows the straight line in pieces of
 #: at most this length (m), and at most MAX_SEGMENTS of them
 SEGMENT_LENGTH = 0.05
@@ -159,4 +162,7 @@ class Executor(HybridExecutor):
         derived quantities (body poses, contacts) match its state, for observing and judging it."""
         result = self._execute(action)
         mujoco.mj_forward(self.world.model, self.world.data)
+        why = self.world.instability()
+        if why is not None:
+            return StepResult(UNSTABLE, result.mode, result.target, None, {**result.info, "unstable": why})
         return result

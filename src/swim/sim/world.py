@@ -48,6 +48,8 @@ RANDOMISED_FIELDS = (
 )
 
 _CV_FROM_MJ = np.diag([1.0, -1.0, -1.0])
+#: MuJoCo's warnings after which it resets the simulation mid-step (mj_checkPos, mj_checkVel, mj_checkAcc)
+UNSTABLE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 class World:
@@ -90,6 +92,18 @@ class World:
         mujoco.mj_step(self.model, self.data, nstep=self.task.settle_steps)
         self.seed = int(seed)
         self.initial_privileged = self.task.privileged(self)
+
+    def instability(self) -> str | None:
+        """Why the simulation blew up since :meth:`reset`, or None: MuJoCo's bad-position, -velocity or -acceleration
+        warning (after which MuJoCo has reset the state to the model's defaults: the world is no longer the
+        episode's), or a NaN in the state."""
+        for warning in UNSTABLE_WARNINGS:
+            stat = self.data.warning[warning]
+            if stat.number > 0:
+                return f"{warning.name} at DOF {int(stat.lastinfo)} ({int(stat.number)} x)"
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            return "NaN or inf in the state"
+        return None
 
     # ---- camera ---------------------------------------------------------------------------------
     def intrinsics(self) -> Intrinsics:

@@ -21,7 +21,7 @@ import torch
 
 from swim import actions as A
 from swim.data.clips import ClipDataset
-from swim.data.episodes import Episode, EpisodeDataset
+from swim.data.episodes import Episode, EpisodeDataset, is_unstable
 from swim.data.npz import DataFormatError
 
 
@@ -106,27 +106,34 @@ class EpisodeSequences:
 
     def __init__(self, roots: Sequence[str], image_size: int, seq_len: int, reward_fn: RewardFn | None = None) -> None:
         self.data = EpisodeDataset(*roots).require_nonempty()
+        # an episode that ended in a simulator blow-up is no data: its last frame shows the state MuJoCo reset to
+        self.keep = [i for i in range(len(self.data)) if not is_unstable(self.data.meta(i))]
+        if not self.keep:
+            raise DataFormatError(f"{', '.join(map(str, roots))}: every episode ended in a simulator blow-up "
+                                  "(info['unstable']); collect again")
         self.image_size = image_size
         self.max_frames = seq_len
         self.reward_fn = reward_fn
 
     def __len__(self) -> int:
-        return len(self.data)
+        return len(self.keep)
 
     def check(self) -> None:
         """Read and validate every episode (NaN actions, truncated files, ...) before a run writes anything."""
         self.data.check()
 
     def load(self, index: int, rng: np.random.Generator) -> SequenceItem:
-        ep = self.data[index]
+        i = self.keep[index]
+        ep = self.data[i]
         frames = ep.rgb.shape[0]
         start = int(rng.integers(0, frames - self.max_frames + 1)) if frames > self.max_frames else 0
-        return self._item(index, ep, start, min(frames, start + self.max_frames))
+        return self._item(i, ep, start, min(frames, start + self.max_frames))
 
     def whole(self, index: int) -> SequenceItem:
-        """Episode ``index`` from its first frame to its last, whatever ``seq_len``."""
-        ep = self.data[index]
-        return self._item(index, ep, 0, ep.rgb.shape[0])
+        """Episode ``index`` (of the stable ones) from its first frame to its last, whatever ``seq_len``."""
+        i = self.keep[index]
+        ep = self.data[i]
+        return self._item(i, ep, 0, ep.rgb.shape[0])
 
     def _item(self, index: int, ep: Episode, start: int, stop: int) -> SequenceItem:
         frames = ep.rgb.shape[0]
