@@ -67,6 +67,10 @@ def test_terminal_summary_tabulates_every_agent_and_flags_privileged_crops():
     assert f"0.75 ({lo:.2f}-{hi:.2f})" in cabinet and "0.25" in cabinet
     assert next(line for line in lines if line.startswith("mean")).split() == ["mean", "0.75", "0.25"]
     assert "round 1 0.75 (+3 -1)" in text and "PRIVILEGED" in text and lines[-1] == "report: r/index.html"
+    assert [line.split()[0] for line in lines if line.startswith(("cabinet", "knife"))] == ["cabinet", "knife"]
+    res["settings"] = {"tasks": ["knife", "cabinet"]}  # the run's order, not the file's sorted keys
+    assert [line.split()[0] for line in terminal_summary(res, "r").splitlines() if line.startswith(("cabinet", "knife"))] \
+        == ["knife", "cabinet"]
     # pooled over seeds: the per-seed means and the sign test's p
     res["mean_per_seed"] = {"swim": [0.5, 1.0], "bc_affordance": [0.25, 0.25]}
     res["continual"][1]["paired"] = {"gained": 3, "lost": 1, "sign_test_p": 0.625}

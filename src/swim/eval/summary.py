@@ -35,7 +35,9 @@ def terminal_summary(results: Mapping[str, Any], page: str | Path, agent: str | 
     several), SWIM after each continual round, the source of G's crop, the report's path and the agent folder's."""
     baselines = results.get("baselines", {})
     agents = {"swim": results["tasks"], **{a: baselines[a] for a in AGENTS if a in baselines}}
-    tasks = list(results["tasks"])
+    # the run's own task order (a results.json read back from disk has its keys sorted)
+    order = [t for t in (results.get("settings") or {}).get("tasks", []) if t in results["tasks"]]
+    tasks = order + [t for t in results["tasks"] if t not in order]
     interval = len(agents) <= WITH_INTERVALS
     header = ["task", *agents]
     rows = [[t, *(_cell(per_task[t], interval) if t in per_task else "-" for per_task in agents.values())] for t in tasks]
