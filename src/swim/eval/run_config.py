@@ -85,15 +85,11 @@ class RunConfig(Config):
     #: the round before's W (medium Table 1, three seeds, the same worlds: round 2 after 1 iteration a round against 4,
     #: 64 trials gained, 27 lost, 0.89 against 0.81; in validation worlds 0.88 against 0.85; 12 a round had been worse
     #: than 4 too), for success in about 20 minutes a seed on 2 cores (docs/run-log.md). G keeps quick's 60 steps: a 600-step G made success worse (seed 0: 0.44 against 0.49); 100 episodes a task instead of 40 too
-    #: (0.59 against 0.65 over three seeds, the same training length). Its 500 proposals are 150 from the GMM and 350
-    #: from G (quick's 350 + 150): with the learned detector the plans W chose from the GMM succeeded less often than
-    #: those from G (knife 0.54 against 0.75); in validation worlds 382 against 372 of 450, in the trial worlds 0.82
-    #: against 0.79, most on the knife (docs/run-log.md)
+    #: (0.59 against 0.65 over three seeds, the same training length)
     DERIVED_PRESETS: ClassVar = {
         "medium": ("quick", {"human_clips": "200", "episodes_per_task": "40", "pretrain.train.iterations": "24",
                              "finetune.iterations": "20", "joint_finetune_scale": "3", "continual_iterations": "1",
-                             "continual_rounds": "2", "agent.planning.gmm_proposals": "150",
-                             "agent.planning.affordance_proposals": "350"}),
+                             "continual_rounds": "2"}),
     }
 
     @classmethod

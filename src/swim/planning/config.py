@@ -76,7 +76,9 @@ class PlanningConfig(Config):
         # elites exploits its errors (plan successes over 60 trials: 3 iterations 17, 1 iteration 22, + anchoring 25; docs/run-log.md).
         # Grasp rotations that R_D's gripper rarely held with are swapped (W does not learn that they fail: medium
         # SWIM-single, three seeds, knife 0.40 -> 0.56; docs/run-log.md)
-        "quick": {"gmm_proposals": 350, "affordance_proposals": 150, "iterations": 1, "anchor_fraction": 0.5,
+        # 150 of 500 proposals from R_D's GMM, 350 from G: with the learned detector W's GMM plans succeeded less often
+        # than G's (validation worlds: medium 382 against 372 of 450 with 350 + 150, quick 334 against 322; docs/run-log.md)
+        "quick": {"gmm_proposals": 150, "affordance_proposals": 350, "iterations": 1, "anchor_fraction": 0.5,
                   "top_trajectories": 6, "compile": False, "rotation_floor": 0.5},
         "paper": {},
     }
