@@ -104,26 +104,51 @@ class EpisodeWriter:
 
     def append(self, episode: Episode) -> Path:
         """Write ``episode`` as the next record; returns its path."""
-        episode.validate()
         path = self.root / f"episode_{len(self):06d}.npz"
-        arrays = {
-            "rgb": episode.rgb,
-            "depth": episode.depth.astype(np.float32),
-            "actions": episode.actions.astype(np.float32),
-            "intrinsics": episode.intrinsics.to_array(),
-            "extrinsics": episode.extrinsics.T_base_cam,
-            "step_outcomes": np.array(episode.step_outcomes, dtype=np.str_),
-        }
-        meta = {
-            "robot": episode.robot,
-            "task": episode.task,
-            "seed": int(episode.seed),
-            "success": bool(episode.success),
-            "policy": episode.policy,
-            "info": episode.info,
-        }
-        write_record(path, arrays, meta)
+        write_record(path, *episode_fields(episode))
         return path
+
+
+def episode_fields(episode: Episode) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """(arrays, meta) of ``episode`` (validated first) as a record holds them: the fields of the module docstring."""
+    episode.validate()
+    arrays = {
+        "rgb": episode.rgb,
+        "depth": episode.depth.astype(np.float32),
+        "actions": episode.actions.astype(np.float32),
+        "intrinsics": episode.intrinsics.to_array(),
+        "extrinsics": episode.extrinsics.T_base_cam,
+        "step_outcomes": np.array(episode.step_outcomes, dtype=np.str_),
+    }
+    meta = {"robot": episode.robot, "task": episode.task, "seed": int(episode.seed), "success": bool(episode.success),
+            "policy": episode.policy, "info": episode.info}
+    return arrays, meta
+
+
+def episode_from_fields(arrays: Any, meta: dict[str, Any], where: str) -> Episode:
+    """The :class:`Episode` of :func:`episode_fields`' ``arrays`` (any mapping from field to array) and ``meta``,
+    checked; any problem raises DataFormatError naming ``where`` and the field."""
+    missing = [k for k in ("robot", "task", "seed", "success") if k not in meta]
+    if missing:
+        raise DataFormatError(f"{where}: meta lacks {missing}")
+    if not isinstance(meta.get("info", {}), dict):
+        raise DataFormatError(f"{where}: meta field 'info' is not a JSON object")
+    try:
+        intr = Intrinsics.from_array(arrays["intrinsics"])
+        extr = Extrinsics(arrays["extrinsics"])
+    except ValueError as exc:
+        raise DataFormatError(f"{where}: camera fields: {exc}") from exc
+    ep = Episode.__new__(Episode)
+    ep.rgb, ep.depth, ep.actions = arrays["rgb"], arrays["depth"], arrays["actions"]
+    ep.intrinsics, ep.extrinsics = intr, extr
+    ep.robot, ep.task, ep.seed, ep.success = str(meta["robot"]), str(meta["task"]), int(meta["seed"]), bool(meta["success"])
+    outcomes = np.asarray(arrays["step_outcomes"])
+    if outcomes.ndim != 1:
+        raise DataFormatError(f"{where}: field 'step_outcomes' has shape {outcomes.shape}, expected (T,)")
+    ep.step_outcomes = [str(s) for s in outcomes]
+    ep.policy, ep.info = str(meta.get("policy", "unknown")), meta.get("info", {})
+    ep.validate(where)
+    return ep
 
 
 def is_unstable(meta: dict[str, Any]) -> bool:
@@ -158,28 +183,7 @@ def read_episode(path: str | Path) -> Episode:
 
 def _read_episode(path: Path) -> Episode:
     with Record(path, _FIELDS) as rec:
-        meta = rec.meta
-        missing = [k for k in ("robot", "task", "seed", "success") if k not in meta]
-        if missing:
-            raise DataFormatError(f"{path}: meta lacks {missing}")
-        if not isinstance(meta.get("info", {}), dict):
-            raise DataFormatError(f"{path}: meta field 'info' is not a JSON object")
-        try:
-            intr = Intrinsics.from_array(rec["intrinsics"])
-            extr = Extrinsics(rec["extrinsics"])
-        except ValueError as exc:
-            raise DataFormatError(f"{path}: camera fields: {exc}") from exc
-        ep = Episode.__new__(Episode)
-        ep.rgb, ep.depth, ep.actions = rec["rgb"], rec["depth"], rec["actions"]
-        ep.intrinsics, ep.extrinsics = intr, extr
-        ep.robot, ep.task, ep.seed, ep.success = str(meta["robot"]), str(meta["task"]), int(meta["seed"]), bool(meta["success"])
-        outcomes = rec["step_outcomes"]
-        if outcomes.ndim != 1:
-            raise DataFormatError(f"{path}: field 'step_outcomes' has shape {outcomes.shape}, expected (T,)")
-        ep.step_outcomes = [str(s) for s in outcomes]
-        ep.policy, ep.info = str(meta.get("policy", "unknown")), meta.get("info", {})
-    ep.validate(str(path))
-    return ep
+        return episode_from_fields(rec, rec.meta, str(path))
 
 
 class EpisodeDataset(RecordDataset[Episode]):
