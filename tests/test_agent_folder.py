@@ -42,6 +42,10 @@ def test_manifest_finds_a_flipped_byte_a_truncated_and_a_missing_file(tmp_path):
     (tmp_path / "a.bin").unlink()
     with pytest.raises(ManifestError, match=r"a\.bin: missing"):
         check_manifest(tmp_path)
+    for damaged in ("{", "[1]", '{"files": {"a.bin": {"size": 4}}}'):
+        (tmp_path / "manifest.json").write_text(damaged)
+        with pytest.raises(ManifestError, match="not a swim manifest"):
+            check_manifest(tmp_path)
     (tmp_path / "manifest.json").unlink()
     with pytest.raises(ManifestError, match="manifest.json: missing"):
         check_manifest(tmp_path)

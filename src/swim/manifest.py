@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from swim.atomic import atomic_write_text, is_temporary
-from swim.errors import SwimError
+from swim.errors import SwimError, reason
 
 MANIFEST = "manifest.json"
 FIX = "copy the folder again, or rerun the command that wrote it"
@@ -53,10 +53,12 @@ def check_manifest(folder: str | Path) -> dict[str, dict[str, Any]]:
     if not path.is_file():
         raise ManifestError(f"{path}: missing; the folder was not written completely, or not by swim: write it again")
     try:
-        entries = json.loads(path.read_text())["files"]
-        assert isinstance(entries, dict)
-    except Exception:
-        raise ManifestError(f"{path}: not a swim manifest (JSON with 'files'); the folder is damaged: write it again") from None
+        entries = json.loads(path.read_text()).get("files")
+    except (OSError, ValueError, AttributeError) as exc:  # unreadable, not JSON, JSON but no object
+        raise ManifestError(f"{path}: not a swim manifest ({reason(exc)}); the folder is damaged: {FIX}") from exc
+    if not isinstance(entries, dict) or not all(isinstance(e, dict) and {"size", "sha256"} <= set(e) for e in entries.values()):
+        raise ManifestError(f"{path}: not a swim manifest (an object 'files' of size and sha256 per file); the folder "
+                            f"is damaged: {FIX}")
     for rel, want in entries.items():
         f = folder / rel
         if not f.is_file():
