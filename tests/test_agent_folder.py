@@ -103,6 +103,14 @@ def test_export_refuses_what_it_cannot_pack(debug_run, tmp_path, capsys):
     assert not (tmp_path / "a").exists()
     assert main(["agent", "export", "--run", str(debug_run), "--out", str(tmp_path / "cli")]) == 0
     assert "swim deploy --agent-dir" in capsys.readouterr().out
+    # a rerun of a finished run leaves an intact, up-to-date folder as it is, and rewrites a damaged one
+    spec = tmp_path / "cli" / "agent.json"
+    before = spec.stat().st_mtime_ns
+    export(debug_run, tmp_path / "cli", replace=True)
+    assert spec.stat().st_mtime_ns == before
+    (tmp_path / "cli" / "README.md").unlink()
+    export(debug_run, tmp_path / "cli", replace=True)
+    assert (tmp_path / "cli" / "README.md").is_file() and spec.stat().st_mtime_ns != before
     assert main(["agent", "show", str(tmp_path / "cli"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["tasks"]["cabinet"]["robot"] == "franka"
     (tmp_path / "cli" / "agent.json").unlink()

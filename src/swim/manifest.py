@@ -34,6 +34,14 @@ def digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def digest_of(paths: list[Path]) -> str:
+    """One sha256 over the files' bytes, in the order given."""
+    h = hashlib.sha256()
+    for path in paths:
+        h.update(digest(path).encode())
+    return h.hexdigest()
+
+
 def write_manifest(folder: str | Path) -> dict[str, dict[str, Any]]:
     """Record the size and sha256 of every file under ``folder`` (but temporaries and this manifest itself) in
     ``folder/manifest.json``; returns the entries, by path relative to ``folder``."""

@@ -16,7 +16,7 @@ from swim.atomic import atomic_directory
 from swim.data.episodes import EpisodeDataset
 from swim.eval import stage_names as names
 from swim.eval.run_config import RunConfig, robots_of
-from swim.manifest import write_manifest
+from swim.manifest import ManifestError, check_manifest, digest_of, write_manifest
 from swim.detection.train import NAMES
 from swim.training import checkpoint
 from swim.training.contract import checkpoint_dir
@@ -54,6 +54,14 @@ def _copy_weights(src: Path, dst: Path) -> None:
         shutil.copyfile(ck / name, dst / name)
 
 
+def _up_to_date(out: Path, stamp: str) -> bool:
+    """Whether ``out`` is an intact agent folder made from stages whose records digest to ``stamp``."""
+    try:
+        return json.loads((out / SPEC).read_text())["source"]["stamp"] == stamp and bool(check_manifest(out))
+    except (OSError, ValueError, KeyError, TypeError, ManifestError):  # none yet, another version, damaged: rewrite it
+        return False
+
+
 def export_agent(run: str | Path, out: str | Path, *, agent: str = "swim", round_: int | None = None,
            replace: bool = False) -> Path:
     """Write the agent folder of ``agent`` in the finished run ``run`` to ``out``, as deployed in round ``round_``
@@ -82,6 +90,12 @@ def export_agent(run: str | Path, out: str | Path, *, agent: str = "swim", round
         raise AgentFolderError(f"{run}: the tasks' deploy stages used different agent settings or detectors; export "
                                "from one run")
     detector = detectors.pop()
+    sources = sorted({names.AFFORDANCE, *([detector] if detector else []),
+                      *(k_["model"] for k_ in keys.values()), *(Path(r).parts[0] for k_ in keys.values() for r in k_["rd"]),
+                      *(names.deploy(agent, t, k) for t in keys)})
+    stamp = digest_of([run / "stages" / n / "stage.json" for n in sources])
+    if replace and _up_to_date(out, stamp):
+        return out  # a rerun of a finished run: the folder already holds these stages' parts
     with atomic_directory(out) as tmp:
         _copy_weights(run / "stages" / names.AFFORDANCE, tmp / "affordance")
         if detector:
@@ -101,6 +115,7 @@ def export_agent(run: str | Path, out: str | Path, *, agent: str = "swim", round
                 "config": next(iter(keys.values()))["agent"], "affordance": "affordance",
                 "detector": "detector" if detector else None, "tasks": tasks,
                 "source": {"run": str(run.resolve()), "round": k, "stages": {t: names.deploy(agent, t, k) for t in tasks},
+                           "stamp": stamp,
                            "exported": datetime.now(timezone.utc).isoformat(timespec="seconds")}}
         (tmp / SPEC).write_text(json.dumps(spec, indent=2, sort_keys=True) + "\n")
         (tmp / CARD).write_text(model_card(run, agent, k, stages))
