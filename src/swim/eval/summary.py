@@ -52,8 +52,8 @@ def terminal_summary(results: Mapping[str, Any], page: str | Path, agent: str | 
     def line(cells: list[str]) -> str:
         return "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(cells, widths)))
 
-    n = {a: sum(per_task[t]["trials"] for t in tasks if t in per_task) for a, per_task in agents.items()}
-    out = [f"success, round 0 ({n['swim']} SWIM trials in worlds never used for collection or training; "
+    n = sum(results["tasks"][t]["trials"] for t in tasks)
+    out = [f"success, round 0 ({n} SWIM trials in worlds never used for collection or training; "
            + ("95% Wilson intervals" if interval else "the intervals are in the report") + "):", line(header), line(["-" * w for w in widths]), *map(line, rows)]
     continual = results.get("continual", [])
     if len(continual) > 1:
