@@ -13,6 +13,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", metavar="S,S,...",
                    help="run once per seed in OUT/seed-S and report their pooled success and spread in OUT/report, "
                         "e.g. --seeds 0,1,2 (instead of --set seed=S)")
+    p.add_argument("--robot-episodes", metavar="N,N,...",
+                   help="the robot-data curve: run at each number of robot episodes a task (e.g. 5,10,20,40) in "
+                        "OUT/episodes-N, sharing the stages that do not depend on it, and draw success against it in "
+                        "OUT/report (with --seeds: every size over those seeds)")
     p.add_argument("--table1", action="store_true",
                    help="run every agent of the paper's Table 1 (SWIM and -single, MBRL-Affordance single and joint, "
                         "MBRL-single, MBRL-Pix-single, BC-Affordance, BC-Pix); the table goes to OUT/report/table1.md")
@@ -32,17 +36,40 @@ def _run(args: argparse.Namespace) -> int:
     if args.table1:
         from swim.agents.kinds import AGENTS
 
-        if any(s.partition("=")[0].strip() == "agents" for s in args.set):
+        if _given(args, "agents"):
             raise UserError("give either --table1 (every agent) or --set agents=..., not both")
         cfg = cfg.with_overrides({"agents": ",".join(AGENTS)})
-    if args.seeds is None:
+    if args.robot_episodes is not None:
+        from swim.eval.curve import run_curve
+
+        if _given(args, "episodes_per_task"):
+            raise UserError("give the robot-data sizes with --robot-episodes only, not also --set episodes_per_task=...")
+        seeds = [cfg.seed] if args.seeds is None else _seeds(args)
+        page = run_curve(cfg, _integers(args.robot_episodes, "--robot-episodes", "5,10,20,40"), seeds, args.out)
+        print(f"the robot-data curve: {page} (its tables: {page.parent / 'curve.md'})")
+    elif args.seeds is None:
         run(cfg, args.out)  # ends by printing the success table and the report's path
     else:
-        if any(s.partition("=")[0].strip() == "seed" for s in args.set):
-            raise UserError("give the seeds with --seeds only, not also --set seed=...")
-        try:
-            seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-        except ValueError:
-            raise UserError(f"--seeds {args.seeds!r}: give integers separated by commas, e.g. --seeds 0,1,2") from None
-        run_seeds(cfg, seeds, args.out)
+        run_seeds(cfg, _seeds(args), args.out)
     return 0
+
+
+def _given(args: argparse.Namespace, field: str) -> bool:
+    return any(s.partition("=")[0].strip() == field for s in args.set)
+
+
+def _seeds(args: argparse.Namespace) -> list[int]:
+    from swim.errors import UserError
+
+    if _given(args, "seed"):
+        raise UserError("give the seeds with --seeds only, not also --set seed=...")
+    return _integers(args.seeds, "--seeds", "0,1,2")
+
+
+def _integers(text: str, flag: str, example: str) -> list[int]:
+    from swim.errors import UserError
+
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise UserError(f"{flag} {text!r}: give integers separated by commas, e.g. {flag} {example}") from None
