@@ -265,3 +265,59 @@ def test_second_training_on_the_same_folder_is_refused(tmp_path: Path) -> None:
     finally:
         proc.kill()
         proc.wait()
+
+
+#: every command that writes one file (or a folder it does not claim otherwise), with the output it holds
+_SINGLE_OUTPUTS = [
+    (["affordance", "overlay", "--model", "M", "--task", "cabinet", "--out", "{out}"], "x.png"),
+    (["extract", "overlay", "--clips", "C", "--out", "{out}"], "x.png"),
+    (["humanvideo", "montage", "--root", "R", "--narration-id", "P01_01_0", "--out", "{out}"], "x.png"),
+    (["worldmodel", "rollout", "--model", "M", "--episodes", "E", "--out", "{out}"], "x.png"),
+    (["detector", "detect", "--detector", "D", "--task", "cabinet", "--out", "{out}"], "x.png"),
+    (["diagnose", "--run", "RUN", "--out", "{out}"], "funnel.json"),
+    (["calibrate", "--out", "{out}"], "extrinsics.json"),
+    (["sim", "render", "--task", "cabinet", "--out", "{out}"], "render"),
+]
+
+
+@pytest.mark.parametrize("argv, name", _SINGLE_OUTPUTS, ids=[" ".join(a[:2]) for a, _ in _SINGLE_OUTPUTS])
+def test_a_second_writer_of_a_single_output_is_refused_in_one_line(tmp_path: Path, capsys, argv, name) -> None:
+    out = tmp_path / name
+    folder = name == "render"
+    script = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {_SRC!r})
+        from swim.data.lock import claim, claim_file
+        with {"claim" if folder else "claim_file"}({str(out)!r}, "first writer"):
+            print("holding", flush=True)
+            time.sleep(60)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "holding"
+        assert main([a.format(out=out) for a in argv]) != 0
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"{out}: in use by `first writer` (pid {proc.pid}" in err[0]
+        assert not out.exists() or folder  # the refused command wrote nothing
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_a_single_file_claim_leaves_nothing_behind(tmp_path: Path) -> None:
+    from swim.atomic import atomic_write_text
+    from swim.data.lock import claim_file, file_lock
+
+    out = tmp_path / "new" / "x.json"
+    with pytest.raises(RuntimeError):
+        with claim_file(out, "test"):
+            assert file_lock(out).exists()
+            raise RuntimeError("failed before writing")
+    assert not (tmp_path / "new").exists()  # the folder it created is gone again
+    with claim_file(out, "test"):
+        with claim_file(out, "nested"):  # a command and the library function it calls
+            atomic_write_text(out, "{}\n")
+    assert os.listdir(out.parent) == ["x.json"]
+    with pytest.raises(OutputError, match="is a folder"):
+        with claim_file(tmp_path, "test"):
+            pass

@@ -1,4 +1,7 @@
+import functools
+import importlib.util
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -87,3 +90,47 @@ def test_clips_round_trip_sharded(tmp_path):
     assert len(ds) == 4 and ds[3].clip_id == "P01_01_11" and ds[0].meta["verb"] == "open"
     with pytest.raises(DataFormatError, match="action_pixels"):
         AffordanceClip("x", np.zeros((3, 8, 8, 3), np.uint8), np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)), np.arange(3))
+
+
+@functools.cache
+def _flip_scan():
+    spec = importlib.util.spec_from_file_location("flip_scan", Path(__file__).parents[1] / "benchmarks" / "flip_scan.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _same(x, y) -> bool:
+    """Whether two loaded records hold the same values (benchmarks/flip_scan.py's comparison)."""
+    return _flip_scan().same(x, y)
+
+
+@pytest.mark.parametrize("kind", ["episode", "clip"])
+def test_a_flipped_byte_in_an_episode_or_a_clip_is_refused_or_changes_nothing(tmp_path, kind):
+    """Episodes and clips are zip records whose every array and the metadata carry a CRC-32: a byte flipped anywhere
+    in the file is refused naming the file, or (in zip fields no reader uses, e.g. a timestamp) loads the very same
+    values. Every 5th byte of the file is tried."""
+    if kind == "episode":
+        EpisodeWriter(tmp_path / "d").append(make_episode(3))
+        read = lambda: EpisodeDataset(tmp_path / "d")[0]  # noqa: E731
+    else:
+        ClipWriter(tmp_path / "d", shard=0).write(AffordanceClip(
+            "P01_01_0", np.arange(3 * 8 * 8 * 3, dtype=np.uint8).reshape(3, 8, 8, 3), np.full((4, 2), 0.25),
+            np.full((5, 2), 0.5), np.full((2, 2), 0.75), np.array([1, 10, 20]), meta={"verb": "open"}))
+        read = lambda: ClipDataset(tmp_path / "d")[0]  # noqa: E731
+    path = next((tmp_path / "d").rglob("*.npz"))
+    original, data = read(), path.read_bytes()
+    refused = same = 0
+    for pos in range(0, len(data), 5):
+        damaged = bytearray(data)
+        damaged[pos] ^= 0x10
+        path.write_bytes(bytes(damaged))
+        try:
+            loaded = read()
+        except DataFormatError as exc:
+            assert str(path) in str(exc) and "\n" not in str(exc), (pos, exc)
+            refused += 1
+            continue
+        assert _same(loaded, original), f"byte {pos} of {len(data)} changed what loads, unnoticed"
+        same += 1
+    assert refused > 2 * same  # most bytes are data; the rest zip fields such as timestamps

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
-from typing import Any, TypeVar
+from pathlib import Path
+from typing import Any, Callable, TypeVar
 
 from swim.config import PRESET_NAMES, Config, parse_overrides
 
@@ -41,3 +43,24 @@ def precision_arg(text: str) -> str:
 def print_json(obj: Any) -> None:
     json.dump(obj, sys.stdout, indent=2, sort_keys=True, default=float)
     sys.stdout.write("\n")
+
+
+Command = Callable[[argparse.Namespace], int]
+
+
+def holding(output: Callable[[argparse.Namespace], str | Path | None], command: str, folder: bool = False) -> Callable[[Command], Command]:
+    """A command that runs holding its output (``output(args)``; None: it writes none): a single file by
+    :func:`swim.data.lock.claim_file`, a folder (``folder``) by :func:`swim.data.lock.claim`, so that a second command
+    writing the same output is refused in one line."""
+    def wrap(fn: Command) -> Command:
+        @functools.wraps(fn)
+        def run(args: argparse.Namespace) -> int:
+            from swim.data.lock import claim, claim_file
+
+            path = output(args)
+            if path is None:
+                return fn(args)
+            with (claim if folder else claim_file)(path, command):
+                return fn(args)
+        return run
+    return wrap

@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from swim.cli.common import add_config_args, config_from_args, precision_arg, print_json
+from swim.cli.common import add_config_args, config_from_args, precision_arg, print_json, holding
 from swim.errors import UserError, reason
 
 
@@ -112,6 +112,7 @@ def _read_depth(path: str, shape: tuple[int, int]) -> np.ndarray:
     return depth.astype(np.float32)
 
 
+@holding(lambda a: a.out, "swim affordance overlay")
 def _overlay(args: argparse.Namespace) -> int:
     from swim.actions import spec_for
     from swim.affordance.train import load

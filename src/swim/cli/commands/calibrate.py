@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from swim.cli.common import print_json
+from swim.cli.common import holding, print_json
 from swim.cli.robot import add_robot_args
 from swim.errors import UserError
 
@@ -27,6 +27,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_calibrate)
 
 
+def _extrinsics_file(args: argparse.Namespace) -> str:
+    return args.out or (str(Path(args.robot_config).parent / "extrinsics.json") if args.robot_config else "extrinsics.json")
+
+
+@holding(_extrinsics_file, "swim calibrate")
 def _calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -51,7 +56,7 @@ def _calibrate(args: argparse.Namespace) -> int:
             robot.home()
             result = C.calibrate_robot(robot, poses, board, args.method)
             robot.home()
-    out = args.out or (str(Path(args.robot_config).parent / "extrinsics.json") if args.robot_config else "extrinsics.json")
+    out = _extrinsics_file(args)
     meta = {"method": result.method, "poses": result.poses, "residual_m": result.residual_m, "residual_deg": result.residual_deg,
             "board": args.board, "robot": args.robot}
     C.save_extrinsics(out, result.extrinsics, **meta)

@@ -11,7 +11,7 @@ if TYPE_CHECKING:
 
     from swim.detection.base import Detections
 
-from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.cli.common import add_config_args, config_from_args, print_json, holding
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -64,6 +64,7 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+@holding(lambda a: a.out, "swim detector detect")
 def _detect(args: argparse.Namespace) -> int:
     from swim.agents.perception import load_detector
     from swim.detection.pictures import draw_detections

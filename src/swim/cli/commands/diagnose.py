@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from swim.cli.common import holding
 from swim.errors import UserError
 
 
@@ -41,9 +43,13 @@ def parse_variants(specs: list[str]) -> dict[str, dict[str, str]]:
     return out
 
 
+def _funnel_file(args: argparse.Namespace) -> Path:
+    return Path(args.out) if args.out else Path(args.run) / "report" / "funnel.json"
+
+
+@holding(_funnel_file, "swim diagnose")
 def _diagnose(args: argparse.Namespace) -> int:
     import json
-    from pathlib import Path
 
     from swim.cli.common import print_json
     from swim.config import parse_overrides
@@ -64,8 +70,7 @@ def _diagnose(args: argparse.Namespace) -> int:
     pooled = {t: pool(fs) for t, fs in funnels.items()}
     result = {"run": str(args.run), "seeds": [f.name for f in folders], "variants": variants, "config": config.to_dict(), "base": base,
               "pooled": pooled, "per_seed": funnels, "table": table(pooled, list(variants))}
-    out = Path(args.out) if args.out else Path(args.run) / "report" / "funnel.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = _funnel_file(args)
     atomic_write_text(out, json.dumps(result, indent=2, sort_keys=True, default=float) + "\n")
     if args.json:
         print_json(result)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.cli.common import add_config_args, config_from_args, print_json, holding
 from swim.errors import UserError
 
 
@@ -71,6 +71,7 @@ def _extract(args: argparse.Namespace) -> int:
     return 0
 
 
+@holding(lambda a: a.png, "swim extract overlay")
 def _overlay(args: argparse.Namespace) -> int:
     from swim.extraction.overlay import write_overlay
 

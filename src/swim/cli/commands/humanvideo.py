@@ -6,7 +6,7 @@ import argparse
 import re
 from pathlib import Path
 
-from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.cli.common import add_config_args, config_from_args, print_json, holding
 from swim.errors import UserError
 
 
@@ -56,6 +56,7 @@ def _generate(args: argparse.Namespace) -> int:
     return 0
 
 
+@holding(lambda a: a.out, "swim humanvideo montage")
 def _montage(args: argparse.Namespace) -> int:
     from swim.humanvideo.montage import montage
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swim.cli.common import print_json
+from swim.cli.common import holding, print_json
 from swim.errors import UserError
 
 
@@ -96,6 +96,7 @@ def depth_picture(depth: np.ndarray) -> np.ndarray:
     return (scaled * 255).astype(np.uint8)
 
 
+@holding(lambda a: a.out, "swim sim render", folder=True)
 def run_render(args: argparse.Namespace) -> int:
     from PIL import Image
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from swim.cli.common import add_config_args, config_from_args, print_json
+from swim.cli.common import add_config_args, config_from_args, print_json, holding
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -124,6 +124,7 @@ def _reward_labels(args: argparse.Namespace, backend):  # type: ignore[no-untype
     return reward_fn(load_labels(path, args.episodes))
 
 
+@holding(lambda a: a.out, "swim worldmodel rollout")
 def _rollout(args: argparse.Namespace) -> int:
     from swim.worldmodel.data import EpisodeSequences, collate, sample_rng
     from swim.worldmodel.pictures import reconstructions_and_rollouts, save_png
