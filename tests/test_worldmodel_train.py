@@ -203,3 +203,48 @@ def test_cli_empty_clips_is_a_clean_error(tmp_path: Path, capsys: pytest.Capture
                  "--preset", "debug"]) == 2
     err = capsys.readouterr().err
     assert "no affordance clips" in err and "swim extract" in err
+
+
+def _items(lengths: tuple[int, ...], size: int = 16) -> list:
+    """Sequences of the given lengths with reward labels (some frames unlabelled) and goal images."""
+    from swim.worldmodel.data import SequenceItem
+
+    rng = np.random.default_rng(0)
+    return [SequenceItem(rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8), rng.random((n - 1, A.DIM), np.float32),
+                         rng.random(n).astype(np.float32), rng.random(n) > 0.3, goal=rng.integers(0, 256, (size, size, 3), dtype=np.uint8))
+            for n in lengths]
+
+
+@pytest.mark.parametrize("micro", [1, 2])
+@pytest.mark.parametrize("over", [{}, {"model.encoder": "nvae"}])
+def test_micro_batches_accumulate_the_whole_batchs_gradient(micro: int, over: dict[str, str]) -> None:
+    """Sequences of unequal lengths (padding differs per micro-batch), every loss term on (the open-loop ones
+    included), GroupNorm / LayerNorm in the NVAE: the accumulated gradient and the loss equal the whole batch's."""
+    from swim.training.distributed import DistInfo
+    from swim.worldmodel.train import _accumulate
+
+    job = JOB.with_overrides({"model.reward_goal": "true", "train.open_loop_scale": "1.0", **over})
+    torch.manual_seed(0)
+    model = WorldModel(job.model)
+    opt = torch.optim.Adam(model.parameters())
+    items = _items((4, 2, 4, 3, 4))
+    noise = [torch.randn(4, model.rssm.noise_shape(), generator=torch.Generator().manual_seed(i)) for i in range(len(items))]
+    info = DistInfo(rank=0, world_size=1, local_rank=0, device=torch.device("cpu"))
+    whole = _accumulate(model, items, noise, job.train, info, opt)
+    g_whole = {k: p.grad.clone() for k, p in model.named_parameters() if p.grad is not None}
+    parts = _accumulate(model, items, noise, job.train.with_overrides({"micro_batch": str(micro)}), info, opt)
+    g_parts = {k: p.grad.clone() for k, p in model.named_parameters() if p.grad is not None}
+    assert g_whole.keys() == g_parts.keys() and len(g_whole) > 10
+    for k in g_whole:
+        torch.testing.assert_close(g_parts[k], g_whole[k], atol=1e-6, rtol=1e-4, msg=k)
+    for k in ("loss/total", "loss/image", "loss/kl", "loss/reward", "loss/open_kl", "loss/open_reward", "image_mse"):
+        torch.testing.assert_close(parts[k], whole[k], atol=1e-6, rtol=1e-5, msg=k)
+    assert float(whole["loss/open_kl"]) > 0 and float(whole["loss/reward"]) > 0  # the terms compared are on
+
+
+def test_a_micro_batched_run_trains_as_the_whole_batch(data: dict[str, Path], tmp_path: Path) -> None:
+    whole = train(JOB, ClipSequences(str(data["clips"]), 16), tmp_path / "whole").model.state_dict()
+    job = JOB.with_overrides({"train.micro_batch": "1"})
+    parts = train(job, ClipSequences(str(data["clips"]), 16), tmp_path / "parts").model.state_dict()
+    for k, v in whole.items():
+        torch.testing.assert_close(parts[k], v, atol=1e-5, rtol=1e-4, msg=k)

@@ -119,6 +119,9 @@ class TrainConfig(Config):
     # reward labels (PlaNet's latent overshooting, from the first frame); 0 = off (the paper's ELBO)
     open_loop_scale: float = 0.0
     batch_size: int = 16  # global batch (split across DDP ranks)
+    #: sequences per forward and backward pass (0: a process's whole share of the batch at once): the optimiser still
+    #: steps once per batch, on the gradient accumulated over its micro-batches, which equals the whole batch's
+    micro_batch: int = 0
     seq_len: int = 10  # frames per sequence; longer episodes are cut in random windows
     iterations: int = 100
     batches_per_iteration: int = 100
@@ -138,6 +141,7 @@ class TrainConfig(Config):
         self.check(self.free_nats >= 0, "free_nats", "must be >= 0")
         self.check(self.open_loop_scale >= 0, "open_loop_scale", "must be >= 0")
         self.check(self.seq_len >= 2, "seq_len", "must be >= 2 frames")
+        self.check(self.micro_batch >= 0, "micro_batch", "must be >= 0 (0: the whole batch in one pass)")
         self.check(self.precision in PRECISIONS, "precision", CHOOSE)
         lo, hi = self.clip_depth_range
         self.check(0 < lo < hi, "clip_depth_range", "expected 0 < low < high (metres)")

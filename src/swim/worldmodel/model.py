@@ -276,7 +276,8 @@ class WorldModel(nn.Module):
                 denominators: dict[str, Tensor] | None = None) -> tuple[Tensor, dict[str, Tensor]]:
         """The ELBO. batch: images (B, T, 3, H, W), actions (B, T-1, 9), mask (B, T), and optionally
         reward (B, T) with reward_mask (B, T). noise (B, T, n) samples the posterior (None: its mean).
-        denominators: per-term counts ("image", "kl", "reward") replacing the local ones (DDP).
+        denominators: per-term counts ("image", "kl", "reward", "open_kl", "open_reward") replacing this batch's own:
+        the whole batch's, when it is split across DDP ranks or into micro-batches (the terms then add up to its loss).
 
         Returns (total loss, metrics with keys ``loss/image``, ``loss/kl``, ``loss/reward``, ...)."""
         mask = self._check_sequence(batch["images"], batch["actions"], batch.get("mask"))
@@ -317,7 +318,7 @@ class WorldModel(nn.Module):
         total = (train.image_scale * terms["image"] + train.kl_scale * terms["kl"]
                  + train.reward_scale * terms["reward"])
         if train.open_loop_scale > 0:
-            open_terms = self._open_loop_terms(post, a, mask, batch, train, goal)
+            open_terms = self._open_loop_terms(post, a, mask, batch, train, goal, den)
             terms.update(open_terms)
             total = total + train.open_loop_scale * sum(open_terms.values())
         metrics.update({f"loss/{k}": v.detach() for k, v in terms.items()})
@@ -343,7 +344,7 @@ class WorldModel(nn.Module):
         return post.feature
 
     def _open_loop_terms(self, post: RSSMState, actions: Tensor, mask: Tensor, batch: dict[str, Tensor],
-                         train: TrainConfig, goal: Tensor | None) -> dict[str, Tensor]:
+                         train: TrainConfig, goal: Tensor | None, den: dict[str, Tensor]) -> dict[str, Tensor]:
         """``open_kl``: KL(posterior_t || prior_t) for t >= 1 with the prior rolled open-loop (means) from the
         first frame's posterior, the posterior held fixed; ``open_reward``: the reward head on those imagined
         features against the labels (what the planner scores)."""
@@ -361,12 +362,12 @@ class WorldModel(nn.Module):
         stats, feats = torch.stack(stats, 1), torch.stack(feats, 1)
         later = mask[:, 1:]
         kl = self.rssm._kl(post.stats[:, 1:].detach().float(), stats.float())
-        terms = {"open_kl": L.masked_mean(L.free_kl(kl, train.free_nats), later)}
+        terms = {"open_kl": L.masked_mean(L.free_kl(kl, train.free_nats), later, den.get("open_kl"))}
         if "reward" in batch:
             rmask = later & batch["reward_mask"][:, 1:].to(self.device, torch.bool)
             rew = L.reward_nll(self.reward_head(self.reward_input(feats, goal)).squeeze(-1),
                                batch["reward"][:, 1:].to(self.device))
-            terms["open_reward"] = train.reward_scale * L.masked_mean(rew, rmask)
+            terms["open_reward"] = train.reward_scale * L.masked_mean(rew, rmask, den.get("open_reward"))
         else:
             terms["open_reward"] = feats.sum() * 0.0
         return terms

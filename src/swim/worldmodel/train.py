@@ -4,11 +4,13 @@ Determinism: global batch ``step`` holds the sequences :func:`~swim.worldmodel.d
 picks, each loaded with a generator and posterior noise that depend only on (seed, step, position).
 So a run resumed from a checkpoint continues bitwise as if never stopped, and K DDP processes (each
 taking a contiguous slice of the global batch, losses normalised by the global counts) compute the
-same update as one process on the whole batch.
+same update as one process on the whole batch. Micro-batches (``train.micro_batch``) split a process's share once
+more, with the same normalisation: the optimiser steps on the whole batch's gradient, in less memory.
 """
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Any, Callable
 
@@ -23,13 +25,14 @@ from swim.training import distributed as D
 from swim.training.contract import CHECKPOINT, TrainingError, TrainResult, check_resumable, checkpoint_dir
 from swim.training.metrics import MetricsWriter
 from swim.training.rng import seed_everything
-from swim.worldmodel.config import WorldModelJobConfig
+from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
 from swim.worldmodel.data import SequenceSource, batch_positions, collate, sample_noise, sample_rng
 from swim.worldmodel.model import WorldModel
 from swim.worldmodel.pictures import reconstructions_and_rollouts, save_png
 
 #: what a resumed run may change: how long to train, how often to log and save, where
-RESUMABLE = ("train.iterations", "train.checkpoint_every", "train.log_every", "train.pictures", "train.device")
+RESUMABLE = ("train.iterations", "train.checkpoint_every", "train.log_every", "train.pictures", "train.device",
+             "train.micro_batch")
 
 
 def load(directory: str | Path, device: str | torch.device = "cpu") -> tuple[WorldModel, WorldModelJobConfig]:
@@ -110,15 +113,9 @@ def _train(job: WorldModelJobConfig, source: SequenceSource, out: Path, init_pat
                 positions = batch_positions(len(source), cfg.batch_size, step, cfg.seed)
                 mine = range(per_rank.start, per_rank.stop)
                 items = [source.load(int(positions[p]), sample_rng(cfg.seed, step, p)) for p in mine]
-                batch = collate(items)
-                T = batch["images"].shape[1]
-                noise = torch.stack([sample_noise(cfg.seed, step, p, T, model.rssm.noise_shape(), job.model.stoch_kind)
-                                     for p in mine]).to(info.device)
-                batch = {k: v.to(info.device) for k, v in batch.items()}
-                den = _denominators(batch, info)
-                loss, metrics = net(batch, noise, cfg, den)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
+                metrics = _accumulate(net, items, [sample_noise(cfg.seed, step, p, max(len(it.frames) for it in items),
+                                                                model.rssm.noise_shape(), job.model.stoch_kind) for p in mine],
+                                      cfg, info, opt)
                 grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
                 opt.step()
                 step += 1
@@ -142,16 +139,43 @@ def _train(job: WorldModelJobConfig, source: SequenceSource, out: Path, init_pat
     return TrainResult(step=step, metrics=metrics_out, out=out, model=model, precision=precision)
 
 
-def _denominators(batch: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, torch.Tensor] | None:
-    """Global frame counts per loss term divided by the world size (None alone: local counts)."""
-    if not info.distributed:
-        return None
+def _accumulate(net: torch.nn.Module, items: list, noise: list[torch.Tensor], cfg: TrainConfig, info: D.DistInfo,
+                opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    """Zero the gradient and accumulate this process's batch ``items`` (with their posterior ``noise``, (T, n) each)
+    into it, ``cfg.micro_batch`` sequences a pass (0: all at once). Every pass's loss terms are normalised by the
+    whole batch's counts, so the accumulated gradient is the whole batch's. Returns the batch's metrics."""
+    size = cfg.micro_batch or len(items)
+    chunks = [range(i, min(len(items), i + size)) for i in range(0, len(items), size)]
+    batch = collate(items)
+    den = _denominators(batch, info) if info.distributed or len(chunks) > 1 else None
+    frames = batch["mask"].sum().clamp(min=1)
+    opt.zero_grad(set_to_none=True)
+    total: dict[str, torch.Tensor] = {}
+    for k, chunk in enumerate(chunks):
+        part = {key: v.to(info.device) for key, v in collate([items[i] for i in chunk]).items()}
+        T = part["images"].shape[1]
+        eps = torch.stack([noise[i][:T] for i in chunk]).to(info.device)
+        # DDP all-reduces the gradient on the last pass only
+        with net.no_sync() if info.distributed and k < len(chunks) - 1 else contextlib.nullcontext():
+            loss, metrics = net(part, eps, cfg, den)
+            loss.backward()
+        share = part["mask"].sum() / frames  # the means that no denominator normalises: weighted by frames
+        for name, v in metrics.items():
+            total[name] = total.get(name, 0.0) + (v if name.startswith("loss/") else v * share)
+    return total
+
+
+def _denominators(batch: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, torch.Tensor]:
+    """Frame counts per loss term of this process's whole batch, under DDP the global counts divided by the world
+    size (DDP averages the ranks' gradients)."""
     mask = batch["mask"]
     rmask = mask & batch["reward_mask"] if "reward_mask" in batch else torch.zeros_like(mask)
-    counts = torch.stack([mask.sum(), mask.sum(), rmask.sum()]).double()
-    dist.all_reduce(counts)
-    counts = counts / info.world_size
-    return {"image": counts[0], "kl": counts[1], "reward": counts[2]}
+    later = mask[:, 1:]
+    counts = torch.stack([mask.sum(), mask.sum(), rmask.sum(), later.sum(), rmask[:, 1:].sum()]).double()
+    if info.distributed:
+        dist.all_reduce(counts)
+        counts = counts / info.world_size
+    return dict(zip(("image", "kl", "reward", "open_kl", "open_reward"), counts))
 
 
 def _reduce(metrics: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, float]:
