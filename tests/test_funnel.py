@@ -10,6 +10,7 @@ import torch
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from swim import actions as A  # noqa: E402
+from swim.errors import UserError  # noqa: E402
 from swim.eval.funnel import FunnelConfig, Replayer, auc, pool, spearman, table, task_funnel  # noqa: E402
 
 
@@ -118,3 +119,19 @@ def test_diagnose_cli(run, tmp_path, capsys):
     trial = res["per_seed"]["cabinet"][0]["trials"][0]
     assert trial["anchored"]["n"] == 2 and trial["gmm"]["n"] == 2  # half of the GMM's proposals on G's grasps
     assert "| cabinet |" in capsys.readouterr().out
+
+
+def test_the_funnel_scores_with_the_chosen_agents_w(run, tmp_path, one_torch_thread):
+    """--agent mbrl_affordance scores with the W from scratch (mbrl-<robot>), which this run lacks until it is made."""
+    import shutil
+
+    root, _ = run
+    with pytest.raises(UserError, match="choose among swim, swim_single, mbrl_affordance"):
+        task_funnel(root, "cabinet", FunnelConfig(trials=1, top=1, random=1), agent="bc_affordance", log=lambda m: None)
+    copy = tmp_path / "run"
+    shutil.copytree(root, copy, symlinks=True)
+    with pytest.raises(FileNotFoundError, match="mbrl-franka: stage not finished"):
+        task_funnel(copy, "cabinet", FunnelConfig(trials=1, top=1, random=1), agent="mbrl_affordance", log=lambda m: None)
+    shutil.copytree(copy / "stages" / "finetune-franka", copy / "stages" / "mbrl-franka")
+    f = task_funnel(copy, "cabinet", FunnelConfig(trials=1, top=1, random=1), agent="mbrl_affordance", log=lambda m: None)
+    assert f["agent"] == "mbrl_affordance" and len(f["trials"]) == 1

@@ -222,9 +222,12 @@ def summarise(trials: list[dict[str, Any]]) -> dict[str, Any]:
 
 def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(),
                 variants: Mapping[str, Mapping[str, str]] = DEFAULT_VARIANTS,
-                log: Callable[[str], None] = print, base: Mapping[str, str] | None = None) -> dict[str, Any]:
+                log: Callable[[str], None] = print, base: Mapping[str, str] | None = None,
+                agent: str = "swim") -> dict[str, Any]:
     """The funnel of ``task`` for the finished ``swim run`` folder ``run`` (one seed's folder); ``base``:
-    overrides of the run's agent config under every variant (e.g. another proposal mix to measure)."""
+    overrides of the run's agent config under every variant (e.g. another proposal mix to measure); ``agent``: whose
+    W scores the proposals (an agent of :mod:`swim.agents.kinds` that plans through G's proposals and a W, e.g.
+    ``mbrl_affordance``: the same W from scratch)."""
 
     run = Path(run)
     if not (run / "config.json").is_file():
@@ -233,10 +236,14 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     robot = next((r for r, ts in robots_of(cfg.tasks).items() if task in ts), None)
     if robot is None:
         raise UserError(f"task {task!r} is not one of the run's tasks ({', '.join(cfg.tasks)})")
+    kind = KINDS.get(agent)
+    if kind is None or not kind.uses_world_model or kind.actions != "affordance":
+        raise UserError(f"--agent {agent}: the funnel scores G's proposals with an agent's W; choose among "
+                        + ", ".join(k.name for k in KINDS.values() if k.uses_world_model and k.actions == "affordance"))
     stages = run / "stages"
-    swim = KINDS["swim"]
+    key = robot if kind.world_model == "joint" else task
     collection = names.collection(task, "affordance")
-    model = names.planner(swim, robot, task, cfg.task_head(swim, robot))
+    model = names.planner(kind, key, task, cfg.task_head(kind, key))
     needs = (names.AFFORDANCE, model, collection) + ((names.DETECTOR,) if cfg.agent.region.source == "learned" else ())
     for need in needs:
         if not (stages / need / "stage.json").is_file():
@@ -266,7 +273,7 @@ def task_funnel(run: str | Path, task: str, config: FunnelConfig = FunnelConfig(
     finally:
         env.close()
         replay.close()
-    return {"run": str(run), "task": task, "robot": robot, "seed": cfg.seed, "config": config.to_dict(), "base": dict(base or {}),
+    return {"run": str(run), "task": task, "robot": robot, "seed": cfg.seed, "agent": agent, "config": config.to_dict(), "base": dict(base or {}),
             "variants": {k: dict(v) for k, v in variants.items()}, "collection": collection,
             "trials": trials, "summary": summarise(trials)}
 

@@ -21,6 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "'no_gmm:planning.gmm_proposals=0' (repeatable; default and no_head are always measured)")
     p.add_argument("--base", action="append", default=[], metavar="KEY=VALUE",
                    help="override the run's agent config under every variant, e.g. planning.anchor_fraction=0.5 (repeatable)")
+    p.add_argument("--agent", default="swim",
+                   help="whose W scores the proposals: swim (default), swim_single, or mbrl_affordance[_single] (W from "
+                        "scratch, for comparing W's ranking with and without human-video pre-training)")
     p.add_argument("--out", help="write the funnels as JSON here (default RUN/report/funnel.json)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the table")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -66,7 +69,7 @@ def _diagnose(args: argparse.Namespace) -> int:
     if unknown:
         raise UserError(f"--task {args.task}: {', '.join(unknown)} not among the run's tasks ({', '.join(run_tasks)})")
     base = parse_overrides(args.base)
-    funnels = {t: [task_funnel(f, t, config, variants, base=base) for f in folders] for t in tasks}
+    funnels = {t: [task_funnel(f, t, config, variants, base=base, agent=args.agent) for f in folders] for t in tasks}
     pooled = {t: pool(fs) for t, fs in funnels.items()}
     result = {"run": str(args.run), "seeds": [f.name for f in folders], "variants": variants, "config": config.to_dict(), "base": base,
               "pooled": pooled, "per_seed": funnels, "table": table(pooled, list(variants))}
