@@ -33,14 +33,17 @@ def main() -> None:
     ap.add_argument("--size", type=int, required=True, help="robot episodes a task: which size's data to fine-tune on")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--iterations", type=int, default=12)
+    ap.add_argument("--heldout-size", type=int,
+                    help="whose BC-Affordance trials are the held-out episodes (default: the curve's largest size so far)")
     ap.add_argument("--work", type=Path, required=True)
     args = ap.parse_args()
     sizes = sorted(int(p.name.split("-")[1]) for p in args.curve.glob("episodes-*"))
+    heldout_size = args.heldout_size or sizes[-1]
     run = args.curve / size_folder(args.size) / f"seed-{args.seed}"
-    stages, last = run / "stages", args.curve / size_folder(sizes[-1]) / f"seed-{args.seed}" / "stages"
+    stages, last = run / "stages", args.curve / size_folder(heldout_size) / f"seed-{args.seed}" / "stages"
     cfg = RunConfig.load(run / "config.json").seeded()
     heldout_agent = "bc_affordance" if "bc_affordance" in cfg.agents else "swim"
-    result: dict = {"size": args.size, "seed": args.seed, "iterations": args.iterations,
+    result: dict = {"size": args.size, "seed": args.seed, "iterations": args.iterations, "heldout_size": heldout_size,
                     "batches_per_iteration": cfg.finetune.batches_per_iteration, "robots": {}}
     for robot, tasks in robots_of(cfg.tasks).items():
         roots = [stages / names.collection(t, "affordance") for t in tasks]

@@ -139,7 +139,7 @@ def test_interrupted_training_resumes_bitwise(data: dict[str, Path], tmp_path: P
         train(JOB.with_overrides({"train.lr": "1e-3"}), src, tmp_path / "resumed")
 
 
-def _ddp_worker(rank: int, world: int, port: int, clips: str, out: str) -> None:
+def _ddp_worker(rank: int, world: int, port: int, clips: str, out: str, job: WorldModelJobConfig = JOB) -> None:
     os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), WORLD_SIZE=str(world), RANK=str(rank),
                       LOCAL_RANK=str(rank), SWIM_PROGRESS="0")
     torch.set_num_threads(1)
@@ -147,19 +147,22 @@ def _ddp_worker(rank: int, world: int, port: int, clips: str, out: str) -> None:
 
     from swim.training.distributed import shutdown
 
-    result = train(JOB, ClipSequences(clips, 16), Path(out) / "run")
+    result = train(job, ClipSequences(clips, 16), Path(out) / "run")
     save_file(result.model.state_dict(), str(Path(out) / f"rank{rank}.safetensors"))
     shutdown()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def test_ddp_two_processes_equal_one(data: dict[str, Path], tmp_path: Path) -> None:
     from safetensors.torch import load_file
 
     single = train(JOB, ClipSequences(str(data["clips"]), 16), tmp_path / "single").model.state_dict()
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    mp.spawn(_ddp_worker, args=(2, port, str(data["clips"]), str(tmp_path)), nprocs=2, join=True)
+    mp.spawn(_ddp_worker, args=(2, _free_port(), str(data["clips"]), str(tmp_path)), nprocs=2, join=True)
     r0 = load_file(str(tmp_path / "rank0.safetensors"))
     r1 = load_file(str(tmp_path / "rank1.safetensors"))
     for k, v in single.items():
@@ -248,3 +251,22 @@ def test_a_micro_batched_run_trains_as_the_whole_batch(data: dict[str, Path], tm
     parts = train(job, ClipSequences(str(data["clips"]), 16), tmp_path / "parts").model.state_dict()
     for k, v in whole.items():
         torch.testing.assert_close(parts[k], v, atol=1e-5, rtol=1e-4, msg=k)
+
+
+@pytest.mark.parametrize("first, then", [(1, 2), (2, 1)])
+def test_training_resumes_across_process_counts(data: dict[str, Path], tmp_path: Path, first: int, then: int) -> None:
+    """Iteration 1 with ``first`` processes, iteration 2 resumed from its checkpoint with ``then``: the weights of two
+    iterations in one process (the batch order and noise depend only on (seed, step, position), not on the ranks)."""
+    from safetensors.torch import load_file
+
+    clips = str(data["clips"])
+    straight = train(JOB, ClipSequences(clips, 16), tmp_path / "straight").model.state_dict()
+    one = JOB.with_overrides({"train.iterations": "1"})
+    for processes, job in ((first, one), (then, JOB)):
+        if processes == 1:
+            train(job, ClipSequences(clips, 16), tmp_path / "run")
+        else:
+            mp.spawn(_ddp_worker, args=(processes, _free_port(), clips, str(tmp_path), job), nprocs=processes, join=True)
+    resumed = load(tmp_path / "run")[0].state_dict() if then == 1 else load_file(str(tmp_path / "rank0.safetensors"))
+    for k, v in straight.items():
+        torch.testing.assert_close(resumed[k], v, atol=1e-5, rtol=1e-4, msg=k)

@@ -267,12 +267,15 @@ def markdown(results: Mapping[str, Any]) -> str:
         out += ["", f"{pair}: " + ", ".join(("-" if p["ratio"] is None else f"{p['ratio']:.2f}x")
                                              + (" (intervals apart)" if p["intervals_apart"] else "") for p in points)]
     wm = results["world_model"]
-    out += ["", f"W's open-loop prediction error on held-out robot episodes ({wm['heldout']}), MSE per pixel, "
-            "mean over seeds; 0 = before fine-tuning:", "",
-            "| W | robot | " + " | ".join(str(n) for n in wm["sizes"]) + " |", "|---|---|" + "---|" * len(wm["sizes"])]
-    for a, per in wm["agents"].items():
-        out += [f"| {KINDS[a].paper} | {r} | " + " | ".join(f"{p['open_loop_mse']:.4f}" for p in points) + " |"
-                for r, points in per.items()]
+    out += ["", f"W on held-out robot episodes ({wm['heldout']}), mean over seeds, by robot episodes a task "
+            "(0 = before fine-tuning): open_loop_mse and recon_mse per pixel in W's image space, kl_transition in nats "
+            "(swim.worldmodel.evaluate):", "",
+            "| measure | W | robot | " + " | ".join(str(n) for n in wm["sizes"]) + " |",
+            "|---|---|---|" + "---|" * len(wm["sizes"])]
+    for metric in METRICS:
+        for a, per in wm["agents"].items():
+            out += [f"| {metric} | {KINDS[a].paper} | {r} | " + " | ".join(f"{p[metric]:.4g}" for p in points) + " |"
+                    for r, points in per.items()]
     return "\n".join(out) + "\n"
 
 
