@@ -18,6 +18,7 @@ import json
 from pathlib import Path
 
 from swim.agents.rewards import load_labels, reward_fn
+from swim.config import parse_overrides
 from swim.eval import stage_names as names
 from swim.eval.curve import size_folder
 from swim.eval.plotting import pyplot, save_figure
@@ -35,17 +36,23 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=12)
     ap.add_argument("--heldout-size", type=int,
                     help="whose BC-Affordance trials are the held-out episodes (default: the curve's largest size so far)")
+    ap.add_argument("--robots", help="comma-separated robots (default: every robot of the run)")
+    ap.add_argument("--inits", default="pretrained,scratch", help="which starts: pretrained, scratch or both")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="overrides of the run's config for this fine-tuning, e.g. finetune.kl_scale=3")
     ap.add_argument("--work", type=Path, required=True)
     args = ap.parse_args()
     sizes = sorted(int(p.name.split("-")[1]) for p in args.curve.glob("episodes-*"))
     heldout_size = args.heldout_size or sizes[-1]
     run = args.curve / size_folder(args.size) / f"seed-{args.seed}"
     stages, last = run / "stages", args.curve / size_folder(heldout_size) / f"seed-{args.seed}" / "stages"
-    cfg = RunConfig.load(run / "config.json").seeded()
+    cfg = RunConfig.load(run / "config.json").with_overrides(parse_overrides(args.set)).seeded()
     heldout_agent = "bc_affordance" if "bc_affordance" in cfg.agents else "swim"
     result: dict = {"size": args.size, "seed": args.seed, "iterations": args.iterations, "heldout_size": heldout_size,
-                    "batches_per_iteration": cfg.finetune.batches_per_iteration, "robots": {}}
+                    "batches_per_iteration": cfg.finetune.batches_per_iteration, "set": args.set, "robots": {}}
     for robot, tasks in robots_of(cfg.tasks).items():
+        if args.robots and robot not in args.robots.split(","):
+            continue
         roots = [stages / names.collection(t, "affordance") for t in tasks]
         rewards = [r for t, root in zip(tasks, roots) for r in load_labels(stages / names.labels(Path(root.name)), [root])]
         job = cfg.finetune_job()
@@ -53,7 +60,7 @@ def main() -> None:
         heldout = EpisodeSequences([str(last / names.deploy(heldout_agent, t) / "episodes") for t in tasks],
                                    job.model.image_size, job.train.seq_len)
         per_init = {}
-        for init in ("pretrained", "scratch"):
+        for init in args.inits.split(","):
             out = args.work / f"{robot}-{init}"
             start = stages / names.PRETRAIN if init == "pretrained" else None
             rows = []
