@@ -20,7 +20,7 @@ from pathlib import Path
 from swim.agents.rewards import load_labels, reward_fn
 from swim.config import parse_overrides
 from swim.eval import stage_names as names
-from swim.eval.curve import size_folder
+from swim.eval.curve import heldout_source, size_folder
 from swim.eval.plotting import pyplot, save_figure
 from swim.eval.run_config import RunConfig, robots_of
 from swim.worldmodel.data import EpisodeSequences
@@ -47,7 +47,7 @@ def main() -> None:
     run = args.curve / size_folder(args.size) / f"seed-{args.seed}"
     stages, last = run / "stages", args.curve / size_folder(heldout_size) / f"seed-{args.seed}" / "stages"
     cfg = RunConfig.load(run / "config.json").with_overrides(parse_overrides(args.set)).seeded()
-    heldout_agent = "bc_affordance" if "bc_affordance" in cfg.agents else "swim"
+    heldout_agent = heldout_source(cfg)
     result: dict = {"size": args.size, "seed": args.seed, "iterations": args.iterations, "heldout_size": heldout_size,
                     "batches_per_iteration": cfg.finetune.batches_per_iteration, "set": args.set, "robots": {}}
     for robot, tasks in robots_of(cfg.tasks).items():

@@ -98,7 +98,7 @@ def curve_results(out: Path, config: RunConfig, sizes: list[int], seeds: list[in
     """The curve of finished sizes' pooled reports, and W's held-out prediction beside it."""
     pooled = {n: load_results(out / size_folder(n)) for n in sizes}
     first = pooled[sizes[0]]
-    agents = {"swim": "tasks", **{name: name for name in first.get("baselines", {})}}
+    agents = ["swim", *first.get("baselines", {})]
     tasks = list(first["tasks"])
     curve: dict[str, Any] = {}
     for name in agents:
@@ -144,7 +144,7 @@ def heldout_curve(out: Path, config: RunConfig, sizes: list[int], seeds: list[in
     prediction (:func:`swim.worldmodel.evaluate.heldout_metrics`) at N = 0 (before fine-tuning) and each size: the
     mean over seeds, each seed's ``open_loop_mse`` in ``per_seed``. Each evaluation is a stage of ``out/stages``."""
     cache = StageCache(out / "stages", log)
-    heldout_agent = "bc_affordance" if "bc_affordance" in config.agents else "swim"
+    heldout_agent = heldout_source(config)
     result: dict[str, Any] = {"heldout": f"the {KINDS[heldout_agent].paper} trials of {sizes[-1]} episodes a task",
                               "sizes": [0, *sizes], "agents": {}}
     for kind in (KINDS[a] for a in config.agents if KINDS[a].uses_world_model):
@@ -168,6 +168,11 @@ def heldout_curve(out: Path, config: RunConfig, sizes: list[int], seeds: list[in
     return result
 
 
+def heldout_source(config: RunConfig) -> str:
+    """The agent whose trials are W's held-out robot episodes: BC-Affordance (it plans without a W), else SWIM."""
+    return "bc_affordance" if "bc_affordance" in config.agents else "swim"
+
+
 def _evaluate(cache: StageCache, name: str, models: Mapping[str, Path | None], heldout: Mapping[str, Path],
               config: RunConfig, seed: int) -> dict[str, float]:
     """Stage ``name``: the held-out metrics of each task's W in ``models`` (None: one initialised as fine-tuning from
@@ -183,8 +188,9 @@ def _evaluate(cache: StageCache, name: str, models: Mapping[str, Path | None], h
     def work(folder: Path) -> dict[str, float]:
         totals: dict[str, float] = {}
         count = 0
+        loaded = {path: _model(path, job) for path in set(models.values())}  # a joint W serves all its tasks
         for t, path in models.items():
-            m = heldout_metrics(_model(path, job), EpisodeSequences([str(heldout[t])], job.model.image_size, job.train.seq_len))
+            m = heldout_metrics(loaded[path], EpisodeSequences([str(heldout[t])], job.model.image_size, job.train.seq_len))
             for k in METRICS:
                 totals[k] = totals.get(k, 0.0) + m[k] * m["episodes"]
             count += int(m["episodes"])
