@@ -109,6 +109,10 @@ class Robot(ABC):
     settle_steps: int = 10
     #: steps per Python-side set-point update (``mj_step(nstep=...)`` in between)
     control_stride: int = 5
+    #: while holding something, a piece of a move whose IK solution turns any joint by more than this
+    #: (rad) is unreachable: the solver has jumped to another arm configuration, and driving there would
+    #: whip the held body around the hand (None: no limit)
+    max_held_joint_step: float | None = None
 
     def __init__(self) -> None:
         self.model: mujoco.MjModel | None = None
@@ -324,7 +328,8 @@ class Robot(ABC):
         from the current orientation) in that many IK-solved pieces: used while holding something,
         so a door handle travels as commanded, and on the way to a pre-grasp pose, so the hand does
         not sweep through the scene as a joint-space move would.
-        Every piece is solved before the robot moves: if any is unreachable the robot stays put.
+        Every piece is solved before the robot moves: if any is unreachable the robot stays put. While
+        holding, so is a piece that needs another arm configuration (:attr:`max_held_joint_step`).
         """
         R = self.rotation_target if R_base is None else np.asarray(R_base, dtype=np.float64)
         start, R_start = self.ee_pose()
@@ -336,7 +341,7 @@ class Robot(ABC):
             t = k / segments
             R_k = R if k == segments else interpolate_rotation(R_start, R, t)
             ik = self.solve_ik(start + (goal - start) * t, R_k, q_init=q)
-            if not ik.reachable:
+            if not ik.reachable or self._flips(q, ik.qpos):
                 return MoveResult("unreachable", ik.pos_error, ik)
             plan.append(ik.qpos)
             q = ik.qpos
@@ -348,6 +353,11 @@ class Robot(ABC):
         self.rotation_target = R.copy()
         err = float(np.linalg.norm(self.ee_pose()[0] - goal))
         return MoveResult("ok" if err <= self.block_tolerance else "blocked", err, ik)
+
+    def _flips(self, q_from: np.ndarray, q_to: np.ndarray) -> bool:
+        """True when holding and some joint turns more than :attr:`max_held_joint_step` from ``q_from`` to ``q_to``."""
+        limit = self.max_held_joint_step
+        return limit is not None and self.holding is not None and float(np.abs(q_to - q_from).max()) > limit
 
     # ---- gripping ---------------------------------------------------------------------------------
     @abstractmethod

@@ -94,6 +94,9 @@ class Franka(Robot):
     action_spec = FRANKA
     close_steps = 20  # physics steps the fingers get to close
     grip_force = 40.0  # N, finger servo force limit
+    # a 5 cm piece of a held move turns a joint by < 0.7 rad on its own IK branch, and by 2-5 rad when the
+    # solver falls back to another seed: that swing made the held knife blow MuJoCo up (docs/sim.md)
+    max_held_joint_step = 1.0
     # home: the Panda "ready" pose, gripper pointing down above the counter, out of the camera's way
     _HOME = np.array([0.0, -0.6, 0.0, -2.4, 0.0, 1.8, math.pi / 4])
 
