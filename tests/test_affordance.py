@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
 import torch
 
 from swim import actions
+from swim.config import ConfigError
 from swim.affordance import AffordanceConfig, AffordanceModel, load, predict, propose
 from swim.affordance.data import ClipSamples, augment, resample_waypoints
 from swim.affordance.losses import chamfer, heatmap_kl, losses
@@ -314,3 +316,23 @@ def test_probe_pieces_crop_and_random_baseline() -> None:
         actions.validate(plan, env.robot_spec)
         assert plan.shape == (1 + DEBUG.sample.waypoints, 9)
         assert (plan[:, 3] >= box[0]).all() and (plan[:, 3] <= box[2]).all()
+
+
+def test_clip_fraction_trains_on_the_first_clips_only(clips, tmp_path) -> None:
+    """A third of 16 clips is the first 6 (ceil): the samples are those clips' own, and a G trained on them equals a G
+    trained on a folder holding only those 6."""
+    third = DEBUG.with_overrides({"train.clip_fraction": "0.34", "train.steps": "4"})
+    data = ClipSamples(clips, third)
+    assert len(data) == 6 and data.clips.paths == ClipSamples(clips, DEBUG).clips.paths[:6]
+    alone = tmp_path / "six"
+    for path in data.clips.paths:
+        (alone / path.parent.name).mkdir(parents=True, exist_ok=True)
+        shutil.copy(path, alone / path.parent.name / path.name)
+    shutil.copy(clips / "format.json", alone / "format.json")
+    a = train(third, clips, tmp_path / "a", log=lambda s: None)
+    b = train(DEBUG.with_overrides({"train.steps": "4"}), alone, tmp_path / "b", log=lambda s: None)
+    assert a.metrics["train/clips"] == 6.0
+    wa, wb = _weights(tmp_path / "a"), _weights(tmp_path / "b")
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    with pytest.raises(ConfigError, match="clip_fraction"):
+        DEBUG.with_overrides({"train.clip_fraction": "0"})

@@ -66,6 +66,7 @@ class AffordanceTrainConfig(Config):
     log_every: int = 50
     checkpoint_every: int = 1000
     max_contacts: int = 16  # contact labels kept per clip (padded / subsampled to this)
+    clip_fraction: float = 1.0  # G trains on the first ceil(fraction x n) clips, in the folder's order (whole videos first)
     # augmentation: labels move with the pixels
     crop_scale: float = 0.8  # smallest side of a random crop, as a fraction of the image
     flip: bool = True  # horizontal flips (u -> 1 - u)
@@ -95,6 +96,7 @@ class AffordanceTrainConfig(Config):
         self.check(self.log_every >= 1, "log_every", "must be >= 1")
         self.check(self.checkpoint_every >= 1, "checkpoint_every", "must be >= 1")
         self.check(self.max_contacts >= 1, "max_contacts", "must be >= 1")
+        self.check(0.0 < self.clip_fraction <= 1.0, "clip_fraction", "must lie in (0, 1]")
         self.check(0.3 <= self.crop_scale <= 1.0, "crop_scale", "must lie in [0.3, 1]")
         self.check(0.0 <= self.jitter <= 1.0, "jitter", "must lie in [0, 1]")
         self.check(self.grasp_noise >= 0, "grasp_noise", "must be >= 0")

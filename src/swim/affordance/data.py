@@ -7,6 +7,8 @@ each taking their slice, see exactly the samples a single uninterrupted run woul
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 from typing import Iterator
 
@@ -131,10 +133,13 @@ def clip_sample(clip: AffordanceClip, config: AffordanceConfig, rng: np.random.G
 
 
 class ClipSamples(torch.utils.data.Dataset):
-    """Map-style dataset over a clip directory; an item is ``(clip index, augmentation seed or -1)``."""
+    """Map-style dataset over a clip directory (its first ``train.clip_fraction`` of clips); an item is
+    ``(clip index, augmentation seed or -1)``."""
 
     def __init__(self, root: str | Path, config: AffordanceConfig) -> None:
         self.clips = ClipDataset(root).require_nonempty()
+        n = len(self.clips.paths)
+        self.clips.paths = self.clips.paths[: max(1, math.ceil(config.train.clip_fraction * n))]
         self.config = config
 
     def __len__(self) -> int:

@@ -51,6 +51,8 @@ def train(
         log(f"precision: {precision['requested']} -> {precision['resolved']} on {precision['device']} ({precision['reason']})")
     data = ClipSamples(clips, config)
     data.clips.check()  # every clip read once: bad data stops the run before OUT is created or touched
+    if info.is_main and t.clip_fraction < 1.0:
+        log(f"G trains on the first {len(data)} clips of {clips} (train.clip_fraction = {t.clip_fraction})")
     with claim(out, "swim affordance train"):
         return _train(data, out, config, stop_after, log, info, precision)
 
@@ -112,7 +114,7 @@ def _train(data: ClipSamples, out: Path, config: AffordanceConfig, stop_after: i
                 distributed.barrier(info)
     finally:
         metrics.close()
-    return TrainResult(step=step, metrics=last, out=out, model=model, precision=precision)
+    return TrainResult(step=step, metrics={**last, "train/clips": float(len(data))}, out=out, model=model, precision=precision)
 
 
 def load(directory: str | Path, device: str | torch.device = "cpu") -> tuple[AffordanceModel, AffordanceConfig]:
