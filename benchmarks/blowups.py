@@ -6,7 +6,7 @@ collects) in fresh worlds of each task, counting the episodes that ended unstabl
         --episodes 1000 --work /tmp/blowups
 
 G and the detector come from a finished ``swim run``'s stages (``affordance``, ``detector``). Worlds start at 700000
-(no run collects, practises or evaluates there). A rerun resumes each task's episodes.
+(no run collects, practises or evaluates there; ``--first-world`` moves them). A rerun resumes each task's episodes.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ def main() -> None:
     ap.add_argument("--tasks", default="knife")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--work", type=Path, required=True)
+    ap.add_argument("--first-world", type=int, default=FIRST_WORLD, help="the first world's seed (default: %(default)s)")
     args = ap.parse_args()
     config = json.loads((args.stages.parent / "config.json").read_text())
     region = AgentConfig.from_dict(config["agent"]).region
@@ -41,7 +42,7 @@ def main() -> None:
     for task in args.tasks.split(","):
         out = args.work / task
         start = time.perf_counter()
-        collect_episodes(task, policy, args.episodes, out, seed=FIRST_WORLD, image_size=config["image_size"], detector=detector)
+        collect_episodes(task, policy, args.episodes, out, seed=args.first_world, image_size=config["image_size"], detector=detector)
         data = EpisodeDataset(out)
         metas = [data.meta(i) for i in range(args.episodes)]
         unstable = [(m["seed"], m["info"]["unstable"]) for m in metas if m["info"].get("unstable")]
