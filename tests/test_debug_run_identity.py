@@ -67,7 +67,7 @@ def stable(value: Any) -> Any:
     """``value`` (results.json's content) without the run-dependent fields: ``timings``, ``machine`` (the CPU and
     threads), every key naming seconds, and ``settings.versions`` (kept beside it in the golden, to tell when it no longer applies)."""
     if isinstance(value, dict):
-        return {k: stable(v) for k, v in value.items() if k not in ("timings", "versions", "machine") and "seconds" not in k}
+        return {k: stable(v) for k, v in value.items() if k not in ("timings", "peak_memory", "versions", "machine") and "seconds" not in k}
     if isinstance(value, list):
         return [stable(v) for v in value]
     return value

@@ -106,3 +106,49 @@ def gpus() -> list[str]:
     import torch
 
     return [torch.cuda.get_device_name(i) for i in range(torch.cuda.device_count())] if torch.cuda.is_available() else []
+
+
+def memory_bytes() -> int:
+    """The machine's physical memory in bytes (0 where the OS does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
+class PeakMemory:
+    """The peak resident memory of this process while the ``with`` block runs, in bytes (``.peak`` after it).
+
+    On Linux the kernel's high-water mark (``VmHWM``) is reset at the start (``/proc/self/clear_refs``), so the
+    figure is the block's own (``.own`` True). Elsewhere it is the process's peak so far (``ru_maxrss``), which may
+    come from before the block. Worker processes a block starts are not counted."""
+
+    def __enter__(self) -> "PeakMemory":
+        self.own = _reset_high_water_mark()
+        self.peak = 0
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.peak = _high_water_mark()
+
+
+def _reset_high_water_mark() -> bool:
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
+
+
+def _high_water_mark() -> int:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    import resource
+    import sys
+
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(rss if sys.platform == "darwin" else rss * 1024)  # bytes on macOS, KiB on Linux

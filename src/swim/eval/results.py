@@ -50,6 +50,7 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
                   "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,
                                "finetune": c.finetune.seed}},
         "timings": {**ctx.cache.timings, "total_this_invocation": seconds},
+        "peak_memory": dict(ctx.cache.memory),  # bytes per stage (swim.machine.PeakMemory; none for older stages)
     }
 
 

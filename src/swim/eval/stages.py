@@ -1,7 +1,7 @@
 """A cache of pipeline stages on disk: a rerun skips finished stages and continues the unfinished one.
 
 Each stage writes into its own folder ``ROOT/<name>/``; when it returns, ``ROOT/<name>/stage.json``
-(its key, summary and time) is written atomically. A stage whose ``stage.json`` holds the same key is
+(its key, summary, time and the process's peak memory while it ran) is written atomically. A stage whose ``stage.json`` holds the same key is
 not run again; a stage whose key changed (other settings) is refused rather than silently mixed, and
 the message says which folder to remove. Configs in a key (:class:`swim.config.Config`) are stored as
 their dicts; a field the stored key lacks (a setting added to swim after the stage ran) matches when it
@@ -20,6 +20,7 @@ from typing import Any, Callable, Mapping
 
 from swim.atomic import atomic_write_text
 from swim.errors import SwimError
+from swim.machine import PeakMemory
 from swim.manifest import ManifestError, check_if_listed, write_manifest
 
 MARKER = "stage.json"
@@ -34,6 +35,7 @@ class StageCache:
         self.root = Path(root)  # created with the first stage that runs
         self.log = log
         self.timings: dict[str, float] = {}
+        self.memory: dict[str, int] = {}  # bytes: each stage's peak resident memory (swim.machine.PeakMemory)
 
     def path(self, name: str) -> Path:
         return self.root / name
@@ -65,17 +67,22 @@ class StageCache:
                 )
             self.log(f"[stage] {name}: cached ({prior['seconds']:.1f} s when it ran)")
             self.timings[name] = float(prior["seconds"])
+            if "peak_memory" in prior:  # stages written before it was recorded have none
+                self.memory[name] = int(prior["peak_memory"])
             return dict(prior["summary"])
         folder = self.path(name)
         folder.mkdir(parents=True, exist_ok=True)
         self.log(f"[stage] {name}: running")
         start = time.perf_counter()
-        summary = dict(fn(folder) or {})
+        with PeakMemory() as memory:
+            summary = dict(fn(folder) or {})
         seconds = time.perf_counter() - start
         write_manifest(folder)  # before the marker: a finished stage always has its manifest
-        atomic_write_text(folder / MARKER, json.dumps({"key": key, "summary": summary, "seconds": seconds}, indent=2, sort_keys=True, default=float) + "\n")
+        record = {"key": key, "summary": summary, "seconds": seconds, "peak_memory": memory.peak}
+        atomic_write_text(folder / MARKER, json.dumps(record, indent=2, sort_keys=True, default=float) + "\n")
         self.timings[name] = seconds
-        self.log(f"[stage] {name}: done in {seconds:.1f} s")
+        self.memory[name] = memory.peak
+        self.log(f"[stage] {name}: done in {seconds:.1f} s (peak memory {memory.peak / 2**30:.2f} GiB)")
         return summary
 
     def _intact(self, name: str) -> bool:

@@ -20,6 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--table1", action="store_true",
                    help="run every agent of the paper's Table 1 (SWIM and -single, MBRL-Affordance single and joint, "
                         "MBRL-single, MBRL-Pix-single, BC-Affordance, BC-Pix); the table goes to OUT/report/table1.md")
+    p.add_argument("--estimate", action="store_true",
+                   help="print each stage's time and peak memory on this machine and what will not fit, from a few "
+                        "steps of every stage at the preset's sizes (five short probe runs in a temporary folder); "
+                        "writes no run")
     from swim.eval.run_config import RunConfig
 
     add_config_args(p, default_preset="quick", presets=RunConfig.preset_names())
@@ -39,6 +43,15 @@ def _run(args: argparse.Namespace) -> int:
         if _given(args, "agents"):
             raise UserError("give either --table1 (every agent) or --set agents=..., not both")
         cfg = cfg.with_overrides({"agents": ",".join(AGENTS)})
+    if args.estimate:
+        from swim.eval.estimate import describe, estimate
+
+        if args.robot_episodes is not None:
+            raise UserError("--estimate estimates one run (or --seeds runs); leave out --robot-episodes and estimate "
+                            "each size with --set episodes_per_task=N")
+        seeds = 1 if args.seeds is None else len(_seeds(args))
+        print(describe(estimate(cfg, args.config or args.preset, seeds)))
+        return 0
     if args.robot_episodes is not None:
         from swim.eval.curve import run_curve
 
