@@ -270,3 +270,67 @@ def test_training_resumes_across_process_counts(data: dict[str, Path], tmp_path:
     resumed = load(tmp_path / "run")[0].state_dict() if then == 1 else load_file(str(tmp_path / "rank0.safetensors"))
     for k, v in straight.items():
         torch.testing.assert_close(resumed[k], v, atol=1e-5, rtol=1e-4, msg=k)
+
+
+class _FakePeak:
+    """Peaks of 1 GiB for a pass over one sequence, 0.5 GiB more for each further one (the batch's sizes, not the
+    machine's, decide them in this test)."""
+
+    passes: list[int] = []
+
+    def __init__(self, device) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        n = len(_FakePeak.passes) + 1
+        _FakePeak.passes.append(n)
+        self.bytes = (1 << 30) + (n - 1) * (1 << 29)
+
+
+@pytest.mark.parametrize("memory_gib, want", [(1000.0, 0), (2.5, 2), (1.8, 1)])
+def test_auto_micro_batch_takes_the_most_sequences_that_fit(monkeypatch, memory_gib: float, want: int) -> None:
+    """80% of 2.5 GiB = 2 GiB holds a pass of 2 sequences (1.5 GiB + Adam's state), not of 3 (2 GiB + Adam's); 1000
+    GiB holds the whole batch (0: one pass); 1.8 GiB one sequence a pass; 1 GiB not even that."""
+    from swim.training.distributed import DistInfo
+    from swim.worldmodel import train as T
+
+    monkeypatch.setattr(T, "_DevicePeak", _FakePeak)
+    monkeypatch.setattr(T, "_device_memory", lambda device: int(memory_gib * 2**30))
+    _FakePeak.passes = []
+    torch.manual_seed(0)
+    model = WorldModel(JOB.model)
+    opt = torch.optim.Adam(model.parameters())
+    items = _items((4, 2, 4, 3, 4))
+    noise = [torch.randn(4, model.rssm.noise_shape()) for _ in items]
+    info = DistInfo(rank=0, world_size=1, local_rank=0, device=torch.device("cpu"))
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    assert T.auto_micro_batch(model, model, items, noise, JOB.train, info, opt) == want
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in before.items())  # measuring trains nothing
+    assert all(p.grad is None for p in model.parameters())
+    monkeypatch.setattr(T, "_device_memory", lambda device: 1 << 30)
+    with pytest.raises(TrainingError, match="one sequence of 4 frames needs"):
+        T.auto_micro_batch(model, model, items, noise, JOB.train, info, opt)
+
+
+def test_auto_micro_batch_trains_as_the_whole_batch(data: dict[str, Path], tmp_path: Path, monkeypatch) -> None:
+    """On this machine the debug batch fits: auto is one pass, bitwise the default run. With a device that holds two
+    sequences a pass, the run takes two and trains as the whole batch, to float32 rounding."""
+    from swim.worldmodel import train as T
+
+    clips = str(data["clips"])
+    whole = train(JOB, ClipSequences(clips, 16), tmp_path / "whole")
+    auto = train(JOB.with_overrides({"train.micro_batch": "auto"}), ClipSequences(clips, 16), tmp_path / "auto")
+    assert JOB.with_overrides({"train.micro_batch": "auto"}).train.micro_batch == T.AUTO
+    assert auto.metrics["train/micro_batch"] == 0.0
+    for k, v in whole.model.state_dict().items():
+        assert torch.equal(auto.model.state_dict()[k], v), k
+    monkeypatch.setattr(T, "_DevicePeak", _FakePeak)
+    monkeypatch.setattr(T, "_device_memory", lambda device: int(2.5 * 2**30))
+    _FakePeak.passes = []
+    small = train(JOB.with_overrides({"train.micro_batch": "auto"}), ClipSequences(clips, 16), tmp_path / "small")
+    assert small.metrics["train/micro_batch"] == 2.0 and len(_FakePeak.passes) == 2  # measured once, at the first step
+    for k, v in whole.model.state_dict().items():
+        torch.testing.assert_close(small.model.state_dict()[k], v, atol=1e-5, rtol=1e-4, msg=k)

@@ -104,7 +104,7 @@ class TrainConfig(Config):
         "quick": dict(batch_size=16, iterations=6, batches_per_iteration=25, seq_len=10),
         "paper": dict(batch_size=80, iterations=6000),
     }
-    ALIASES: ClassVar[Mapping[str, Mapping[str, str]]] = {"precision": PRECISION_ALIASES}
+    ALIASES: ClassVar[Mapping[str, Mapping[str, str]]] = {"precision": PRECISION_ALIASES, "micro_batch": {"auto": "-1"}}
 
     lr: float = 3e-4
     eps: float = 1e-5
@@ -120,7 +120,9 @@ class TrainConfig(Config):
     open_loop_scale: float = 0.0
     batch_size: int = 16  # global batch (split across DDP ranks)
     #: sequences per forward and backward pass (0: a process's whole share of the batch at once): the optimiser still
-    #: steps once per batch, on the gradient accumulated over its micro-batches, which equals the whole batch's
+    #: steps once per batch, on the gradient accumulated over its micro-batches, which equals the whole batch's.
+    #: ``auto`` (stored as -1): the whole share where it fits the device's memory, else the most that do
+    #: (swim.worldmodel.train.auto_micro_batch)
     micro_batch: int = 0
     seq_len: int = 10  # frames per sequence; longer episodes are cut in random windows
     iterations: int = 100
@@ -141,7 +143,7 @@ class TrainConfig(Config):
         self.check(self.free_nats >= 0, "free_nats", "must be >= 0")
         self.check(self.open_loop_scale >= 0, "open_loop_scale", "must be >= 0")
         self.check(self.seq_len >= 2, "seq_len", "must be >= 2 frames")
-        self.check(self.micro_batch >= 0, "micro_batch", "must be >= 0 (0: the whole batch in one pass)")
+        self.check(self.micro_batch >= -1, "micro_batch", "must be >= 0 (0: the whole batch in one pass) or auto")
         self.check(self.precision in PRECISIONS, "precision", CHOOSE)
         lo, hi = self.clip_depth_range
         self.check(0 < lo < hi, "clip_depth_range", "expected 0 < low < high (metres)")

@@ -5,7 +5,8 @@ picks, each loaded with a generator and posterior noise that depend only on (see
 So a run resumed from a checkpoint continues bitwise as if never stopped, and K DDP processes (each
 taking a contiguous slice of the global batch, losses normalised by the global counts) compute the
 same update as one process on the whole batch. Micro-batches (``train.micro_batch``) split a process's share once
-more, with the same normalisation: the optimiser steps on the whole batch's gradient, in less memory.
+more, with the same normalisation: the optimiser steps on the whole batch's gradient, in less memory; ``auto``
+sizes them from the device's memory at the first step (:func:`auto_micro_batch`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 import torch.distributed as dist
 
 from swim.data.lock import claim
+from swim.machine import PeakMemory, memory_bytes
 from swim.nn.precision import choice
 from swim.progress import progress_bar
 from swim.training import checkpoint as ckpt
@@ -29,6 +31,10 @@ from swim.worldmodel.config import TrainConfig, WorldModelJobConfig
 from swim.worldmodel.data import SequenceSource, batch_positions, collate, sample_noise, sample_rng
 from swim.worldmodel.model import WorldModel
 from swim.worldmodel.pictures import reconstructions_and_rollouts, save_png
+
+#: train.micro_batch for :func:`auto_micro_batch`, and the share of the device's memory it may fill
+AUTO = -1
+MEMORY_SHARE = 0.8
 
 #: what a resumed run may change: how long to train, how often to log and save, where
 RESUMABLE = ("train.iterations", "train.checkpoint_every", "train.log_every", "train.pictures", "train.device",
@@ -106,6 +112,7 @@ def _train(job: WorldModelJobConfig, source: SequenceSource, out: Path, init_pat
         if cfg.pictures and info.is_main else None
     window: dict[str, list[float]] = {}
     metrics_out: dict[str, float] = {}
+    run_cfg = cfg  # with auto resolved at the first step
     try:
         with progress_bar() as bar:
             task = bar.add_task("world model", total=total, completed=step, status="")
@@ -113,9 +120,12 @@ def _train(job: WorldModelJobConfig, source: SequenceSource, out: Path, init_pat
                 positions = batch_positions(len(source), cfg.batch_size, step, cfg.seed)
                 mine = range(per_rank.start, per_rank.stop)
                 items = [source.load(int(positions[p]), sample_rng(cfg.seed, step, p)) for p in mine]
-                metrics = _accumulate(net, items, [sample_noise(cfg.seed, step, p, max(len(it.frames) for it in items),
-                                                                model.rssm.noise_shape(), job.model.stoch_kind) for p in mine],
-                                      cfg, info, opt)
+                noise = [sample_noise(cfg.seed, step, p, max(len(it.frames) for it in items), model.rssm.noise_shape(),
+                                      job.model.stoch_kind) for p in mine]
+                if run_cfg.micro_batch == AUTO:
+                    micro = auto_micro_batch(net, model, items, noise, cfg, info, opt)
+                    run_cfg = cfg.with_overrides({"micro_batch": str(micro)})
+                metrics = _accumulate(net, items, noise, run_cfg, info, opt)
                 grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
                 opt.step()
                 step += 1
@@ -126,6 +136,7 @@ def _train(job: WorldModelJobConfig, source: SequenceSource, out: Path, init_pat
                 if step % cfg.log_every == 0 or step == total:
                     metrics_out = {f"train/{k}": sum(v) / len(v) for k, v in window.items()}
                     metrics_out["train/iteration"] = step / cfg.batches_per_iteration
+                    metrics_out["train/micro_batch"] = float(run_cfg.micro_batch)
                     writer.write(step, metrics_out)
                     window.clear()
                 bar.update(task, advance=1, status=f"loss {values['loss/total']:.1f}")
@@ -144,7 +155,7 @@ def _accumulate(net: torch.nn.Module, items: list, noise: list[torch.Tensor], cf
     """Zero the gradient and accumulate this process's batch ``items`` (with their posterior ``noise``, (T, n) each)
     into it, ``cfg.micro_batch`` sequences a pass (0: all at once). Every pass's loss terms are normalised by the
     whole batch's counts, so the accumulated gradient is the whole batch's. Returns the batch's metrics."""
-    size = cfg.micro_batch or len(items)
+    size = cfg.micro_batch if cfg.micro_batch > 0 else len(items)
     chunks = [range(i, min(len(items), i + size)) for i in range(0, len(items), size)]
     batch = collate(items)
     den = _denominators(batch, info) if info.distributed or len(chunks) > 1 else None
@@ -163,6 +174,61 @@ def _accumulate(net: torch.nn.Module, items: list, noise: list[torch.Tensor], cf
         for name, v in metrics.items():
             total[name] = total.get(name, 0.0) + (v if name.startswith("loss/") else v * share)
     return total
+
+
+def auto_micro_batch(net: torch.nn.Module, model: WorldModel, items: list, noise: list[torch.Tensor], cfg: TrainConfig,
+                     info: D.DistInfo, opt: torch.optim.Optimizer) -> int:
+    """``train.micro_batch = auto``: 0 (this process's ``items`` in one pass) where they fit in :data:`MEMORY_SHARE` of
+    the device's memory, else the most sequences a pass that do. Measured on the longest sequences: the peak memory
+    of a pass over one and over two (``t1``, ``t2``), plus the Adam state the first step adds (two copies of the
+    weights); a pass of n takes ``t1 + (n - 1) (t2 - t1)``. The gradients are zeroed after; no random state is
+    drawn. Raises TrainingError when one sequence does not fit."""
+    longest = sorted(range(len(items)), key=lambda i: -len(items[i].frames))[:2]
+    whole = cfg.with_overrides({"micro_batch": "0"})
+    peaks = []
+    for n in (1, 2)[: len(longest)]:
+        with _DevicePeak(info.device) as peak:
+            _accumulate(net, [items[i] for i in longest[:n]], [noise[i] for i in longest[:n]], whole, info, opt)
+        peaks.append(peak.bytes)
+    opt.zero_grad(set_to_none=True)
+    adam = 2 * sum(p.numel() * p.element_size() for p in model.parameters())
+    each = max(peaks[-1] - peaks[0], 0) if len(peaks) == 2 else peaks[0]
+    first = peaks[0] + adam
+    budget = MEMORY_SHARE * _device_memory(info.device)
+    if first > budget:
+        raise TrainingError(f"train.micro_batch = auto: one sequence of {len(items[longest[0]].frames)} frames needs "
+                            f"{first / 2**30:.1f} GiB, more than {MEMORY_SHARE:.0%} of this device's "
+                            f"{budget / MEMORY_SHARE / 2**30:.1f} GiB; lower train.seq_len or the model's sizes")
+    fits = len(items) if each == 0 else 1 + int((budget - first) // each)
+    return 0 if fits >= len(items) else fits
+
+
+class _DevicePeak:
+    """The peak memory (``.bytes``) of a block: CUDA's allocator's on a GPU, the process's resident memory on a CPU."""
+
+    def __init__(self, device: torch.device) -> None:
+        self.device = device
+
+    def __enter__(self) -> "_DevicePeak":
+        if self.device.type == "cuda":
+            torch.cuda.reset_peak_memory_stats(self.device)
+        else:
+            self._cpu = PeakMemory().__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.device.type == "cuda":
+            self.bytes = int(torch.cuda.max_memory_allocated(self.device))
+        else:
+            self._cpu.__exit__(*exc)
+            self.bytes = self._cpu.peak
+
+
+def _device_memory(device: torch.device) -> int:
+    """Bytes of memory the device has (a GPU's, or the machine's for the CPU)."""
+    if device.type == "cuda":
+        return int(torch.cuda.get_device_properties(device).total_memory)
+    return memory_bytes()
 
 
 def _denominators(batch: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, torch.Tensor]:
