@@ -16,7 +16,8 @@ precision resolved for the device (bf16 where it is supported, as the defaults r
   on the CPU as the agent keeps them.
 
 Random weights and random images: the times do not depend on training. ``--preset debug`` runs in seconds on a
-CPU (the test of this script does that). On a CPU the ``paper`` W step at its batch of 80 x 10 frames needs more
+CPU (the test of this script does that). Peak memory per part: CUDA's allocator's peak on a GPU, the process's
+resident peak over the part on a CPU (``swim.machine.PeakMemory``). On a CPU the ``paper`` W step at its batch of 80 x 10 frames needs more
 than 24 GiB (killed for memory on a 24 GiB machine); ``--w-batch 8`` times a tenth of it.
 """
 
@@ -136,16 +137,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "w": lambda: w_step(args.preset, device, precision["resolved"], args.w_batch),
                 "plan": lambda: one_plan(args.preset, device, args.length)}
     for part in parts:
-        fn, sizes = builders[part]()
-        out["seconds"][part] = best_seconds(fn, args.reps, device)
-        out["sizes"][part] = sizes
         if device.type == "cuda":
-            out.setdefault("peak_memory_gib", {})[part] = torch.cuda.max_memory_allocated(device) / 2**30
+            torch.cuda.reset_peak_memory_stats(device)
+        with machine.PeakMemory() as memory:  # the process's resident peak: on a CPU, the part's memory
+            fn, sizes = builders[part]()
+            out["seconds"][part] = best_seconds(fn, args.reps, device)
+        out["sizes"][part] = sizes
+        peak = torch.cuda.max_memory_allocated(device) if device.type == "cuda" else memory.peak
+        out.setdefault("peak_memory_gib", {})[part] = peak / 2**30
     print(f"{name} ({out['device']}), torch {out['torch']}, precision {precision['resolved']} ({precision['reason']}), "
           f"preset {args.preset}, best of {args.reps}")
     labels = {"g": "G training step", "w": "W training step", "plan": "one plan"}
     for part, seconds in out["seconds"].items():
-        print(f"  {labels[part]}: {seconds:.3f} s  {json.dumps(out['sizes'][part])}")
+        print(f"  {labels[part]}: {seconds:.3f} s, peak {out['peak_memory_gib'][part]:.2f} GiB  {json.dumps(out['sizes'][part])}")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2))
     return out

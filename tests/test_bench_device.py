@@ -22,6 +22,7 @@ def test_debug_sizes_on_the_cpu(bench_device, tmp_path, capsys, one_torch_thread
     out = bench_device.main(["--device", "cpu", "--preset", "debug", "--reps", "1", "--json", str(tmp_path / "d.json")])
     assert out["device"] == "cpu" and out["precision"]["resolved"] == "float32"  # the test session's auto
     assert set(out["seconds"]) == {"g", "w", "plan"} and all(s > 0 for s in out["seconds"].values())
+    assert set(out["peak_memory_gib"]) == {"g", "w", "plan"} and all(m > 0 for m in out["peak_memory_gib"].values())
     assert out["sizes"]["w"] == {"encoder": "conv", "image_size": 16, "batch": [4, 4]}
     assert out["sizes"]["plan"]["population"] == 40 and out["sizes"]["g"]["image_size"] == 32
     assert json.loads((tmp_path / "d.json").read_text())["seconds"] == out["seconds"]
