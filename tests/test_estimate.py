@@ -45,7 +45,7 @@ def test_training_steps_name_each_stage_s_own_schedule():
 
 STAGES = ("humanvideo", "affordance", "detector", "pretrain", "collect-cabinet", "rewards-collect-cabinet",
           "finetune-franka", "mbrl-cabinet", "finetune-stretch-head-can", "deploy-swim-cabinet", "practice-swim-can",
-          "round1-finetune-franka")
+          "round1-finetune-franka", E.REST)
 
 
 def _cost(stage: str, c: RunConfig) -> tuple[float, int]:
@@ -59,27 +59,28 @@ def _cost(stage: str, c: RunConfig) -> tuple[float, int]:
         seconds += 1.5 * c.episodes_per_task
     if stage.startswith(("deploy", "practice")):
         seconds += 4.0 * c.trials
+    if stage == E.REST:  # the report's pictures: a rollout per trial
+        seconds += 0.1 * c.trials
     return seconds, (1 << 30) + (50 << 20) * c.episodes_per_task
 
 
 @pytest.mark.parametrize("config", [QUICK, MEDIUM, RunConfig.preset("paper")], ids=["quick", "medium", "paper"])
 def test_the_fit_recovers_a_linear_cost_exactly(config):
     configs = {None: E.probe_config(config, None), **{g: E.probe_config(config, g) for g in E.GROUPS}}
-    probes = {k: {"seconds": {s: _cost(s, c)[0] for s in STAGES}, "memory": {s: _cost(s, c)[1] for s in STAGES},
-                  "wall": sum(_cost(s, c)[0] for s in STAGES) + 7.0} for k, c in configs.items()}
+    probes = {k: {"seconds": {s: _cost(s, c)[0] for s in STAGES}, "memory": {s: _cost(s, c)[1] for s in STAGES}}
+              for k, c in configs.items()}
     e = E.fit(config, probes, configs, "x", seeds=3)
     for s in e.stages:
         want_s, want_m = _cost(s.name, config)
         assert s.seconds == pytest.approx(want_s) and s.peak_memory == pytest.approx(want_m, rel=1e-6), s.name
     assert [s.name for s in e.stages] == list(STAGES)  # in the order the stages ran
-    assert e.other_seconds == pytest.approx(7.0)
-    assert e.seconds == pytest.approx(3 * (sum(_cost(s, config)[0] for s in STAGES) + 7.0))
+    assert e.seconds == pytest.approx(3 * sum(_cost(s, config)[0] for s in STAGES))
 
 
 def test_a_stage_that_would_not_fit_is_named():
     configs = {k: E.probe_config(QUICK, k) for k in (None, *E.GROUPS)}
-    probes = {k: {"seconds": {"pretrain": 1.0}, "memory": {"pretrain": 10 << 30 if k == "robot episodes" else 1 << 30},
-                  "wall": 1.0} for k in configs}
+    probes = {k: {"seconds": {"pretrain": 1.0}, "memory": {"pretrain": 10 << 30 if k == "robot episodes" else 1 << 30}}
+              for k in configs}
     e = E.fit(QUICK, probes, configs, "quick")
     assert e.stages[0].peak_memory > e.machine_memory > 0 and e.too_big() == e.stages
     assert "WILL NOT FIT" in E.describe(e) and "will not fit in" in E.describe(e)

@@ -47,6 +47,8 @@ ONE_ITERATION = ("pretrain.train.iterations", "finetune.iterations", "continual_
 RENDERS = ("detector.train.worlds_per_task", "detector.train.heldout_per_task")
 #: changes of a stage's peak memory smaller than this (bytes) between probes are noise, not a trend
 MEMORY_NOISE = 32 << 20
+#: the part of a run's wall time outside its stages (results, report, pictures, agent folder), fitted as a stage
+REST = "report, pictures, agent"
 
 
 def get(config: Any, dotted: str) -> Any:
@@ -108,11 +110,10 @@ class StageCost:
 
 @dataclass(frozen=True)
 class Estimate:
-    """A run's estimate: its stages, the rest of the run (report, pictures, agent folder), the probes' own time."""
+    """A run's estimate: its stages (the last, :data:`REST`, the time outside them), the probes' own time."""
 
     preset: str
     stages: list[StageCost]
-    other_seconds: float
     probe_seconds: float
     machine_memory: int
     seeds: int = 1
@@ -120,7 +121,7 @@ class Estimate:
     @property
     def seconds(self) -> float:
         """The whole run (every seed)."""
-        return self.seeds * (sum(s.seconds for s in self.stages) + self.other_seconds)
+        return self.seeds * sum(s.seconds for s in self.stages)
 
     @property
     def peak_memory(self) -> int:
@@ -130,17 +131,10 @@ class Estimate:
         """Stages whose peak memory exceeds the machine's."""
         return [s for s in self.stages if self.machine_memory and s.peak_memory > self.machine_memory]
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"preset": self.preset, "seeds": self.seeds, "seconds": self.seconds, "peak_memory": self.peak_memory,
-                "other_seconds": self.other_seconds, "probe_seconds": self.probe_seconds,
-                "machine": {"cpu": cpu_name(), "cores": usable_cores(), "memory": self.machine_memory},
-                "stages": {s.name: {"seconds": s.seconds, "peak_memory": s.peak_memory} for s in self.stages},
-                "too_big": [s.name for s in self.too_big()]}
-
 
 def _probe(config: RunConfig, folder: Path) -> dict[str, Any]:
-    """Run ``config`` in ``folder``; each stage's seconds and peak memory in the order the stages ran, and the run's
-    own wall time."""
+    """Run ``config`` in ``folder``; each stage's seconds (in the order the stages ran, then :data:`REST`) and peak
+    memory."""
     from swim.eval.benchmark import run
 
     order: list[str] = []
@@ -152,7 +146,8 @@ def _probe(config: RunConfig, folder: Path) -> dict[str, Any]:
     run(config, folder, log=log)
     wall = time.perf_counter() - start
     results = json.loads((folder / "report" / "results.json").read_text())
-    return {"seconds": {k: results["timings"][k] for k in order}, "memory": results.get("peak_memory", {}), "wall": wall}
+    seconds = {k: results["timings"][k] for k in order}
+    return {"seconds": {**seconds, REST: max(0.0, wall - sum(seconds.values()))}, "memory": results.get("peak_memory", {})}
 
 
 def fit(config: RunConfig, probes: Mapping[str | None, Mapping[str, Any]], configs: Mapping[str | None, RunConfig],
@@ -175,8 +170,7 @@ def fit(config: RunConfig, probes: Mapping[str | None, Mapping[str, Any]], confi
             if dm > MEMORY_NOISE:
                 memory += dm * scale
         stages.append(StageCost(name, seconds, int(memory)))
-    other = max(0.0, base["wall"] - sum(base["seconds"].values()))
-    return Estimate(preset, stages, other, probe_seconds, memory_bytes(), seeds)
+    return Estimate(preset, stages, probe_seconds, memory_bytes(), seeds)
 
 
 def estimate(config: RunConfig, preset: str, seeds: int = 1, keep: Path | None = None,
@@ -209,8 +203,8 @@ def describe(e: Estimate) -> str:
              f"{'stage':<{width}}  {'time':>9}  {'peak memory':>11}"]
     for s in e.stages:
         flag = "  WILL NOT FIT" if s in e.too_big() else ""
-        lines.append(f"{s.name:<{width}}  {_duration(s.seconds):>9}  {s.peak_memory / gib:>7.2f} GiB{flag}")
-    lines.append(f"{'report, pictures, agent':<{width}}  {_duration(e.other_seconds):>9}")
+        memory = f"{s.peak_memory / gib:>7.2f} GiB" if s.name != REST else ""
+        lines.append(f"{s.name:<{width}}  {_duration(s.seconds):>9}  {memory}{flag}".rstrip())
     lines.append(f"{'total':<{width}}  {_duration(e.seconds):>9}  {e.peak_memory / gib:>7.2f} GiB at most")
     big = e.too_big()
     lines.append(f"will not fit in {e.machine_memory / gib:.0f} GiB: {', '.join(s.name for s in big)}" if big
