@@ -98,18 +98,8 @@ def curve_results(out: Path, config: RunConfig, sizes: list[int], seeds: list[in
     """The curve of finished sizes' pooled reports, and W's held-out prediction beside it."""
     pooled = {n: load_results(out / size_folder(n)) for n in sizes}
     first = pooled[sizes[0]]
-    agents = ["swim", *first.get("baselines", {})]
     tasks = list(first["tasks"])
-    curve: dict[str, Any] = {}
-    for name in agents:
-        per_size = [pooled[n]["tasks"] if name == "swim" else pooled[n]["baselines"][name] for n in sizes]
-        per_task = {t: [_point(p[t]["successes"], p[t]["trials"]) for p in per_size] for t in tasks}
-        mean = []
-        for j, p in enumerate(per_size):
-            point = _point(sum(p[t]["successes"] for t in tasks), sum(p[t]["trials"] for t in tasks))
-            point["per_seed"] = pooled[sizes[j]]["mean_per_seed"][name]
-            mean.append(point)
-        curve[name] = {"paper": KINDS[name].paper, "mean": mean, "tasks": per_task}
+    curve = success_curve([pooled[n] for n in sizes])
     ratios = {}
     for a, b in (("swim", "mbrl_affordance"), ("swim_single", "mbrl_affordance_single")):
         if a in curve and b in curve:
@@ -127,6 +117,24 @@ def curve_results(out: Path, config: RunConfig, sizes: list[int], seeds: list[in
         "folders": {str(n): size_folder(n) for n in sizes}, "timings": timings,
         "settings": first.get("settings"), "stand_ins": first.get("stand_ins"), "machine": first.get("machine"),
     }
+
+
+def success_curve(pooled: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Per agent, success at each point of a curve from the points' pooled results (``swim.eval.seeds``): ``paper``
+    (the agent's name in the paper), ``mean`` (over tasks) and ``tasks``, each point its successes, trials, rate and
+    Wilson 95% interval, the mean's with each seed's rate (``per_seed``)."""
+    tasks = list(pooled[0]["tasks"])
+    curve: dict[str, Any] = {}
+    for name in ["swim", *pooled[0].get("baselines", {})]:
+        per_point = [r["tasks"] if name == "swim" else r["baselines"][name] for r in pooled]
+        per_task = {t: [_point(p[t]["successes"], p[t]["trials"]) for p in per_point] for t in tasks}
+        mean = []
+        for r, p in zip(pooled, per_point):
+            point = _point(sum(p[t]["successes"] for t in tasks), sum(p[t]["trials"] for t in tasks))
+            point["per_seed"] = r["mean_per_seed"][name]
+            mean.append(point)
+        curve[name] = {"paper": KINDS[name].paper, "mean": mean, "tasks": per_task}
+    return curve
 
 
 def _point(successes: int, trials: int) -> dict[str, Any]:
@@ -213,9 +221,9 @@ def _model(path: Path | None, job: Any) -> Any:
         return WorldModel(job.model).eval()
 
 
-def plot_curve(results: Mapping[str, Any], path: Path) -> Path:
-    """Success against robot episodes a task: the mean over tasks, then one panel per task, one line per agent with
-    its 95% interval."""
+def plot_curve(results: Mapping[str, Any], path: Path, xlabel: str = "robot episodes a task") -> Path:
+    """Success against ``results["sizes"]`` (robot episodes a task, or what ``xlabel`` names): the mean over tasks,
+    then one panel per task, one line per agent with its 95% interval."""
     plt = pyplot()
     sizes, tasks, curve = results["sizes"], results["tasks"], results["curve"]
     panels = [("mean over tasks", {a: c["mean"] for a, c in curve.items()})]
@@ -232,7 +240,7 @@ def plot_curve(results: Mapping[str, Any], path: Path) -> Path:
         ax.set_xticks(sizes, [str(n) for n in sizes])
         ax.set_ylim(0, 1.05)
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("robot episodes a task", fontsize=8)
+        ax.set_xlabel(xlabel, fontsize=8)
     for ax in axes.flat[len(panels):]:
         ax.axis("off")
     axes.flat[0].set_ylabel("success rate")
