@@ -33,3 +33,21 @@ def test_retained_memory_serves_big_tensors_from_the_heap():
 
     assert mapped("system") >= 64 << 20  # the default: a fresh mapping per big tensor
     assert mapped("retain") == 0
+
+
+def test_peak_memory_is_the_block_s_own():
+    """A block that allocates and frees 400 MB peaks at least that much above a block that does nothing, after it."""
+    import numpy as np
+
+    from swim.machine import PeakMemory
+
+    with PeakMemory() as idle:
+        pass
+    with PeakMemory() as busy:
+        a = np.ones(50_000_000)  # 400 MB, touched
+        del a
+    assert busy.peak - idle.peak > 350e6
+    if busy.own:  # Linux: the high-water mark was reset, so a quiet block after it reads low again
+        with PeakMemory() as after:
+            pass
+        assert after.peak < busy.peak - 350e6

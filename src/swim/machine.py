@@ -121,7 +121,8 @@ class PeakMemory:
 
     On Linux the kernel's high-water mark (``VmHWM``) is reset at the start (``/proc/self/clear_refs``), so the
     figure is the block's own (``.own`` True). Elsewhere it is the process's peak so far (``ru_maxrss``), which may
-    come from before the block. Worker processes a block starts are not counted."""
+    come from before the block, and 0 where the OS gives neither (Windows). Worker processes a block starts are not
+    counted."""
 
     def __enter__(self) -> "PeakMemory":
         self.own = _reset_high_water_mark()
@@ -147,7 +148,10 @@ def _high_water_mark() -> int:
                 return int(line.split()[1]) * 1024
     except OSError:
         pass
-    import resource
+    try:
+        import resource
+    except ImportError:  # Windows: no figure
+        return 0
     import sys
 
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
