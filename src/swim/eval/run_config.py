@@ -74,7 +74,7 @@ class RunConfig(Config):
                   "pretrain.train.iterations": "4", "pretrain.train.batches_per_iteration": "25",
                   "finetune.iterations": "6", "finetune.batches_per_iteration": "25", "finetune.batch_size": "12",
                   "finetune.seq_len": "10", "finetune.pictures": "false", "pretrain.train.pictures": "false"},
-        "paper": {"finetune.seq_len": "10", "finetune.iterations": "200", "finetune.batch_size": "24"},
+        "paper": {"finetune.seq_len": "10", "finetune.iterations": "200", "finetune.batch_size": "24", "finetune.micro_batch": "auto"},
     }
 
     #: saved before the fields: a joint W trained as long as a single one; planned with W's own reward head

@@ -102,7 +102,9 @@ class TrainConfig(Config):
         "debug": dict(batch_size=4, iterations=2, batches_per_iteration=3, seq_len=4, checkpoint_every=1, log_every=1, free_nats=0.0,
                       pictures=False, precision="float32"),
         "quick": dict(batch_size=16, iterations=6, batches_per_iteration=25, seq_len=10),
-        "paper": dict(batch_size=80, iterations=6000),
+        # the paper's batch of 80 x 10 frames at 128 px needs more than 24 GiB at once on a CPU: auto splits it where
+        # it does not fit (a GPU of 24 GiB or more takes it whole)
+        "paper": dict(batch_size=80, iterations=6000, micro_batch=-1),
     }
     ALIASES: ClassVar[Mapping[str, Mapping[str, str]]] = {"precision": PRECISION_ALIASES, "micro_batch": {"auto": "-1"}}
 
