@@ -2,12 +2,13 @@
 (``affordance.train.clip_fraction``), every other stage as the run's preset has it, from finished ``--seeds`` runs.
 
     swim run --preset quick --seeds 0,1,2 --set affordance.train.clip_fraction=0.1 --out runs/g0.1   # and 0.3, 1.0
-    PYTHONPATH=src python benchmarks/g_curve.py --runs 0.1=runs/g0.1 0.3=runs/g0.3 1.0=runs/quick3 --out OUT
+    PYTHONPATH=src python benchmarks/g_curve.py --runs runs/g0.1 runs/g0.3 runs/quick3 --out OUT
 
 writes ``OUT/g_curve.png`` (success against the clips G trained on: the mean over tasks and each task, one line per
-agent, 95% Wilson intervals pooled over the seeds' trials), ``OUT/g_curve.md`` and ``OUT/g_curve.json``. The runs
-may share their human video, clips, pre-trained W and detector (hard links of one run's stages): only G and what
-follows it differ.
+agent, 95% Wilson intervals pooled over the seeds' trials), ``OUT/g_curve.md`` and ``OUT/g_curve.json``, the runs
+in the order of the clips their G trained on (each run's ``clip_fraction`` of its extraction's clips). The runs may
+share their human video, clips, pre-trained W and detector (hard links of one run's stages): only G and what follows
+it differ. A run with more human clips (``--set human_clips=N``) is a point too, its W pre-trained on them as well.
 """
 
 from __future__ import annotations
@@ -30,22 +31,23 @@ def clips_trained(run: Path, fraction: float) -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--runs", nargs="+", required=True, metavar="FRACTION=RUN", help="pooled --seeds runs, by clip_fraction")
+    ap.add_argument("--runs", nargs="+", required=True, type=Path, help="finished --seeds runs")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
-    runs = sorted((float(f), Path(d)) for f, d in (r.split("=", 1) for r in args.runs))
-    pooled = [load_results(d) for _, d in runs]
-    for (fraction, d), r in zip(runs, pooled):
-        own = r["settings"]["affordance"]["train"].get("clip_fraction", 1.0)
-        if own != fraction:
-            raise SystemExit(f"g_curve: {d} was run with affordance.train.clip_fraction = {own}, not {fraction}")
-    clips = [clips_trained(d, f) for f, d in runs]
+    points = []
+    for d in args.runs:
+        r = load_results(d)
+        fraction = float(r["settings"]["affordance"]["train"].get("clip_fraction", 1.0))
+        points.append((clips_trained(d, fraction), fraction, d, r))
+    points.sort(key=lambda p: p[0])
+    clips, runs, pooled = [p[0] for p in points], [(p[1], p[2]) for p in points], [p[3] for p in points]
     results = {"sizes": clips, "fractions": [f for f, _ in runs], "tasks": list(pooled[0]["tasks"]),
                "curve": success_curve(pooled), "runs": [str(d) for _, d in runs],
                "seeds": pooled[0]["seeds"]["runs"]}
     args.out.mkdir(parents=True, exist_ok=True)
     plot_curve(results, args.out / "g_curve.png", xlabel="human clips G trained on (mean over seeds)")
-    rows = ["| agent | " + " | ".join(f"{n} clips ({f:.0%})" for n, f in zip(clips, results["fractions"])) + " |",
+    human = [r["settings"]["human_clips"] for r in pooled]
+    rows = ["| clips G trained on (clip_fraction, human_clips) | " + " | ".join(f"{n} ({f:.0%}, {h})" for n, f, h in zip(clips, results["fractions"], human)) + " |",
             "|---|" + "---|" * len(clips)]
     for c in results["curve"].values():
         rows.append(f"| {c['paper']} | " + " | ".join(f"{p['success_rate']:.2f} ({p['ci95'][0]:.2f}-{p['ci95'][1]:.2f})"
