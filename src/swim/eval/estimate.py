@@ -10,7 +10,8 @@ amounts ``X``. A stage's time depends on more than its own amount (a fine-tuning
 plans over R_D), and each group's probe measures exactly that.
 
 Peak memory (:class:`swim.machine.PeakMemory`, per stage) is extrapolated the same way from the changes above
-:data:`MEMORY_NOISE`; below it they are taken as noise. The probes run in a temporary folder that is removed
+:data:`MEMORY_NOISE`; below it they are taken as noise. Each probe runs in a fresh process (``swim run --config``), as
+a run does: a probe after another in one process would find kernels warmed up and memory already held. The probes run in a temporary folder that is removed
 afterwards: nothing of the run is written. A group whose probe would be the base (a preset already that small)
 runs no probe of its own.
 """
@@ -20,6 +21,8 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -27,6 +30,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from swim.eval.run_config import RunConfig
+from swim.eval.stages import StageError
 from swim.machine import cpu_name, memory_bytes, usable_cores
 from swim.progress import track
 from swim.sim.tasks.base import TASKS
@@ -133,18 +137,20 @@ class Estimate:
 
 
 def _probe(config: RunConfig, folder: Path) -> dict[str, Any]:
-    """Run ``config`` in ``folder``; each stage's seconds (in the order the stages ran, then :data:`REST`) and peak
-    memory."""
-    from swim.eval.benchmark import run
-
-    order: list[str] = []
-    def log(line: str) -> None:
-        if line.startswith("[stage] ") and line.endswith(": running"):
-            order.append(line.removeprefix("[stage] ").removesuffix(": running"))
-
+    """Run ``config`` in ``folder``, in a process of its own as a real run starts (so no probe inherits another's
+    warmed-up kernels or memory); each stage's seconds (in the order the stages ran, then :data:`REST`: the rest of
+    the process's wall time, its start included) and peak memory."""
+    folder.mkdir(parents=True, exist_ok=True)
+    config.save(folder.with_suffix(".json"))
+    command = [sys.executable, "-m", "swim", "run", "--config", str(folder.with_suffix(".json")), "--out", str(folder)]
     start = time.perf_counter()
-    run(config, folder, log=log)
+    done = subprocess.run(command, capture_output=True, text=True)
     wall = time.perf_counter() - start
+    if done.returncode != 0:
+        tail = "\n".join((done.stderr or done.stdout).strip().splitlines()[-12:])
+        raise StageError(f"swim run --estimate: the probe run `{' '.join(command)}` failed:\n{tail}")
+    order = [line.removeprefix("[stage] ").removesuffix(": running") for line in done.stdout.splitlines()
+             if line.startswith("[stage] ") and line.endswith(": running")]
     results = json.loads((folder / "report" / "results.json").read_text())
     seconds = {k: results["timings"][k] for k in order}
     return {"seconds": {**seconds, REST: max(0.0, wall - sum(seconds.values()))}, "memory": results.get("peak_memory", {})}
