@@ -159,7 +159,7 @@ def _probe(config: RunConfig, folder: Path) -> dict[str, Any]:
 def fit(config: RunConfig, probes: Mapping[str | None, Mapping[str, Any]], configs: Mapping[str | None, RunConfig],
         preset: str, seeds: int = 1, probe_seconds: float = 0.0) -> Estimate:
     """The estimate at ``config``'s amounts from the probes (``probes[None]`` the base, ``probes[g]`` group g's, each
-    made with ``configs[...]``): ``t_base + sum_g max(0, t_g - t_base) (X_g - x_g) / (x'_g - x_g)``."""
+    made with ``configs[...]``): ``t_base + sum_g (t_g - t_base) (X_g - x_g) / (x'_g - x_g)``, at least ``t_base``."""
     base = probes[None]
     stages = []
     for name, t0 in base["seconds"].items():
@@ -171,11 +171,13 @@ def fit(config: RunConfig, probes: Mapping[str | None, Mapping[str, Any]], confi
             if x0 is None or xg is None or full is None or xg == x0:
                 continue  # the stage has none of this work, or the run's amount is the probe's
             scale = (full - x0) / (xg - x0)
-            seconds += max(0.0, float(probes[group]["seconds"].get(name, t0)) - t0) * scale
+            # a change below zero is kept: clamping each group's change at zero would turn the probes' noise into a
+            # bias upwards in every stage, through the groups it does not depend on
+            seconds += (float(probes[group]["seconds"].get(name, t0)) - t0) * scale
             dm = float(probes[group]["memory"].get(name, m0)) - m0
             if dm > MEMORY_NOISE:
                 memory += dm * scale
-        stages.append(StageCost(name, seconds, int(memory)))
+        stages.append(StageCost(name, max(seconds, float(t0)), int(memory)))  # never less than its probe took
     return Estimate(preset, stages, probe_seconds, memory_bytes(), seeds)
 
 
