@@ -137,14 +137,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "w": lambda: w_step(args.preset, device, precision["resolved"], args.w_batch),
                 "plan": lambda: one_plan(args.preset, device, args.length)}
     for part in parts:
-        if device.type == "cuda":
-            torch.cuda.reset_peak_memory_stats(device)
-        with machine.PeakMemory() as memory:  # the process's resident peak: on a CPU, the part's memory
+        with machine.PeakMemory(device) as memory:  # CUDA's allocator's peak, or the process's resident peak
             fn, sizes = builders[part]()
             out["seconds"][part] = best_seconds(fn, args.reps, device)
         out["sizes"][part] = sizes
-        peak = torch.cuda.max_memory_allocated(device) if device.type == "cuda" else memory.peak
-        out.setdefault("peak_memory_gib", {})[part] = peak / 2**30
+        out.setdefault("peak_memory_gib", {})[part] = memory.peak / 2**30
     print(f"{name} ({out['device']}), torch {out['torch']}, precision {precision['resolved']} ({precision['reason']}), "
           f"preset {args.preset}, best of {args.reps}")
     labels = {"g": "G training step", "w": "W training step", "plan": "one plan"}

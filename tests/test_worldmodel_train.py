@@ -287,7 +287,7 @@ class _FakePeak:
     def __exit__(self, *exc) -> None:
         n = len(_FakePeak.passes) + 1
         _FakePeak.passes.append(n)
-        self.bytes = (1 << 30) + (n - 1) * (1 << 29)
+        self.peak = (1 << 30) + (n - 1) * (1 << 29)
 
 
 @pytest.mark.parametrize("memory_gib, want", [(1000.0, 0), (2.5, 2), (1.8, 1)])
@@ -297,8 +297,8 @@ def test_auto_micro_batch_takes_the_most_sequences_that_fit(monkeypatch, memory_
     from swim.training.distributed import DistInfo
     from swim.worldmodel import train as T
 
-    monkeypatch.setattr(T, "_DevicePeak", _FakePeak)
-    monkeypatch.setattr(T, "_device_memory", lambda device: int(memory_gib * 2**30))
+    monkeypatch.setattr(T, "PeakMemory", _FakePeak)
+    monkeypatch.setattr(T, "memory_bytes", lambda device: int(memory_gib * 2**30))
     _FakePeak.passes = []
     torch.manual_seed(0)
     model = WorldModel(JOB.model)
@@ -310,7 +310,7 @@ def test_auto_micro_batch_takes_the_most_sequences_that_fit(monkeypatch, memory_
     assert T.auto_micro_batch(model, model, items, noise, JOB.train, info, opt) == want
     assert all(torch.equal(v, model.state_dict()[k]) for k, v in before.items())  # measuring trains nothing
     assert all(p.grad is None for p in model.parameters())
-    monkeypatch.setattr(T, "_device_memory", lambda device: 1 << 30)
+    monkeypatch.setattr(T, "memory_bytes", lambda device: 1 << 30)
     with pytest.raises(TrainingError, match="one sequence of 4 frames needs"):
         T.auto_micro_batch(model, model, items, noise, JOB.train, info, opt)
 
@@ -327,8 +327,8 @@ def test_auto_micro_batch_trains_as_the_whole_batch(data: dict[str, Path], tmp_p
     assert auto.metrics["train/micro_batch"] == 0.0
     for k, v in whole.model.state_dict().items():
         assert torch.equal(auto.model.state_dict()[k], v), k
-    monkeypatch.setattr(T, "_DevicePeak", _FakePeak)
-    monkeypatch.setattr(T, "_device_memory", lambda device: int(2.5 * 2**30))
+    monkeypatch.setattr(T, "PeakMemory", _FakePeak)
+    monkeypatch.setattr(T, "memory_bytes", lambda device: int(2.5 * 2**30))
     _FakePeak.passes = []
     small = train(JOB.with_overrides({"train.micro_batch": "auto"}), ClipSequences(clips, 16), tmp_path / "small")
     assert small.metrics["train/micro_batch"] == 2.0 and len(_FakePeak.passes) == 2  # measured once, at the first step

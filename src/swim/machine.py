@@ -108,8 +108,13 @@ def gpus() -> list[str]:
     return [torch.cuda.get_device_name(i) for i in range(torch.cuda.device_count())] if torch.cuda.is_available() else []
 
 
-def memory_bytes() -> int:
-    """The machine's physical memory in bytes (0 where the OS does not say)."""
+def memory_bytes(device: Any = None) -> int:
+    """Bytes of memory ``device`` has: a CUDA device's, else (the CPU, or None) the machine's physical memory (0
+    where the OS does not say)."""
+    if device is not None and getattr(device, "type", device) == "cuda":
+        import torch
+
+        return int(torch.cuda.get_device_properties(device).total_memory)
     try:
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
     except (ValueError, OSError, AttributeError):
@@ -117,20 +122,36 @@ def memory_bytes() -> int:
 
 
 class PeakMemory:
-    """The peak resident memory of this process while the ``with`` block runs, in bytes (``.peak`` after it).
+    """The peak memory while the ``with`` block runs, in bytes (``.peak`` after it): on a CUDA ``device`` the
+    allocator's peak (reset at the start), else this process's resident memory.
 
     On Linux the kernel's high-water mark (``VmHWM``) is reset at the start (``/proc/self/clear_refs``), so the
     figure is the block's own (``.own`` True). Elsewhere it is the process's peak so far (``ru_maxrss``), which may
     come from before the block, and 0 where the OS gives neither (Windows). Worker processes a block starts are not
     counted."""
 
+    def __init__(self, device: Any = None) -> None:
+        self.cuda = device is not None and getattr(device, "type", device) == "cuda"
+        self.device = device
+
     def __enter__(self) -> "PeakMemory":
-        self.own = _reset_high_water_mark()
+        if self.cuda:
+            import torch
+
+            torch.cuda.reset_peak_memory_stats(self.device)
+            self.own = True
+        else:
+            self.own = _reset_high_water_mark()
         self.peak = 0
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.peak = _high_water_mark()
+        if self.cuda:
+            import torch
+
+            self.peak = int(torch.cuda.max_memory_allocated(self.device))
+        else:
+            self.peak = _high_water_mark()
 
 
 def _reset_high_water_mark() -> bool:

@@ -187,48 +187,20 @@ def auto_micro_batch(net: torch.nn.Module, model: WorldModel, items: list, noise
     whole = cfg.with_overrides({"micro_batch": "0"})
     peaks = []
     for n in (1, 2)[: len(longest)]:
-        with _DevicePeak(info.device) as peak:
+        with PeakMemory(info.device) as peak:
             _accumulate(net, [items[i] for i in longest[:n]], [noise[i] for i in longest[:n]], whole, info, opt)
-        peaks.append(peak.bytes)
+        peaks.append(peak.peak)
     opt.zero_grad(set_to_none=True)
     adam = 2 * sum(p.numel() * p.element_size() for p in model.parameters())
     each = max(peaks[-1] - peaks[0], 0) if len(peaks) == 2 else peaks[0]
     first = peaks[0] + adam
-    budget = MEMORY_SHARE * _device_memory(info.device)
+    budget = MEMORY_SHARE * memory_bytes(info.device)
     if first > budget:
         raise TrainingError(f"train.micro_batch = auto: one sequence of {len(items[longest[0]].frames)} frames needs "
                             f"{first / 2**30:.1f} GiB, more than {MEMORY_SHARE:.0%} of this device's "
                             f"{budget / MEMORY_SHARE / 2**30:.1f} GiB; lower train.seq_len or the model's sizes")
     fits = len(items) if each == 0 else 1 + int((budget - first) // each)
     return 0 if fits >= len(items) else fits
-
-
-class _DevicePeak:
-    """The peak memory (``.bytes``) of a block: CUDA's allocator's on a GPU, the process's resident memory on a CPU."""
-
-    def __init__(self, device: torch.device) -> None:
-        self.device = device
-
-    def __enter__(self) -> "_DevicePeak":
-        if self.device.type == "cuda":
-            torch.cuda.reset_peak_memory_stats(self.device)
-        else:
-            self._cpu = PeakMemory().__enter__()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.device.type == "cuda":
-            self.bytes = int(torch.cuda.max_memory_allocated(self.device))
-        else:
-            self._cpu.__exit__(*exc)
-            self.bytes = self._cpu.peak
-
-
-def _device_memory(device: torch.device) -> int:
-    """Bytes of memory the device has (a GPU's, or the machine's for the CPU)."""
-    if device.type == "cuda":
-        return int(torch.cuda.get_device_properties(device).total_memory)
-    return memory_bytes()
 
 
 def _denominators(batch: dict[str, torch.Tensor], info: D.DistInfo) -> dict[str, torch.Tensor]:
