@@ -64,7 +64,7 @@ def get(config: Any, dotted: str) -> Any:
 
 def training_steps(stage: str, c: RunConfig) -> float | None:
     """The optimiser steps stage ``stage`` trains under ``c`` (None: it trains nothing)."""
-    continual, _, rest = stage.partition("-") if re.fullmatch(r"round\d+", stage.partition("-")[0]) else ("", "", stage)
+    continual, rest = re.fullmatch(r"(round\d+-)?(.*)", stage).groups()
     if rest == "affordance":
         return c.affordance.train.steps
     if rest == "detector":
@@ -181,23 +181,21 @@ def fit(config: RunConfig, probes: Mapping[str | None, Mapping[str, Any]], confi
     return Estimate(preset, stages, probe_seconds, memory_bytes(), seeds)
 
 
-def estimate(config: RunConfig, preset: str, seeds: int = 1, keep: Path | None = None,
-             log: Callable[[str], None] = print) -> Estimate:
+def estimate(config: RunConfig, preset: str, seeds: int = 1, log: Callable[[str], None] = print) -> Estimate:
     """Probe ``config`` on this machine (:func:`probe_config`: the base run, and one run per group whose probe
-    differs from the base, in a temporary folder, or in ``keep`` for tests) and return the estimate of ``seeds``
+    differs from the base, in a temporary folder removed afterwards) and return the estimate of ``seeds``
     runs of it."""
     configs: dict[str | None, RunConfig] = {None: probe_config(config, None)}
     configs.update({g: probe_config(config, g) for g in GROUPS})
     runs = [None] + [g for g in GROUPS if configs[g] != configs[None]]  # a group already at the run's amount needs none
     log(f"estimate: {len(runs)} probe runs of {preset} at its sizes, a few steps of each stage")
     start = time.perf_counter()
-    root = Path(tempfile.mkdtemp(prefix="swim-estimate-")) if keep is None else Path(keep)
+    root = Path(tempfile.mkdtemp(prefix="swim-estimate-"))
     try:
         probes = {key: _probe(configs[key], root / ("base" if key is None else key.replace(" ", "-")))
                   for key in track(runs, "estimate: probe runs")}
     finally:
-        if keep is None:
-            shutil.rmtree(root, ignore_errors=True)
+        shutil.rmtree(root, ignore_errors=True)
     probes.update({g: probes[None] for g in GROUPS if g not in probes})
     return fit(config, probes, configs, preset, seeds, time.perf_counter() - start)
 

@@ -1,8 +1,8 @@
 """A cache of pipeline stages on disk: a rerun skips finished stages and continues the unfinished one.
 
 Each stage writes into its own folder ``ROOT/<name>/``; when it returns, ``ROOT/<name>/stage.json``
-(its key, summary, time and the process's peak memory while it ran) is written atomically. A stage whose ``stage.json`` holds the same key is
-not run again; a stage whose key changed (other settings) is refused rather than silently mixed, and
+(its key, summary, time and the process's peak memory while it ran) is written atomically. A stage
+whose ``stage.json`` holds the same key is not run again; a stage whose key changed (other settings) is refused rather than silently mixed, and
 the message says which folder to remove. Configs in a key (:class:`swim.config.Config`) are stored as
 their dicts; a field the stored key lacks (a setting added to swim after the stage ran) matches when it
 holds its default now, so new settings whose defaults keep the old behaviour do not invalidate old runs. Stages should themselves resume inside their folder

@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "MBRL-single, MBRL-Pix-single, BC-Affordance, BC-Pix); the table goes to OUT/report/table1.md")
     p.add_argument("--estimate", action="store_true",
                    help="print each stage's time and peak memory on this machine and what will not fit, from a few "
-                        "steps of every stage at the preset's sizes (five short probe runs in a temporary folder); "
+                        "steps of every stage at the preset's sizes (up to five short probe runs in a temporary folder); "
                         "writes no run")
     from swim.eval.run_config import RunConfig
 
