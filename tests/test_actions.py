@@ -39,10 +39,22 @@ def test_decode_works_on_torch():
 def test_masks_per_mode_and_robot():
     m = A.mode_mask(np.array([0, 1]), A.STRETCH)
     assert m[0].tolist() == [True, True, False, True, True, True, False, False, False]
-    assert m[1].tolist() == [True, False, False, False, False, False, True, True, True]
+    assert m[1].tolist() == [True, True, False, False, False, False, True, True, True]  # mode 1: its grip in the roll entry
     # canonicalize drops the Stretch's unused pitch
     a = A.affordance([0.5, 0.5], 1.0, [-math.pi / 4, -math.pi / 2])
     assert A.canonicalize(a, A.STRETCH)[2] == 0.0
+
+
+def test_cartesian_grip_commands():
+    a = A.cartesian([[0.01, 0.0, 0.0]] * 3, [A.GRIP_KEEP, A.GRIP_CLOSE, A.GRIP_OPEN])
+    assert a[:, A.GRIP_COLUMN].tolist() == [0.0, 1.0, -1.0]
+    np.testing.assert_array_equal(A.canonicalize(a), a)  # a Cartesian action keeps its grip
+    A.validate(a, A.FRANKA)
+    assert A.cartesian([0.01, 0.0, 0.0])[A.GRIP_COLUMN] == A.GRIP_KEEP
+    bad = a[1].copy()
+    bad[A.GRIP_COLUMN] = 0.5
+    with pytest.raises(A.ActionError, match="grip = 0.5"):
+        A.validate(bad, A.FRANKA)
 
 
 def test_samplers():

@@ -220,3 +220,25 @@ def test_registry_lists_franka_tasks_and_rejects_unknown() -> None:
     assert names[:3] == ["cabinet", "veggies", "knife"]
     with pytest.raises(ValueError, match="known tasks"):
         get_task("fridge")
+
+
+def test_cartesian_grip_commands_release_and_grasp_where_the_gripper_is() -> None:
+    env = SwimEnv("cabinet", image_size=64)
+    try:
+        env.reset(seed=0)
+        grasp = env.oracle_actions()[0]
+        _, _, _, _, info = env.step(grasp)
+        held = info["holding"]
+        assert info["outcome"] == "ok" and held is not None
+        still = np.zeros(3, np.float32)
+        _, _, _, _, info = env.step(A.cartesian(still))  # grip 0: the gripper keeps what it holds
+        assert info["holding"] == held
+        _, _, _, _, info = env.step(A.cartesian(still, A.GRIP_OPEN))
+        assert info["outcome"] == "ok" and info["holding"] is None and env.world.robot.holding is None
+        _, _, _, _, info = env.step(A.cartesian(still, A.GRIP_CLOSE))  # the handle is still between the fingers
+        assert info["outcome"] == "ok" and info["holding"] == held
+        env.step(A.cartesian(still, A.GRIP_OPEN))
+        _, _, _, _, info = env.step(A.cartesian(np.array([0.0, 0.0, 0.2], np.float32), A.GRIP_CLOSE))  # above it: air
+        assert info["outcome"] == "grasp_failed" and info["holding"] is None
+    finally:
+        env.close()

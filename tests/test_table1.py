@@ -29,16 +29,13 @@ def _in_box(acts, box, pixel):
 
 def _cabinet_proposals(source, n):
     """``n`` proposals of length 10 from ``source`` on cabinet world 3, in the stand-in's box: (seqs, box, obs, spec)."""
-    from swim.sim.env import SwimEnv
+    from swim.hardware.sim import SimRobot
 
-    env = SwimEnv("cabinet", truth_boxes=True)
-    try:
-        obs, _ = env.reset(seed=3)
+    with SimRobot("cabinet", truth_boxes=True) as robot:
+        obs = robot.reset(3)
         box = task_region(obs, None, RegionConfig(source="truth"))
-        seqs = affordance_proposals(source, obs, env.robot_spec, n, 10, seed=3, box=box).numpy()
-    finally:
-        env.close()
-    return seqs, box, obs, env.robot_spec
+        seqs = affordance_proposals(source, obs, robot.robot_spec, n, 10, seed=3, box=box).numpy()
+    return seqs, box, obs, robot.robot_spec
 
 
 def test_pix_proposals_lie_in_the_crop_and_cover_it():
@@ -139,23 +136,47 @@ def test_pix_collection_draws_pixels_in_the_crop_not_from_g(table1_run):
     assert not np.allclose(g_eps[0].actions[:3], pix_eps[0].actions[:3])
 
 
-def test_cartesian_collection_grasps_at_the_crop_centre_then_moves_only_cartesian(table1_run):
-    """MBRL-single's episodes: one grasp at the centre of the detector's box (the paper's start near the detected
-    object), every later action Cartesian; planning proposes the same shape."""
+def test_cartesian_collection_starts_near_the_crop_centre_and_acts_only_cartesian(table1_run):
+    """MBRL-single's episodes: Cartesian actions only (the paper's m_t = 1), as long as G's; the gripper closes with a
+    Cartesian action's grip command; planning proposes the same shape."""
     from swim.agents.sources import CartesianSource
     from swim.data.episodes import EpisodeDataset
 
     g_eps, eps = (list(EpisodeDataset(table1_run / "stages" / f"collect-{p}cabinet")) for p in ("", "cartesian-"))
     assert [e.policy for e in eps] == ["cartesian"] * len(eps) and [e.seed for e in eps] == [e.seed for e in g_eps]
     for e in eps:
-        assert e.actions[0, 0] == A.MODE_AFFORDANCE and np.all(e.actions[1:, 0] == A.MODE_CARTESIAN)
+        assert np.all(e.actions[:, 0] == A.MODE_CARTESIAN) and e.actions[0, A.GRIP_COLUMN] == A.GRIP_KEEP
         assert 9 <= len(e.actions) <= 14  # as long as G's episodes: 3-4 + 6-10 actions
     seqs, box, obs, _ = _cabinet_proposals(CartesianSource(), 50)
-    assert seqs.shape == (50, 10, 9) and np.all(seqs[:, 0, 0] == A.MODE_AFFORDANCE) and np.all(seqs[:, 1:, 0] == A.MODE_CARTESIAN)
-    pixel = 1 / obs["rgb"].shape[0]
-    centre = np.array([(box[0] + box[2]) / 2, (box[1] + box[3]) / 2])
-    assert np.abs(seqs[:, 0, 3:5] - centre).max() <= pixel  # the box's centre, as the sampler snaps the box
-    assert seqs[:, 1:, 6:9].std() > 0.02  # the deltas vary on every axis
+    assert seqs.shape == (50, 10, 9) and np.all(seqs[..., 0] == A.MODE_CARTESIAN)
+    assert np.all(seqs[:, :1] == seqs[:1, :1])  # one start for every proposal
+    grips = seqs[:, 1:4, A.GRIP_COLUMN]  # the source's actions after the start grasp now and then, the tail never
+    assert set(np.unique(grips)) == {A.GRIP_KEEP, A.GRIP_CLOSE} and np.all(seqs[:, 4:, A.GRIP_COLUMN] == A.GRIP_KEEP)
+    assert seqs[:, 2:, 6:9].std() > 0.02  # the deltas vary on every axis
+
+
+def test_cartesian_start_brings_the_gripper_in_front_of_the_crop_centre():
+    """The start moves, computed from pixels, depth, calibration and the gripper's position, end ``standoff`` in
+    front of the surface at the crop's centre: the paper's MBRL starts near the detected object."""
+    from swim.affordance.sample import crop_centre
+    from swim.agents.sources import CartesianSource, cartesian_start
+    from swim.camera import Extrinsics, Intrinsics, deproject
+    from swim.hardware.sim import SimRobot
+
+    source = CartesianSource()
+    with SimRobot("cabinet", truth_boxes=True) as robot:
+        obs = robot.reset(3)
+        box = task_region(obs, None, RegionConfig(source="truth"))
+        start = cartesian_start(source, obs, robot.robot_spec, box)
+        for a in start:
+            assert robot.execute(a).outcome == "ok"
+        reached = robot.observe()["proprioception"][:3]
+    pixel, depth = crop_centre(obs["rgb"], obs["depth"], box)
+    want = deproject(pixel, np.float64(depth - source.standoff), Intrinsics.from_array(obs["intrinsics"]),
+                     Extrinsics(np.asarray(obs["extrinsics"])))
+    assert 1 <= len(start) <= 2 and np.linalg.norm(reached - want) < 0.02
+    with pytest.raises(Exception, match="proprioception"):
+        cartesian_start(source, {k: v for k, v in obs.items() if k != "proprioception"}, robot.robot_spec, box)
 
 
 def test_table1_report(table1_run):

@@ -4,7 +4,7 @@ Layout of the 9-d action vector (float32), the same for every robot and for huma
 
     index  name      meaning
     0      mode      m: 0 = affordance (pixel + depth), 1 = Cartesian end-effector delta
-    1      roll      theta[0]: gripper roll (rad), from the robot's rotation set
+    1      roll      theta[0]: gripper roll (rad), from the robot's rotation set; in mode 1 ``grip``
     2      pitch     theta[1]: gripper pitch (rad); Franka only, 0 and unused for Stretch
     3      u         p[0]: pixel column, normalised to 0..1 (0 = left edge, 1 = right edge)
     4      v         p[1]: pixel row, normalised to 0..1 (0 = top edge, 1 = bottom edge)
@@ -12,8 +12,11 @@ Layout of the 9-d action vector (float32), the same for every robot and for huma
     6..8   dx dy dz  dy: end-effector translation (m) in the robot base frame
 
 Mode 0 uses ``mode, roll, pitch, u, v, depth``; mode 1 uses ``mode, dx, dy, dz`` (the gripper keeps
-its rotation). Unused entries are zero in a canonical action (:func:`canonicalize`), so that models see
-one vector per action. A mode-0 action is a *grasp* when the robot holds nothing and a *post-grasp
+its rotation) and a gripper command ``grip`` in index 1, the roll entry that mode 1 has no use for: 0 keeps the
+gripper as it is, 1 grasps where the move ends, -1 releases (:data:`GRIP_VALUES`; the Cartesian agent, the
+paper's MBRL, acts with mode 1 only and closes the gripper this way). Unused entries are zero in a canonical
+action (:func:`canonicalize`), so that models see one vector per action; every mode-1 action of G's
+collection keeps the gripper (grip 0). A mode-0 action is a *grasp* when the robot holds nothing and a *post-grasp
 waypoint* (move what is held to the point) when it holds something; human clips give one grasp and
 one or two waypoints, robot episodes 3-4 mode-0 actions then 6-10 mode-1 actions.
 
@@ -42,6 +45,10 @@ PIXEL_DEPTH = slice(PIXEL.start, DEPTH.stop)
 #: the columns of the scalar entries, for indexing that drops the last axis (``actions[..., MODE_COLUMN]``)
 MODE_COLUMN = MODE.start
 DEPTH_COLUMN = DEPTH.start
+#: mode 1's gripper command (mode 0's roll entry): :data:`GRIP_KEEP`, :data:`GRIP_CLOSE` or :data:`GRIP_OPEN`
+GRIP_COLUMN = ROTATION.start
+GRIP_KEEP, GRIP_CLOSE, GRIP_OPEN = 0.0, 1.0, -1.0
+GRIP_VALUES = (GRIP_OPEN, GRIP_KEEP, GRIP_CLOSE)
 
 MODE_AFFORDANCE = 0
 MODE_CARTESIAN = 1
@@ -129,9 +136,12 @@ def affordance(pixel: Any, depth: Any, rotation: Any = 0.0) -> np.ndarray:
     return encode(MODE_AFFORDANCE, rotation=rotation, pixel=pixel, depth=depth)
 
 
-def cartesian(delta: Any) -> np.ndarray:
-    """Mode-1 actions (..., 9): translate the end effector by ``delta`` (..., 3) metres."""
-    return encode(MODE_CARTESIAN, delta=delta)
+def cartesian(delta: Any, grip: Any = GRIP_KEEP) -> np.ndarray:
+    """Mode-1 actions (..., 9): translate the end effector by ``delta`` (..., 3) metres, then apply ``grip`` (...,)
+    (:data:`GRIP_VALUES`: 0 keep, 1 grasp, -1 release)."""
+    out = encode(MODE_CARTESIAN, delta=delta)
+    out[..., GRIP_COLUMN] = np.asarray(grip, dtype=np.float32)
+    return out
 
 
 def decode(actions: Any) -> HybridAction:
@@ -155,6 +165,7 @@ def mode_columns(rotation_mask: Any = (True, True)) -> np.ndarray:
     cols[MODE_AFFORDANCE, ROTATION] = rotation_mask
     cols[MODE_AFFORDANCE, PIXEL_DEPTH] = True
     cols[MODE_CARTESIAN, DELTA] = True
+    cols[MODE_CARTESIAN, GRIP_COLUMN] = True
     return cols
 
 
@@ -177,7 +188,7 @@ def validate(actions: Any, spec: RobotActionSpec | None = None, *, name: str = "
 
     Checks: the shape, finiteness of used entries, the mode is 0 or 1, pixels inside the image
     (0..1), depth positive (and inside ``spec.depth_range``), rotations from :data:`ROTATION_VALUES`
-    on the robot's axes, deltas within ``spec.max_delta``.
+    on the robot's axes, grip commands from :data:`GRIP_VALUES`, deltas within ``spec.max_delta``.
     """
     try:
         arr = np.asarray(actions, dtype=np.float32)
@@ -228,6 +239,10 @@ def validate(actions: Any, spec: RobotActionSpec | None = None, *, name: str = "
         raise ActionError(
             f"{where(i)}: {('roll', 'pitch')[axis]} = {flat[i, 1 + axis]:.4f} rad; rotations come from {{0, -pi/4, -pi/2}}"
         )
+    grip = flat[:, GRIP_COLUMN]
+    i = first(~aff & ~np.isin(grip, GRIP_VALUES))
+    if i is not None:
+        raise ActionError(f"{where(i)}: grip = {grip[i]:g}; a Cartesian action's grip is 0 (keep), 1 (grasp) or -1 (release)")
     if spec is not None:
         i = first(~aff & np.any(np.abs(flat[:, DELTA]) > spec.max_delta + 1e-6, axis=1))
         if i is not None:
@@ -253,7 +268,7 @@ def sample_delta(rng: np.random.Generator, n: int, std: float = DELTA_STD, spec:
 
 
 def sample_cartesian(rng: np.random.Generator, n: int, std: float = DELTA_STD, spec: RobotActionSpec | None = None) -> np.ndarray:
-    """(n, 9) mode-1 actions with dy ~ N(0, std)."""
+    """(n, 9) mode-1 actions with dy ~ N(0, std), the gripper kept."""
     return cartesian(sample_delta(rng, n, std, spec))
 
 

@@ -253,13 +253,13 @@ def pixel_actions(pixels_c: np.ndarray, box: Box, depth: np.ndarray, spec: Robot
     return actions.validate(out, spec, name="affordance proposal")
 
 
-def grasp_at_centre(rgb: np.ndarray, depth: np.ndarray, spec: RobotActionSpec, n: int, rng: np.random.Generator, *,
-                    config: SampleConfig = SampleConfig(), box: Box | None = None) -> np.ndarray:
-    """N grasps (n, 1, 9) at the centre of the crop ``box`` (the image's without one), depth and rotation as
-    :func:`pixel_actions` makes them: the paper's MBRL bootstrap, the robot started at the detected object's centre."""
-    _check_proposal_inputs(rgb, depth, n)
+def crop_centre(rgb: np.ndarray, depth: np.ndarray, box: Box | None = None, config: SampleConfig = SampleConfig()) -> tuple[np.ndarray, float]:
+    """The centre (2,) of the crop ``box`` (the image's without one), snapped as the samplers snap it, and the depth
+    (m) read there as :func:`depth_at` reads a grasp's: where the paper's MBRL starts, near the detected object."""
+    _check_proposal_inputs(rgb, depth, 1)
     _, box = _snap(rgb, box)
-    return pixel_actions(np.full((n, 1, 2), 0.5), box, depth, spec, rng, config)
+    centre = _to_full(np.full((1, 2), 0.5), box)
+    return centre[0].astype(np.float32), float(depth_at(depth, centre, config.depth_window)[0])
 
 
 def propose_in_crop(rgb: np.ndarray, depth: np.ndarray, spec: RobotActionSpec, n: int, rng: np.random.Generator, *,

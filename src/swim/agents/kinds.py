@@ -4,8 +4,8 @@ and in planning), whether it plans through a world model, trained on which data,
 The names are the paper's ("Baselines and Ablations"): SWIM is the joint W per robot pre-trained on human video;
 ``-single`` agents fine-tune one W per task on that task's episodes only; MBRL agents start W from scratch;
 ``pix`` agents draw their grasp and post-grasp pixels uniformly in the task's crop instead of from G, collection
-included; the ``cartesian`` agent (the paper's MBRL) acts with Cartesian deltas only after a grasp at the crop's
-centre (:class:`swim.agents.sources.CartesianSource`); BC agents rank R_D in a pretrained feature space and execute a GMM sample, without a model.
+included; the ``cartesian`` agent (the paper's MBRL) acts with Cartesian actions only, from a start near the crop's
+centre, closing the gripper with a Cartesian action's grip command (:class:`swim.agents.sources.CartesianSource`); BC agents rank R_D in a pretrained feature space and execute a GMM sample, without a model.
 """
 
 from __future__ import annotations

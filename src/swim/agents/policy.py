@@ -77,8 +77,8 @@ class CropPolicy(AffordancePolicy):
 
 
 class CartesianPolicy(AffordancePolicy):
-    """The same episodes' length with a grasp at the crop's centre and Cartesian deltas only after it (collection
-    of the paper's MBRL, :class:`~swim.agents.sources.CartesianSource`)."""
+    """The same episodes' length in Cartesian actions only: the start near the crop's centre, then deltas that
+    sometimes close the gripper (collection of the paper's MBRL, :class:`~swim.agents.sources.CartesianSource`)."""
 
     name = "cartesian"
 

@@ -28,7 +28,7 @@ from swim import actions as A
 from swim.affordance.sample import reused_passes
 from swim.agents.kinds import KINDS
 from swim.agents.region import RegionConfig, task_region
-from swim.agents.sources import Source, propose_from
+from swim.agents.sources import Source, grips, propose_from
 from swim.camera import Extrinsics, Intrinsics, deproject
 from swim.config import Config
 from swim.data.episodes import Episode, stable
@@ -177,6 +177,8 @@ class SwimAgent:
         cfg = self.config.planning
         if self.affordance is None:  # GMM only: the whole population from R_D
             cfg = replace(cfg, gmm_proposals=cfg.population, affordance_proposals=0, anchor_fraction=0.0)
+        elif grips(self.affordance):  # Cartesian sequences have no grasp point to anchor the GMM's samples on
+            cfg = replace(cfg, anchor_fraction=0.0)
         view = obs_view(obs)
         box = task_region(obs, goal, self.config.region) if self.affordance is not None else None
         with reused_passes():  # three draws on one view: one pass of G
@@ -186,7 +188,7 @@ class SwimAgent:
                        if cfg.num_anchored > 0 else None)
         part = feature_part(self.view, cfg.goal_feature) or slice(None)  # R_D is ranked in the objective's goal space
         props, _ = initial_proposals(goal_features[part], [f[:, part] for f in self.frame_features], self.actions, g_seqs, cfg,
-                                     ActionBounds.for_robot(spec), length, seed, views=self.views, view=view, anchors=anchors)
+                                     self.bounds(spec), length, seed, views=self.views, view=view, anchors=anchors)
         if cfg.rotation_floor > 0:
             if spec.name not in self._rotation_priors:
                 self._rotation_priors[spec.name] = RotationPrior.from_episodes(*self.grasps, spec)
@@ -219,7 +221,7 @@ class SwimAgent:
             props, m = props[torch.from_numpy(keep)], int(keep[:m].sum())
         objective = GoalObjective.from_config(self.view, state, goal_f, cfg)
         groups = (torch.arange(props.shape[0]) >= m).long()  # 0: from R_D's GMM, 1: from G
-        result = plan(objective, props, ActionBounds.for_robot(spec), replace(cfg, seed=cfg.seed + seed), groups)
+        result = plan(objective, props, self.bounds(spec), replace(cfg, seed=cfg.seed + seed), groups)
         seconds = time.perf_counter() - start
         with torch.inference_mode():
             scores = objective(props[: cfg.population]) if self._keep_pictures else None
@@ -227,6 +229,10 @@ class SwimAgent:
                     source="gmm" if result.origin < m else "affordance", diagnostics=result.diagnostics(),
                     proposals=props.numpy() if self._keep_pictures else None,
                     scores=None if scores is None else scores.numpy())
+
+    def bounds(self, spec: A.RobotActionSpec) -> ActionBounds:
+        """The valid actions of ``spec``'s robot for this agent (grip commands where its source makes them)."""
+        return ActionBounds.for_robot(spec, grip=grips(self.affordance))
 
     @property
     def needs_detector(self) -> bool:
@@ -243,11 +249,12 @@ class SwimAgent:
 
 def affordance_proposals(affordance: Source, obs: dict[str, np.ndarray], spec: A.RobotActionSpec, n: int,
                          length: int, seed: int, box: tuple[float, float, float, float] | None = None) -> Tensor:
-    """``n`` sequences (n, length, 9) from G (or the uniform crop) on the view, inside ``box`` when given: half with 3,
-    half with 4 mode-0 actions (grasp + 2 or 3 waypoints), each completed with Cartesian deltas dy ~ N(0, 0.05) to ``length``."""
+    """``n`` sequences (n, length, 9) from G (or the uniform crop, or the Cartesian source) on the view, inside ``box``
+    when given: half with 3, half with 4 actions of the source (grasp + 2 or 3 waypoints; the Cartesian start and its
+    grasping deltas), each completed with Cartesian deltas dy ~ N(0, 0.05) to ``length``."""
     rng = np.random.default_rng([seed, 7])
     gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
-    bounds = ActionBounds.for_robot(spec)
+    bounds = ActionBounds.for_robot(spec, grip=grips(affordance))
     out = []
     for k, count in ((2, n - n // 2), (3, n // 2)):
         if count == 0:

@@ -7,15 +7,16 @@ drops) and samples a new population from Gaussians refitted to the elites:
 
 * the discrete entries are never averaged: every new sequence copies the mode pattern (mode per step)
   of an elite chosen uniformly (its *parent*), so sequences stay well-formed (3-4 affordance steps then
-  Cartesian ones), and its rotations, each redrawn uniformly from the robot's set with probability
-  ``rotation_explore``;
+  Cartesian ones), its Cartesian steps' grip commands, and its rotations, each redrawn uniformly from the
+  robot's set with probability ``rotation_explore``;
 * for each step t and mode m, one Gaussian per continuous entry is fitted to the elites whose step t has
   mode m, over the entries that mode uses (mode 0: pixel, depth; mode 1: the delta); with ``groups``
   (e.g. which proposal set each initial proposal came from) one set of Gaussians per group, fitted to
   that group's elites, and a sample uses its parent's group: a mixture instead of one Gaussian that
   averages sequences of different origins into hybrids;
 * samples are projected onto valid actions: pixels clipped to 0..1, depth to the robot's range,
-  deltas to its per-axis limit, rotations snapped to the robot's set {0, -pi/4, -pi/2}, unused entries 0.
+  deltas to its per-axis limit, rotations snapped to the robot's set {0, -pi/4, -pi/2}, grip commands rounded to
+  -1, 0 or 1 (where the bounds allow them), unused entries 0.
 
 Every evaluated sequence carries the index of the initial proposal it descends from (``origin``), so a
 caller can tell which proposal set (GMM or G) the plan came from.
@@ -47,18 +48,22 @@ class PlanningError(SwimError, ValueError):
 
 @dataclass(frozen=True)
 class ActionBounds:
-    """What makes an action valid for one robot: depth range (m), per-axis delta limit (m), rotation axes."""
+    """What makes an action valid for one robot: depth range (m), per-axis delta limit (m), rotation axes, and
+    whether its Cartesian steps may command the gripper."""
 
     depth_range: tuple[float, float] = A.FRANKA.depth_range
     max_delta: float = A.FRANKA.max_delta
     rotation_mask: tuple[bool, bool] = (True, True)
     rotation_values: tuple[float, ...] = A.ROTATION_VALUES
+    #: whether Cartesian steps carry grip commands (the Cartesian agent's: :data:`swim.actions.GRIP_VALUES`); else
+    #: their grip entry is 0, the gripper kept
+    grip: bool = False
 
     @classmethod
-    def for_robot(cls, spec: A.RobotActionSpec | str) -> "ActionBounds":
+    def for_robot(cls, spec: A.RobotActionSpec | str, grip: bool = False) -> "ActionBounds":
         spec = A.spec_for(spec) if isinstance(spec, str) else spec
         mask = tuple(bool(b) for b in spec.rotation_mask)
-        return cls(depth_range=tuple(spec.depth_range), max_delta=float(spec.max_delta), rotation_mask=mask)  # type: ignore[arg-type]
+        return cls(depth_range=tuple(spec.depth_range), max_delta=float(spec.max_delta), rotation_mask=mask, grip=grip)  # type: ignore[arg-type]
 
     def limits(self, dtype: torch.dtype, device: torch.device | str) -> tuple[Tensor, Tensor]:
         """Per-entry lower and upper bounds (9,) (rotations are snapped separately: unbounded here)."""
@@ -77,8 +82,8 @@ class ActionBounds:
 
 
 def project(seqs: Tensor, bounds: ActionBounds) -> Tensor:
-    """Valid actions nearest to ``seqs`` (..., 9): mode rounded to 0/1, rotations snapped, pixels, depth and
-    deltas clipped, entries the mode does not use set to 0. Returns a new tensor."""
+    """Valid actions nearest to ``seqs`` (..., 9): mode rounded to 0/1, rotations snapped, grip commands rounded,
+    pixels, depth and deltas clipped, entries the mode does not use set to 0. Returns a new tensor."""
     if seqs.shape[-1] != A.DIM:
         raise PlanningError(f"action sequences have shape {tuple(seqs.shape)}; the last dimension must be {A.DIM}")
     lo, hi = bounds.limits(seqs.dtype, seqs.device)
@@ -86,6 +91,10 @@ def project(seqs: Tensor, bounds: ActionBounds) -> Tensor:
     out[..., A.MODE_COLUMN] = out[..., A.MODE_COLUMN].round()
     values = torch.tensor(bounds.rotation_values, dtype=out.dtype, device=out.device)
     out[..., A.ROTATION] = values[(seqs[..., A.ROTATION, None] - values).abs().argmin(dim=-1)]
+    # a Cartesian action's grip command shares the roll entry: rounded to -1, 0 or 1 where the bounds allow grip
+    # commands, else 0 (a GMM over sequences of 3 and 4 grasp steps mixes rotations into the Cartesian steps' entry)
+    grip = seqs[..., A.GRIP_COLUMN].clamp(-1.0, 1.0).round() + 0.0 if bounds.grip else torch.zeros_like(out[..., 0])
+    out[..., A.GRIP_COLUMN] = torch.where(out[..., A.MODE_COLUMN] == A.MODE_CARTESIAN, grip, out[..., A.GRIP_COLUMN])
     return torch.where(bounds.used_mask(out[..., A.MODE_COLUMN]), out, torch.zeros((), dtype=out.dtype, device=out.device))
 
 
@@ -194,6 +203,7 @@ def sample(
     if rotation_explore > 0:
         values = torch.tensor(bounds.rotation_values, dtype=rot.dtype, device=rot.device)
         redraw = torch.rand(rot.shape, generator=generator, device=rot.device) < rotation_explore
+        redraw &= (modes == A.MODE_AFFORDANCE)[..., None]  # a Cartesian step's roll entry is its grip command
         pick = values[torch.randint(len(values), rot.shape, generator=generator, device=rot.device)]
         rot = torch.where(redraw, pick, rot)
     seqs[..., A.ROTATION] = rot

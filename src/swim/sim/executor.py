@@ -15,6 +15,11 @@ Semantics of one action ``a`` (9,), checked first with ``swim.actions.validate(a
 * **mode 0, something held (post-grasp waypoint)**: the gripper carries what it holds along the
   straight line to p at R.
 * **mode 1 (Cartesian)**: the gripper moves by ``(dx, dy, dz)`` in the base frame, keeping its rotation.
+  Then, unless the move was unreachable (nothing moved), its ``grip`` command (:data:`swim.actions.GRIP_VALUES`):
+  0 keeps the gripper as it is; 1 with nothing held opens and closes the gripper where the move ended
+  (:meth:`Robot.grasp`: what it grips is held from now on, else ``grasp_failed``), with something held it keeps
+  holding; -1 opens the gripper, releasing what it held. The Cartesian agent (the paper's MBRL) grasps this way,
+  with no affordance action.
 
 Outcomes (one string per step, recorded in episodes; never exceptions):
 
@@ -120,13 +125,27 @@ class HybridExecutor:
             here = robot.ee_pose()[0]
             target = here + a.delta
             move = robot.move_to(target, None, segments=segments_for(here, target) if robot.holding else 1)
-            return StepResult(move.outcome, mode, target, robot.holding, {"pos_error": move.pos_error})
+            outcome = move.outcome
+            if outcome != "unreachable":
+                outcome = self._grip(float(arr[A.GRIP_COLUMN]), outcome)
+            return StepResult(outcome, mode, target, robot.holding, {"pos_error": move.pos_error})
         target = self.target_point(arr)
         R = robot.rotation_matrix(a.rotation)
         if robot.holding is not None:
             move = robot.move_to(target, R, segments=segments_for(robot.ee_pose()[0], target))
             return StepResult(move.outcome, mode, target, robot.holding, {"pos_error": move.pos_error})
         return self._grasp_at(target, R)
+
+    def _grip(self, grip: float, outcome: str) -> str:
+        """Apply a Cartesian action's grip command where its move ended; the step's outcome."""
+        robot = self.robot
+        if grip == A.GRIP_OPEN:
+            robot.open_gripper()
+        elif grip == A.GRIP_CLOSE and robot.holding is None:
+            robot.open_gripper()
+            if robot.grasp() is None:
+                return "grasp_failed"
+        return outcome
 
     def _grasp_at(self, target: np.ndarray, R: np.ndarray) -> StepResult:
         robot = self.robot
