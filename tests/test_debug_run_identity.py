@@ -11,8 +11,8 @@ which runs the debug preset the way the test does and writes this CPU kind's fil
 of behaviour is intended (and say so in the commit: `git log tests/data/debug_run` lists each), or where the versions recorded in it differ from the installed
 ones (the test skips then, saying so).
 
-Run-dependent, hence left out: wall-clock seconds (``timings``, ``*_seconds*``) and package versions
-(``settings.versions``). Two runs of the same code agree on everything else, byte for byte. What the run pins so that
+Run-dependent, hence left out: wall-clock seconds (``timings``, ``*_seconds*``), package versions
+(``settings.versions``) and the source's fingerprint (``code``, another with every commit). Two runs of the same code agree on everything else, byte for byte. What the run pins so that
 this holds on any machine: one torch thread (with two, G's weights differ from one thread's: float sums in another
 order), the CPU (no GPU), float32 wherever precision is ``auto`` (``SWIM_PRECISION``) and aten's float32 linears
 (``SWIM_FLOAT32_GEMM``: oneDNN's sum in another order), without the user's precision cache. Another CPU kind rounds
@@ -65,9 +65,10 @@ def golden_path() -> Path:
 
 def stable(value: Any) -> Any:
     """``value`` (results.json's content) without the run-dependent fields: ``timings``, ``machine`` (the CPU and
-    threads), every key naming seconds, and ``settings.versions`` (kept beside it in the golden, to tell when it no longer applies)."""
+    threads), ``code`` (the source's fingerprint: another with every commit), every key naming seconds, and ``settings.versions`` (kept beside it in the golden, to tell when it no longer applies)."""
     if isinstance(value, dict):
-        return {k: stable(v) for k, v in value.items() if k not in ("timings", "peak_memory", "versions", "machine") and "seconds" not in k}
+        return {k: stable(v) for k, v in value.items()
+                if k not in ("timings", "peak_memory", "versions", "machine", "code") and "seconds" not in k}
     if isinstance(value, list):
         return [stable(v) for v in value]
     return value

@@ -88,3 +88,40 @@ def test_a_finished_stage_whose_file_changed_is_recomputed_in_one_line(tmp_path,
     (tmp_path / "a" / "manifest.json").unlink()
     assert StageCache(tmp_path, log=lambda m: None).run("a", {"k": 1}, ok) == {"n": 1} and calls == ["ok", "ok"]
     assert "no manifest.json" in capsys.readouterr().err
+
+
+def test_a_stage_that_other_code_made_is_kept_and_named(tmp_path, monkeypatch):
+    import json
+
+    from swim.code import code_fingerprint
+    from swim.eval import stages
+
+    lines = []
+    cache = StageCache(tmp_path, log=lines.append)
+    cache.run("a", {"k": 1}, lambda folder: {"n": 1})
+    assert json.loads((tmp_path / "a" / "stage.json").read_text())["code"] == code_fingerprint()
+    again = StageCache(tmp_path, log=lines.append)
+    again.run("a", {"k": 1}, lambda folder: {"n": 2})
+    assert again.other_code == {} and not any("other code" in line for line in lines)
+    monkeypatch.setattr(stages, "code_fingerprint", lambda: "0123456789ab")  # the code changed since
+    later = StageCache(tmp_path, log=lines.append)
+    assert later.run("a", {"k": 1}, lambda folder: {"n": 3}) == {"n": 1}  # kept, not redone
+    assert later.other_code == {"a": code_fingerprint()}
+    assert f"made by other code ({code_fingerprint()}, this is 0123456789ab)" in lines[-1] and str(tmp_path / "a") in lines[-1]
+
+
+def test_the_code_fingerprint_follows_the_source(tmp_path):
+    from swim.code import fingerprint_of
+
+    def tree(name, files):
+        for rel, text in files.items():
+            (tmp_path / name / rel).parent.mkdir(parents=True, exist_ok=True)
+            (tmp_path / name / rel).write_text(text)
+        return fingerprint_of(tmp_path / name)
+
+    base = {"a.py": "x = 1\n", "sub/b.py": "y = 2\n", "notes.txt": "not code"}
+    fp = tree("one", base)
+    assert len(fp) == 12 and tree("two", base) == fp  # the same source elsewhere
+    assert tree("three", {**base, "notes.txt": "changed"}) == fp  # only .py files count
+    assert tree("four", {**base, "a.py": "x = 2\n"}) != fp
+    assert tree("five", {"c.py": "x = 1\n", "sub/b.py": "y = 2\n"}) != fp  # a file renamed

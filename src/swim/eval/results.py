@@ -16,6 +16,7 @@ from swim.eval.pictures import imagined_vs_real, proposals_on_frame
 from swim.eval.run_config import RunConfig, collection_seed, robots_of
 from swim.eval.run_state import Done, Round, RunContext, RunState
 from swim.eval.stages import StageError
+from swim.code import code_fingerprint
 from swim.machine import describe as describe_machine, package_versions
 from swim.worldmodel.train import load
 
@@ -51,6 +52,8 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
                                "finetune": c.finetune.seed}},
         "timings": {**ctx.cache.timings, "total_this_invocation": seconds},
         "peak_memory": dict(ctx.cache.memory),  # bytes per stage (swim.machine.PeakMemory; none for older stages)
+        # the code that ran this invocation, and the cached stages other code made (None: before fingerprints)
+        "code": {"fingerprint": code_fingerprint(), "stages_made_by_other_code": dict(ctx.cache.other_code)},
     }
 
 

@@ -1,11 +1,14 @@
 """A cache of pipeline stages on disk: a rerun skips finished stages and continues the unfinished one.
 
 Each stage writes into its own folder ``ROOT/<name>/``; when it returns, ``ROOT/<name>/stage.json``
-(its key, summary, time and the process's peak memory while it ran) is written atomically. A stage
+(its key, summary, time, the process's peak memory while it ran and the fingerprint of the code that ran it,
+:func:`swim.code.code_fingerprint`) is written atomically. A stage
 whose ``stage.json`` holds the same key is not run again; a stage whose key changed (other settings) is refused rather than silently mixed, and
 the message says which folder to remove. Configs in a key (:class:`swim.config.Config`) are stored as
 their dicts; a field the stored key lacks (a setting added to swim after the stage ran) matches when it
-holds its default now, so new settings whose defaults keep the old behaviour do not invalidate old runs. Stages should themselves resume inside their folder
+holds its default now, so new settings whose defaults keep the old behaviour do not invalidate old runs. A
+finished stage that other code made is kept, not redone (a change of code need not change what a stage makes), but
+the run says so in one line per stage and records it (:attr:`StageCache.other_code`); remove its folder to redo it. Stages should themselves resume inside their folder
 (checkpoints, episode-by-episode writes), so a crash loses at most the work in flight.
 """
 
@@ -19,6 +22,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from swim.atomic import atomic_write_text
+from swim.code import code_fingerprint
 from swim.errors import SwimError
 from swim.machine import PeakMemory
 from swim.manifest import ManifestError, check_if_listed, write_manifest
@@ -36,6 +40,8 @@ class StageCache:
         self.log = log
         self.timings: dict[str, float] = {}
         self.memory: dict[str, int] = {}  # bytes: each stage's peak resident memory (swim.machine.PeakMemory)
+        #: the cached stages that other code made: name -> that code's fingerprint (None: a stage from before they were kept)
+        self.other_code: dict[str, str | None] = {}
 
     def path(self, name: str) -> Path:
         return self.root / name
@@ -66,6 +72,11 @@ class StageCache:
                     f"({_diff(prior['key'], key)}); remove that folder to redo it, or use another --out"
                 )
             self.log(f"[stage] {name}: cached ({prior['seconds']:.1f} s when it ran)")
+            made_by = prior.get("code")
+            if made_by != code_fingerprint():
+                self.other_code[name] = made_by
+                self.log(f"[stage] {name}: made by other code ({made_by or 'a version before fingerprints'}, this is "
+                         f"{code_fingerprint()}); its results are kept: remove {self.path(name)} to redo it with this code")
             self.timings[name] = float(prior["seconds"])
             if "peak_memory" in prior:  # stages written before it was recorded have none
                 self.memory[name] = int(prior["peak_memory"])
@@ -78,7 +89,7 @@ class StageCache:
             summary = dict(fn(folder) or {})
         seconds = time.perf_counter() - start
         write_manifest(folder)  # before the marker: a finished stage always has its manifest
-        record = {"key": key, "summary": summary, "seconds": seconds, "peak_memory": memory.peak}
+        record = {"key": key, "summary": summary, "seconds": seconds, "peak_memory": memory.peak, "code": code_fingerprint()}
         atomic_write_text(folder / MARKER, json.dumps(record, indent=2, sort_keys=True, default=float) + "\n")
         self.timings[name] = seconds
         self.memory[name] = memory.peak
