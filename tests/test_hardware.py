@@ -146,6 +146,30 @@ def test_out_of_workspace_is_unreachable_and_nothing_moves(frames) -> None:
         assert delta.outcome == "unreachable" and robot.driver.log[n:] == []
 
 
+def test_cartesian_grip_commands_reach_the_gripper_through_the_limits(frames) -> None:
+    robot = _fake(frames)
+    with robot:
+        robot.reset(0)
+        n = len(robot.driver.log)
+        high = robot.execute(A.cartesian((0.0, 0.0, 0.05), A.GRIP_CLOSE))  # move, then open and close there
+        steps = robot.driver.log[n:]
+        assert [e[0] for e in steps][-2:] == ["gripper", "gripper"] and steps[-2][1] is False and steps[-1][1] is True
+        assert steps[-1][2] <= SafetyLimits().max_gripper_force and high.outcome == "grasp_failed"  # air up there
+        low = robot.driver.holds_below - robot.observe()["proprioception"][2] - 0.01
+        for dz in np.full(int(np.ceil(-low / 0.2)), low / np.ceil(-low / 0.2)):
+            result = robot.execute(A.cartesian((0.0, 0.0, dz), A.GRIP_CLOSE))
+        assert result.outcome == "ok" and result.holding == "object"  # closed low enough to hold the fake's object
+        n = len(robot.driver.log)
+        assert robot.execute(A.cartesian((0.0, 0.0, 0.0), A.GRIP_OPEN)).holding is None
+        assert robot.driver.log[n:][-1][:2] == ("gripper", False)
+        for _ in range(5):  # up until the workspace's top refuses the move
+            n = len(robot.driver.log)
+            far = robot.execute(A.cartesian((0.0, 0.0, 0.25), A.GRIP_CLOSE))
+            if far.outcome == "unreachable":
+                break
+        assert far.outcome == "unreachable" and robot.driver.log[n:] == []  # nothing moved, the gripper untouched
+
+
 def test_a_bad_action_or_an_exception_stops_the_robot(frames) -> None:
     robot = _fake(frames)
     with robot:
