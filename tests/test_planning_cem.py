@@ -212,3 +212,13 @@ def test_rotations_are_inherited_and_explored():
     cem(objective, props, BOUNDS, iterations=2, num_elites=20, rotation_explore=0.5, generator=torch.Generator().manual_seed(0))
     changed = (seen[1][:, :N_AFF, 1:3] != 0).float().mean().item()
     assert 0.2 < changed < 0.45  # half redrawn, two thirds of those to another value
+
+
+def test_project_keeps_grip_commands_only_where_the_bounds_allow_them():
+    seqs = torch.from_numpy(np.stack([A.cartesian([0.01, 0.0, 0.0], A.GRIP_CLOSE), A.cartesian([0.0, 0.01, 0.0])]))
+    seqs[1, A.GRIP_COLUMN] = -0.6  # a GMM's mix of a rotation into a Cartesian step's roll entry
+    kept = project(seqs, ActionBounds(grip=False))
+    assert kept[:, A.GRIP_COLUMN].tolist() == [0.0, 0.0]  # every other agent: the gripper is kept
+    grips = project(seqs, ActionBounds(grip=True))
+    assert grips[:, A.GRIP_COLUMN].tolist() == [A.GRIP_CLOSE, A.GRIP_OPEN]  # the Cartesian agent: rounded
+    A.validate(grips.numpy(), A.FRANKA)

@@ -157,15 +157,16 @@ def decode(actions: Any) -> HybridAction:
     )
 
 
-def mode_columns(rotation_mask: Any = (True, True)) -> np.ndarray:
+def mode_columns(rotation_mask: Any = (True, True), grip: bool = True) -> np.ndarray:
     """(2, 9) bool: row m holds the entries an action of mode m uses (the mode entry included); ``rotation_mask``
-    (2,) restricts the rotation axes of mode 0 to a robot's."""
+    (2,) restricts the rotation axes of mode 0 to a robot's; ``grip`` False leaves mode 1's grip entry out (a planner
+    that keeps the gripper)."""
     cols = np.zeros((2, DIM), dtype=bool)
     cols[:, MODE] = True
     cols[MODE_AFFORDANCE, ROTATION] = rotation_mask
     cols[MODE_AFFORDANCE, PIXEL_DEPTH] = True
     cols[MODE_CARTESIAN, DELTA] = True
-    cols[MODE_CARTESIAN, GRIP_COLUMN] = True
+    cols[MODE_CARTESIAN, GRIP_COLUMN] = grip
     return cols
 
 

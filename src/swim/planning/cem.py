@@ -77,7 +77,7 @@ class ActionBounds:
 
     def used_mask(self, modes: Tensor) -> Tensor:
         """(..., 9) bool: entries that actions of ``modes`` (...,) in {0, 1} use (the mode entry included)."""
-        m0, m1 = torch.from_numpy(A.mode_columns(self.rotation_mask)).to(modes.device)
+        m0, m1 = torch.from_numpy(A.mode_columns(self.rotation_mask, self.grip)).to(modes.device)
         return torch.where((modes == A.MODE_AFFORDANCE)[..., None], m0, m1)
 
 
@@ -91,10 +91,11 @@ def project(seqs: Tensor, bounds: ActionBounds) -> Tensor:
     out[..., A.MODE_COLUMN] = out[..., A.MODE_COLUMN].round()
     values = torch.tensor(bounds.rotation_values, dtype=out.dtype, device=out.device)
     out[..., A.ROTATION] = values[(seqs[..., A.ROTATION, None] - values).abs().argmin(dim=-1)]
-    # a Cartesian action's grip command shares the roll entry: rounded to -1, 0 or 1 where the bounds allow grip
-    # commands, else 0 (a GMM over sequences of 3 and 4 grasp steps mixes rotations into the Cartesian steps' entry)
-    grip = seqs[..., A.GRIP_COLUMN].clamp(-1.0, 1.0).round() + 0.0 if bounds.grip else torch.zeros_like(out[..., 0])
-    out[..., A.GRIP_COLUMN] = torch.where(out[..., A.MODE_COLUMN] == A.MODE_CARTESIAN, grip, out[..., A.GRIP_COLUMN])
+    if bounds.grip:  # a Cartesian step's grip command shares the roll entry: rounded, not snapped to a rotation
+        grip = seqs[..., A.GRIP_COLUMN].clamp(-1.0, 1.0).round() + 0.0
+        out[..., A.GRIP_COLUMN] = torch.where(out[..., A.MODE_COLUMN] == A.MODE_CARTESIAN, grip, out[..., A.GRIP_COLUMN])
+    # without grip commands the used mask drops the entry: a GMM over sequences of 3 and 4 grasp steps mixes rotations
+    # into the Cartesian steps' roll entry
     return torch.where(bounds.used_mask(out[..., A.MODE_COLUMN]), out, torch.zeros((), dtype=out.dtype, device=out.device))
 
 
