@@ -168,6 +168,8 @@ def test_swim_run_debug_end_to_end(tmp_path):
     assert "from the camera's pixels" in res["summary"] and "where the goal image differs most" in res["summary"]
     assert 0.0 <= res["detector"]["hit_rate"] <= 1.0 and res["detector"]["objects"] > 0
     assert set(res["detector"]["per_task"]) == {"cabinet", "drawer"}
+    assert "The detector: held-out hit rate" in res["summary"]
+    assert '<table id="detector">' in (report / "index.html").read_text()
     assert res["settings"]["versions"]["torch"] == torch.__version__ and res["settings"]["versions"]["mujoco"]
     # the CPU and threads every figure of the run depends on
     assert res["machine"]["torch_threads"] >= 1 and res["machine"]["cpu"] and set(res["machine"]["flags"]) >= {"avx2", "amx_bf16"}

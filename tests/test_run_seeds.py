@@ -60,6 +60,28 @@ def test_aggregate_pools_the_rounds_paired_trials():
     assert rounds[0]["practice"]["per_seed"] == [0.5, 0.5] and "paired" not in rounds[0]
 
 
+def _quality(hits: int, objects: int, error: float) -> dict:
+    q = {"hit_rate": hits / objects, "mean_iou": 0.8, "centre_error": error, "objects": objects}
+    return {**{k: v for k, v in q.items() if k != "mean_iou"}, "per_task": {"cabinet": q}}
+
+
+def test_aggregate_pools_the_detectors_quality_by_objects(tmp_path):
+    """Each seed's held-out box quality weighs by its objects; the page shows it per task and per seed."""
+    runs = {0: {**result({"cabinet": 1}), "detector": _quality(9, 10, 0.01)},
+            1: {**result({"cabinet": 2}), "detector": _quality(10, 30, 0.03)}}
+    det = aggregate(runs)["detector"]
+    assert det["hit_rate"] == pytest.approx(19 / 40) and det["centre_error"] == pytest.approx(0.025) and det["objects"] == 40
+    assert "mean_iou" not in det and det["per_task"]["cabinet"]["mean_iou"] == pytest.approx(0.8)
+    assert det["per_seed"]["1"]["hit_rate"] == pytest.approx(1 / 3)
+    assert "held-out hit rate 0.47 at IoU >= 0.5" in aggregate(runs)["summary"]
+    from swim.eval.report import write_report
+
+    page = write_report(tmp_path, aggregate(runs)).read_text()
+    assert '<table id="detector">' in page and "<td>seed 1, every task</td><td>30</td><td>0.33</td>" in page
+    assert aggregate({0: runs[0], 1: result({"cabinet": 2})})["detector"] == {}  # a seed without a detector
+    assert '<table id="detector">' not in write_report(tmp_path / "none", aggregate({0: result({"cabinet": 1})})).read_text()
+
+
 def test_aggregate_refuses_runs_of_other_tasks(tmp_path):
     with pytest.raises(ValueError, match="seed 1 has no swim result for task 'drawer'"):
         aggregate({0: result({"cabinet": 1, "drawer": 2}), 1: result({"cabinet": 1})})

@@ -14,7 +14,7 @@ import numpy as np
 from swim.atomic import atomic_write_bytes
 from swim.detection.config import DetectorConfig
 from swim.detection.data import read_split
-from swim.detection.evaluate import box_quality
+from swim.detection.evaluate import box_quality, describe_quality, pooled_quality
 from swim.detection.learned import LearnedDetector
 from swim.detection.train import train
 from swim.progress import track
@@ -56,10 +56,7 @@ def heldout_quality(detector: LearnedDetector, renders: str | Path, tasks: Seque
         d = read_split(renders, "heldout", task)
         asked = [get_task(task).objects] * len(d["images"])
         out[task] = box_quality(detector, d["images"], d["boxes"], d["visible"], list(d["names"]), asked)
-    every = [(q["hit_rate"], q["centre_error"], q["objects"]) for q in out.values() if q["objects"]]
-    n = sum(e[2] for e in every)
-    return {"hit_rate": sum(e[0] * e[2] for e in every) / max(n, 1),
-            "centre_error": sum(e[1] * e[2] for e in every) / max(n, 1), "objects": n, "per_task": out}
+    return {**pooled_quality(out.values()), "per_task": out}
 
 
 def make_detector(config: DetectorConfig, tasks: Sequence[str], out: str | Path, log: Callable[[str], None] = print) -> dict[str, Any]:
@@ -68,6 +65,5 @@ def make_detector(config: DetectorConfig, tasks: Sequence[str], out: str | Path,
     write_renders(out / "renders", tasks, config)
     r = train(config, out / "renders", out, log=log)
     quality = heldout_quality(LearnedDetector(r.model), out / "renders", tasks)
-    log(f"detector: held-out hit rate {quality['hit_rate']:.2f} at IoU >= 0.5, centre error {quality['centre_error']:.3f} "
-        f"of the image side ({quality['objects']} objects)")
+    log(f"detector: {describe_quality(quality)}")
     return {"step": r.step, **r.metrics, "heldout": quality}

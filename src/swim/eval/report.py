@@ -15,6 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from swim.atomic import atomic_write_text
+from swim.detection.evaluate import describe_quality
 from swim.eval import table1
 from swim.eval.plotting import pyplot, save_figure
 
@@ -77,6 +78,7 @@ pre {{ background: #f7f7f7; padding: 1em; overflow-x: auto; font-size: 0.8em; }}
 {rows}
 </table>
 {figures}
+{detector}
 <h2>Every agent (the paper's Table 1; table1.md)</h2>
 {table1}
 <h2>Settings</h2>
@@ -92,13 +94,32 @@ window.addEventListener("load", function () {{
 """
 
 
+def _detector_section(quality: Mapping[str, Any] | None) -> str:
+    """The learned detector's held-out box quality, overall and per task (and per seed when pooled); "" without one."""
+    if not quality:
+        return ""
+
+    def row(name: str, q: Mapping[str, Any]) -> str:
+        iou = f"{q['mean_iou']:.2f}" if "mean_iou" in q else ""
+        return (f"<tr><td>{html.escape(name)}</td><td>{q['objects']}</td><td>{q['hit_rate']:.2f}</td><td>{iou}</td>"
+                f"<td>{q['centre_error']:.3f}</td></tr>")
+
+    rows = [row(t, q) for t, q in quality.get("per_task", {}).items()]
+    rows += [row(f"seed {s}, every task", q) for s, q in quality.get("per_seed", {}).items()]
+    return (f"<h2>The detector on held-out worlds</h2>\n<p>{html.escape(describe_quality(quality))}: worlds no collection, "
+            "practice or trial uses; a hit is a box of IoU >= 0.5 with the whole object's.</p>\n<table id=\"detector\">"
+            "<tr><th>task</th><th>objects</th><th>hit rate</th><th>mean IoU</th><th>centre error</th></tr>\n"
+            + "\n".join(rows) + "\n</table>")
+
+
 def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[str, tuple[Path, str]] | None = None) -> Path:
     """Write ``results.json``, ``table1.md`` (every agent beside the paper), plots and ``index.html`` into ``out``;
     returns the page's path.
 
     ``results`` holds at least ``tasks`` ({name: {robot, trials, successes, success_rate, ci95,
     plan_seconds_median}}); optional ``continual`` (list of {round, success_rate, per_task}),
-    ``settings``, ``precision``, ``stand_ins`` (simulator stand-ins for real components), ``seeds``, ``timings``, ``title``,
+    ``settings``, ``precision``, ``stand_ins`` (simulator stand-ins for real components), ``detector`` (its held-out box
+    quality), ``seeds``, ``timings``, ``title``,
     ``summary``. ``pictures`` maps a file name to
     (source PNG, caption); they are copied into ``out``.
     """
@@ -143,6 +164,7 @@ def write_report(out: str | Path, results: Mapping[str, Any], pictures: Mapping[
         rows=rows,
         seed_header="<th>per seed</th>" if per_seed else "",
         figures=figs,
+        detector=_detector_section(results.get("detector")),
         table1=table1.html_table(results),
         settings=html.escape(json.dumps({k: results.get(k) for k in ("stand_ins", "settings", "precision", "machine", "seeds", "timings") if k in results}, indent=2, default=float)),
     )

@@ -11,6 +11,7 @@ import numpy as np
 
 from swim.agents.kinds import AGENTS
 from swim.data.episodes import EpisodeDataset
+from swim.detection.evaluate import describe_quality
 from swim.errors import library_errors
 from swim.eval.pictures import imagined_vs_real, proposals_on_frame
 from swim.eval.run_config import RunConfig, collection_seed, robots_of
@@ -29,12 +30,14 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
     results = {agent: {t: {"robot": robot_of[t], **done.summary} for t, done in per_task.items()}
                for agent, per_task in state.rounds[0].trials.items()}
     swim = results["swim"]
+    quality = _detector_quality(state)
     return {
         "title": f"swim run ({_preset_name(ctx.spec)}): SWIM on the simulated benchmark",
         "summary": (f"SWIM mean success over {len(swim)} tasks: {np.mean([r['success_rate'] for r in swim.values()]):.2f} "
                     f"({c.trials} trials each); baselines: " + ", ".join(
                         f"{k} {np.mean([r['success_rate'] for r in v.values()]):.2f}" for k, v in results.items() if k != "swim")
-                    + f". G's crop: {c.agent.region.describe()['what']}."),
+                    + f". G's crop: {c.agent.region.describe()['what']}."
+                    + (f" The detector: {describe_quality(quality)}." if quality else "")),
         "tasks": swim,
         "baselines": {k: v for k, v in results.items() if k != "swim"},
         "continual": [_round_summary(r, state.rounds[0]) for r in state.rounds],
@@ -45,7 +48,7 @@ def run_results(ctx: RunContext, state: RunState, seconds: float) -> dict[str, A
         "precision": _precisions(ctx, state),
         "machine": describe_machine(),
         "stand_ins": {"region": c.agent.region.describe()},
-        "detector": _detector_quality(state),
+        "detector": quality,
         "seeds": {"run": c.seed, "collection": {t: f"{collection_seed(t, c.seed)} + i" for t in c.tasks}, "deployment": "100000 + 1000 * seed + i (every round's evaluation)",
                   "practice": f"100000 + 1000 * seed + (round + 1) * {c.trials} + i",
                   "training": {"affordance": c.affordance.train.seed, "pretrain": c.pretrain.train.seed,

@@ -15,6 +15,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from swim.data.lock import claim
+from swim.detection.evaluate import describe_quality, pooled_over_seeds
 from swim.errors import UserError
 from swim.eval.benchmark import run
 from swim.eval.run_config import RunConfig
@@ -74,6 +75,8 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
             rounds[-1]["practice"] = {"success_rate": float(np.mean([e["practice"]["success_rate"] for e in entries])),
                                       "per_seed": [e["practice"]["success_rate"] for e in entries]}
 
+    detector = pooled_over_seeds({str(s): r.get("detector") or {} for s, r in zip(seeds, runs)})
+
     def line(name: str) -> str:
         return f"{name} {np.mean(means[name]):.2f} (per seed {', '.join(f'{m:.2f}' for m in means[name])})"
 
@@ -83,7 +86,8 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
                     f"({runs[0]['tasks'][next(iter(runs[0]['tasks']))]['trials']} trials per task and seed): "
                     + "; ".join(line(n) for n in agents) + ". Intervals are pooled over the seeds' trials; "
                     "the spread between seeds is in per_seed and seed_std."
-                    + (f" G's crop: {runs[0]['stand_ins']['region']['what']}." if "stand_ins" in runs[0] else "")),
+                    + (f" G's crop: {runs[0]['stand_ins']['region']['what']}." if "stand_ins" in runs[0] else "")
+                    + (f" The detector: {describe_quality(detector)}, pooled over the seeds." if detector else "")),
         "tasks": pooled["swim"],
         "baselines": {k: v for k, v in pooled.items() if k != "swim"},
         "mean_per_seed": means,
@@ -92,6 +96,7 @@ def aggregate(per_seed: Mapping[int, Mapping[str, Any]]) -> dict[str, Any]:
         "settings": {k: v for k, v in runs[0].get("settings", {}).items() if k != "seed"},
         "precision": runs[0].get("precision"),
         "stand_ins": runs[0].get("stand_ins"),
+        "detector": detector,
         "timings": {str(s): r.get("timings", {}).get("total_this_invocation") for s, r in zip(seeds, runs)},
         "machine": {str(s): r.get("machine") for s, r in zip(seeds, runs)},
     }

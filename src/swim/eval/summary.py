@@ -9,6 +9,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from swim.agents.kinds import AGENTS
+from swim.detection.evaluate import describe_quality
 
 
 #: with more agents than this (``--table1``) the cells leave the interval out so that a row fits a terminal
@@ -67,6 +68,8 @@ def terminal_summary(results: Mapping[str, Any], page: str | Path, agent: str | 
     region = results.get("stand_ins", {}).get("region")
     if region:
         out.append(f"G's crop: {region['what']}" + (" [PRIVILEGED: simulator truth]" if region.get("privileged") else ""))
+    if results.get("detector"):
+        out.append(f"detector: {describe_quality(results['detector'])}")
     if agent is not None:
         out.append(f"agent: {agent} (its last round; deploy it with `swim deploy --agent-dir {agent} --task TASK`)")
     out.append(f"report: {page}")
