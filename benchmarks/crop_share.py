@@ -22,6 +22,7 @@ import numpy as np
 from swim.agents.perception import load_detector, robot_for
 from swim.agents.region import Box, RegionConfig, task_region
 from swim.data.episodes import EpisodeDataset
+from swim.eval import stage_names as names
 from swim.sim.truth import part_boxes
 
 SETTINGS = {"learned, part = goal": RegionConfig(source="learned", part="goal"),
@@ -36,10 +37,11 @@ def overlap(a: Box, b: Box) -> float:
 
 def world_seeds(seed_dir: Path, task: str, n: int) -> tuple[list[int], float | None]:
     """The first ``n`` collection worlds of ``task`` and that collection's contact rate."""
-    for stage in (f"collect-pix-{task}", f"collect-{task}"):
+    for stage in (names.collection(task, "pix"), names.collection(task, "affordance")):
         d = seed_dir / "stages" / stage
         if (d / "stage.json").exists():
-            seeds = [int(e.seed) for e in EpisodeDataset(d)][:n]
+            episodes = EpisodeDataset(d)
+            seeds = [int(episodes[i].seed) for i in range(min(n, len(episodes)))]
             return seeds, json.loads((d / "stage.json").read_text())["summary"].get("contact_rate")
     raise SystemExit(f"{seed_dir}: no collect-pix-{task} or collect-{task} stage; run swim run first")
 

@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import Callable
 
 from swim.data.episodes import EpisodeDataset
+from swim.eval import stage_names as names
+from swim.eval.funnel import seed_folders
 from swim.eval.run_config import robots_of
 from swim.stats import sign_test
 
@@ -24,17 +26,13 @@ Key = tuple[str, str, int]  # (seed folder, task, world seed)
 Outcomes = dict[Key, bool]
 
 
-def seed_folders(run: Path) -> list[Path]:
-    """The run's seed folders, or the run itself when it is one."""
-    return sorted(run.glob("seed-*")) or [run]
-
-
 def outcomes(run: Path, agent: str) -> Outcomes:
     """(seed folder, task, world seed) -> success of ``agent``'s round-0 trials in ``run``."""
     out: Outcomes = {}
     for folder in seed_folders(run):
-        for d in sorted((folder / "stages").glob(f"deploy-{agent}-*")):
-            task = d.name[len(f"deploy-{agent}-"):]
+        prefix = names.deploy(agent, "")
+        for d in sorted((folder / "stages").glob(prefix + "*")):
+            task = d.name[len(prefix):]
             if "-" in task or not (d / "stage.json").exists():  # another agent whose name extends this one's
                 continue
             for e in EpisodeDataset(d / "episodes"):
